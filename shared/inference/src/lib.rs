@@ -9,6 +9,7 @@ pub mod credal;
 mod exact;
 pub mod network;
 mod problem;
+mod reduce;
 pub mod solve;
 pub mod testnets;
 pub mod uai;

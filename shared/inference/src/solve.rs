@@ -8,6 +8,7 @@ use crate::approx::solve_approx;
 use crate::exact::{min_fill_order, solve_exact};
 use crate::network::{Evidence, Network, NetworkError};
 use crate::problem::{build_problem, Problem};
+use crate::reduce::{merge_factors, prune_dominated};
 
 /// Which algorithm to use (and, in a solution, which one was used).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -67,6 +68,11 @@ pub struct SolveStats {
     pub induced_width: usize,
     /// Entries of the largest cluster table of that order.
     pub max_cluster_entries: usize,
+    /// Values removed by dead-end elimination before solving (only when
+    /// max-marginals are not asked for).
+    pub removed_values: usize,
+    /// Variables still hidden after it (the rest are fixed to their only value).
+    pub reduced_hidden_variables: usize,
     /// Message-passing sweeps (approximate only).
     pub iterations: usize,
     /// The algorithm that produced the result.
@@ -180,6 +186,29 @@ pub(crate) fn solve_problem(
     opts: &SolveOptions,
 ) -> Result<MapSolution, InferenceError> {
     let start = Instant::now();
+    let hidden = p.hidden().count();
+    let merged = merge_factors(p);
+    if opts.max_marginals {
+        let mut sol = solve_simplified(&merged, opts, start)?;
+        sol.stats.reduced_hidden_variables = hidden;
+        return Ok(sol);
+    }
+    // Without max-marginals, dominated values can go: same optimum, smaller
+    // domains, and most variables of a grounded network fixed.
+    let pruned = prune_dominated(&merged);
+    let mut sol = solve_simplified(&pruned.problem, opts, start)?;
+    sol.assignment = pruned.original_assignment(&sol.assignment);
+    sol.stats.removed_values = pruned.removed;
+    sol.stats.reduced_hidden_variables = pruned.problem.hidden().count();
+    sol.stats.hidden_variables = hidden;
+    Ok(sol)
+}
+
+fn solve_simplified(
+    p: &Problem,
+    opts: &SolveOptions,
+    start: Instant,
+) -> Result<MapSolution, InferenceError> {
     let ord = min_fill_order(p);
     let mut stats = SolveStats {
         hidden_variables: ord.order.len(),

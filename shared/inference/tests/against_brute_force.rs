@@ -106,6 +106,62 @@ fn exact_map_and_max_marginals_equal_enumeration() {
     );
 }
 
+/// Without max-marginals the solver first removes dominated values (dead-end
+/// elimination) and fixes variables left with one value: same optimum.
+#[test]
+fn exact_map_after_dominance_pruning_equals_enumeration() {
+    let mut rng = SplitMix64::new(23);
+    let no_mm = |method| SolveOptions {
+        method,
+        max_marginals: false,
+        ..SolveOptions::default()
+    };
+    let (mut checked, mut zero, mut pruned) = (0, 0, 0);
+    for i in 0..4000 {
+        let (net, ev) = random_case(&mut rng, i);
+        let brute = brute_force_map(&net, &ev);
+        for method in [Method::Exact, Method::Auto] {
+            match (&brute, solve_map(&net, &ev, &no_mm(method))) {
+                (Err(InferenceError::ZeroProbability), Err(InferenceError::ZeroProbability)) => {
+                    zero += 1
+                }
+                (Ok(b), Ok(s)) => {
+                    assert!(
+                        (b.log_prob - s.log_prob).abs() < 1e-9,
+                        "case {i}: brute {} vs pruned exact {}",
+                        b.log_prob,
+                        s.log_prob
+                    );
+                    assert!(
+                        (log_value(&net, &s.assignment) - s.log_prob).abs() < 1e-9,
+                        "case {i}: the assignment does not have the reported value"
+                    );
+                    for &(v, x) in &ev {
+                        assert_eq!(s.assignment[v], x, "case {i}: evidence on {v}");
+                    }
+                    assert_eq!(s.method, Method::Exact);
+                    assert!(s.max_marginals.is_empty());
+                    if s.stats.removed_values > 0 {
+                        pruned += 1;
+                    }
+                    checked += 1;
+                }
+                (b, s) => panic!(
+                    "case {i}: brute {:?} vs pruned exact {:?}",
+                    b.as_ref().map(|b| b.log_prob),
+                    s.map(|s| s.log_prob)
+                ),
+            }
+        }
+    }
+    assert!(checked > 5000, "only {checked} feasible cases");
+    assert!(zero > 20, "zero-probability cases should occur ({zero})");
+    assert!(
+        pruned > 1000,
+        "pruning should fire often ({pruned} of {checked})"
+    );
+}
+
 #[test]
 fn approximate_map_is_within_its_reported_gap() {
     let mut rng = SplitMix64::new(11);
