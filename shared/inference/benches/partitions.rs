@@ -134,17 +134,21 @@ fn main() {
         ..SolveOptions::default()
     };
     let mut in_process = Vec::new();
+    let (mut reads, mut solves) = (Vec::new(), Vec::new());
     let mut slowest: Vec<(f64, String, usize, usize)> = Vec::new();
     for _ in 0..repeats {
-        let mut total = 0.0;
+        let (mut total, mut read, mut solve) = (0.0, 0.0, 0.0);
         slowest.clear();
         for f in &files {
             let t = Instant::now();
             let net = read_uai(f).unwrap();
             let ev = read_evidence(evid(f), &net).unwrap();
+            let t_read = t.elapsed().as_secs_f64();
             let sol = solve_map(&net, &ev, &opts).unwrap();
             let dt = t.elapsed().as_secs_f64();
             total += dt;
+            read += t_read;
+            solve += dt - t_read;
             slowest.push((
                 dt,
                 f.display().to_string(),
@@ -153,11 +157,15 @@ fn main() {
             ));
         }
         in_process.push(total);
+        reads.push(read);
+        solves.push(solve);
     }
     slowest.sort_by(|a, b| b.0.total_cmp(&a.0));
     println!(
-        "lintel in process (read + solve), median of {repeats}: {:.3} s; slowest files:",
-        median(in_process.clone())
+        "lintel in process, median of {repeats}: read + solve {:.3} s (read {:.3} s, solve {:.3} s); slowest files:",
+        median(in_process.clone()),
+        median(reads),
+        median(solves)
     );
     for (dt, f, w, h) in slowest.iter().take(8) {
         println!(

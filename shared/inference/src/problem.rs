@@ -130,12 +130,18 @@ pub(crate) fn build_problem_with<'a>(
     let mut factors = Vec::with_capacity(net.factors.len());
     let mut constant = 0.0;
     for (i, f) in net.factors.iter().enumerate() {
-        let (vars, vals) = reduce_table(&f.scope, table_of(i), &cards, &observed);
-        if vars.is_empty() {
-            constant += vals[0];
-        } else {
-            factors.push(LogFactor { vars, vals });
+        // Grounded networks have many factors over observed variables only:
+        // one entry, no tables to build.
+        if f.scope.iter().all(|&v| observed[v].is_some()) {
+            let idx = f
+                .scope
+                .iter()
+                .fold(0, |acc, &v| acc * cards[v] + observed[v].unwrap_or(0));
+            constant += table_of(i)[idx].ln();
+            continue;
         }
+        let (vars, vals) = reduce_table(&f.scope, table_of(i), &cards, &observed);
+        factors.push(LogFactor { vars, vals });
     }
     Problem {
         cards,

@@ -95,15 +95,16 @@ impl fmt::Display for UaiError {
     }
 }
 
-/// Whitespace tokenizer that remembers line numbers.
+/// Whitespace tokenizer; the line of a token is only counted when an error
+/// names it (counting newlines on every token would slow big files).
 struct Tokens<'a> {
     file: String,
     text: &'a str,
     pos: usize,
-    line: usize,
     count: usize,
-    /// Line and index of the last token returned.
-    last_line: usize,
+    /// Byte offset of the last token returned (the end of the text after the
+    /// last token was asked for and none was left).
+    last_start: usize,
 }
 
 impl<'a> Tokens<'a> {
@@ -112,16 +113,19 @@ impl<'a> Tokens<'a> {
             file,
             text,
             pos: 0,
-            line: 1,
             count: 0,
-            last_line: 1,
+            last_start: 0,
         }
     }
 
     fn error(&self, problem: UaiProblem) -> UaiError {
+        let line = 1 + self.text.as_bytes()[..self.last_start]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count();
         UaiError {
             file: self.file.clone(),
-            line: self.last_line,
+            line,
             token: self.count,
             problem,
         }
@@ -129,23 +133,24 @@ impl<'a> Tokens<'a> {
 
     fn next_token(&mut self) -> Option<&'a str> {
         let bytes = self.text.as_bytes();
-        while self.pos < bytes.len() && bytes[self.pos].is_ascii_whitespace() {
-            if bytes[self.pos] == b'\n' {
-                self.line += 1;
-            }
-            self.pos += 1;
+        let mut pos = self.pos;
+        while pos < bytes.len() && bytes[pos].is_ascii_whitespace() {
+            pos += 1;
         }
-        if self.pos >= bytes.len() {
-            self.last_line = self.line;
+        if pos >= bytes.len() {
+            self.pos = pos;
+            self.last_start = pos;
             return None;
         }
-        let start = self.pos;
-        while self.pos < bytes.len() && !bytes[self.pos].is_ascii_whitespace() {
-            self.pos += 1;
+        let start = pos;
+        while pos < bytes.len() && !bytes[pos].is_ascii_whitespace() {
+            pos += 1;
         }
+        self.pos = pos;
         self.count += 1;
-        self.last_line = self.line;
-        Some(&self.text[start..self.pos])
+        self.last_start = start;
+        // Token boundaries are ASCII whitespace, so they are char boundaries.
+        Some(&self.text[start..pos])
     }
 
     fn expect(&mut self, what: impl Fn() -> String) -> Result<&'a str, UaiError> {
