@@ -128,9 +128,12 @@ fn main() {
     println!("{} files in {:?}", files.len(), dir);
 
     // In process: read + solve (as `lintel solve`: no max-marginals).
+    // `LINTEL_MAX_MARGINALS=1`: with max-marginals, as the map workers solve
+    // (no dominance pruning then).
+    let max_marginals = std::env::var("LINTEL_MAX_MARGINALS").is_ok_and(|v| v == "1");
     let opts = SolveOptions {
         method: Method::Auto,
-        max_marginals: false,
+        max_marginals,
         ..SolveOptions::default()
     };
     let mut in_process = Vec::new();
@@ -162,7 +165,7 @@ fn main() {
     }
     slowest.sort_by(|a, b| b.0.total_cmp(&a.0));
     println!(
-        "lintel in process, median of {repeats}: read + solve {:.3} s (read {:.3} s, solve {:.3} s); slowest files:",
+        "lintel in process (max-marginals: {max_marginals}), median of {repeats}: read + solve {:.3} s (read {:.3} s, solve {:.3} s); slowest files:",
         median(in_process.clone()),
         median(reads),
         median(solves)

@@ -205,12 +205,8 @@ pub(crate) fn prune_dominated(p: &Problem) -> Pruned {
         }
     }
     let st: Vec<Vec<usize>> = p.factors.iter().map(|f| strides(&f.vars, cards)).collect();
-    let mut queued = vec![true; n];
-    let mut queue: std::collections::VecDeque<usize> =
-        (0..n).filter(|&v| p.observed[v].is_none()).collect();
-    for v in 0..n {
-        queued[v] = p.observed[v].is_none();
-    }
+    let mut queued: Vec<bool> = p.observed.iter().map(|o| o.is_none()).collect();
+    let mut queue: std::collections::VecDeque<usize> = (0..n).filter(|&v| queued[v]).collect();
     let mut removed = 0;
     // Scratch: the scope of a factor without the checked variable.
     let mut rest: Vec<usize> = Vec::new();
