@@ -185,8 +185,11 @@ struct Hops {
     delivery: Vec<i64>,
 }
 
+/// Batch size, hops of batches written in place, hops of batches copied by `send`.
+type HopRow = (usize, Hops, Hops);
+
 /// The publisher side of the ping-pong, for every batch size.
-fn ping_pong(node: &Node, a: &IpcArgs) -> anyhow::Result<Vec<(usize, Hops)>> {
+fn ping_pong(node: &Node, a: &IpcArgs) -> anyhow::Result<Vec<HopRow>> {
     let mut out = node.output::<Segments>("data")?;
     let mut acks = node.input::<Segments>("ack")?;
     let largest = a.sizes.iter().copied().max().unwrap_or(0);
@@ -204,31 +207,60 @@ fn ping_pong(node: &Node, a: &IpcArgs) -> anyhow::Result<Vec<(usize, Hops)>> {
     let pause = Duration::from_micros(a.pause_us);
     let mut results = Vec::new();
     for &size in &a.sizes {
-        let mut h = Hops::default();
-        for i in 0..a.warmup + a.batches {
-            std::thread::sleep(pause);
-            let t0 = monotonic_ns();
-            out.send(
-                SegmentBatchHeader {
-                    scans_seen: t0,
-                    ..Default::default()
-                },
-                &items[..size],
-            )?;
-            let t1 = monotonic_ns();
+        // The two ways of sending, alternating batch by batch so both see the
+        // same machine: written in place into the loaned sample before the
+        // clock starts (zero copy: `send_written` only publishes), or copied
+        // from a `Vec` and checksummed inside `send`.
+        let (mut in_place, mut copied) = (Hops::default(), Hops::default());
+        for i in 0..2 * (a.warmup + a.batches) {
+            let write_in_place = i % 2 == 0;
+            // The pause comes right before the clock starts, so the subscriber
+            // has been idle equally long before every hop whatever the size.
+            let (t0, t1) = if write_in_place {
+                let mut w = out.writer(0, size)?;
+                for it in &items[..size] {
+                    w.push(*it);
+                }
+                std::thread::sleep(pause);
+                let t0 = monotonic_ns();
+                out.send_written(
+                    w,
+                    SegmentBatchHeader {
+                        scans_seen: t0,
+                        ..Default::default()
+                    },
+                )?;
+                (t0, monotonic_ns())
+            } else {
+                std::thread::sleep(pause);
+                let t0 = monotonic_ns();
+                out.send(
+                    SegmentBatchHeader {
+                        scans_seen: t0,
+                        ..Default::default()
+                    },
+                    &items[..size],
+                )?;
+                (t0, monotonic_ns())
+            };
             // recv() handles the ack's hello itself: the first event is the ack.
             let held = match acks.recv()? {
                 Event::Input(b) => b.header().scans_seen,
                 Event::InputClosed => bail!("the subscriber closed its acks early"),
                 Event::Stop => bail!("stop requested"),
             };
-            if i >= a.warmup {
+            if i / 2 >= a.warmup {
+                let h = if write_in_place {
+                    &mut in_place
+                } else {
+                    &mut copied
+                };
                 h.hop.push(held.saturating_sub(t0));
                 h.send_call.push(t1 - t0);
                 h.delivery.push(held as i64 - t1 as i64);
             }
         }
-        results.push((size, h));
+        results.push((size, in_place, copied));
     }
     out.close()?;
     // Drain to the subscriber's end of stream, so it exits cleanly.
@@ -241,7 +273,7 @@ fn ping_pong(node: &Node, a: &IpcArgs) -> anyhow::Result<Vec<(usize, Hops)>> {
     Ok(results)
 }
 
-fn latency_processes(a: &IpcArgs) -> anyhow::Result<Vec<(usize, Hops)>> {
+fn latency_processes(a: &IpcArgs) -> anyhow::Result<Vec<HopRow>> {
     let prefix = bus::ipc::run_prefix(std::process::id(), "bench");
     let result = (|| {
         let mut services = bus::ipc::RunServices::new(&prefix)?;
@@ -280,7 +312,7 @@ fn latency_processes(a: &IpcArgs) -> anyhow::Result<Vec<(usize, Hops)>> {
     result
 }
 
-fn latency_threads(a: &IpcArgs) -> anyhow::Result<Vec<(usize, Hops)>> {
+fn latency_threads(a: &IpcArgs) -> anyhow::Result<Vec<HopRow>> {
     let hub = Arc::new(bus::local::Hub::new());
     let sub_hub = hub.clone();
     let subscriber = std::thread::spawn(move || -> anyhow::Result<u64> {
@@ -496,40 +528,45 @@ fn send_floor(sizes: &[usize], reps: usize) -> String {
     t
 }
 
-fn latency_table(procs: &[(usize, Hops)], threads: &[(usize, Hops)]) -> String {
+fn latency_table(procs: &[HopRow], threads: &[HopRow]) -> String {
     let mut t = String::new();
-    t.push_str("| segments/batch | MiB | transport | hop median µs | hop p90 µs | send call median µs | delivery after send median µs | delivery p90 µs |\n");
-    t.push_str("|---:|---:|---|---:|---:|---:|---:|---:|\n");
+    t.push_str("| segments/batch | MiB | transport | batch | hop median µs | hop p90 µs | send call median µs | delivery after send median µs | delivery p90 µs |\n");
+    t.push_str("|---:|---:|---|---|---:|---:|---:|---:|---:|\n");
     for (label, rows) in [
         ("processes (iceoryx2)", procs),
         ("threads (crossbeam)", threads),
     ] {
-        for (size, h) in rows {
-            let hop = summarise(&h.hop);
-            let call = summarise(&h.send_call);
-            let del = summarise(&h.delivery);
-            t.push_str(&format!(
-                "| {size} | {:.2} | {label} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |\n",
-                (*size * std::mem::size_of::<WireSegment>()) as f64 / (1024.0 * 1024.0),
-                hop.median_us,
-                hop.p90_us,
-                call.median_us,
-                del.median_us,
-                del.p90_us
-            ));
+        for (size, in_place, copied) in rows {
+            for (how, h) in [("written in place", in_place), ("copied by send", copied)] {
+                let hop = summarise(&h.hop);
+                let call = summarise(&h.send_call);
+                let del = summarise(&h.delivery);
+                t.push_str(&format!(
+                    "| {size} | {:.2} | {label} | {how} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |\n",
+                    (*size * std::mem::size_of::<WireSegment>()) as f64 / (1024.0 * 1024.0),
+                    hop.median_us,
+                    hop.p90_us,
+                    call.median_us,
+                    del.median_us,
+                    del.p90_us
+                ));
+            }
         }
     }
     t
 }
 
-fn ratio_line(rows: &[(usize, Hops)], label: &str) -> String {
+fn ratio_line(rows: &[HopRow], label: &str) -> String {
     let (Some(first), Some(last)) = (rows.first(), rows.last()) else {
         return String::new();
     };
-    let ratio = summarise(&last.1.hop).median_us / summarise(&first.1.hop).median_us;
+    let ratio = |a: &Hops, b: &Hops| summarise(&a.hop).median_us / summarise(&b.hop).median_us;
     format!(
-        "{label}: {} vs {} segments: hop median {ratio:.1}x\n",
-        last.0, first.0
+        "{label}: {} vs {} segments, hop median: written in place {:.1}x, copied by send {:.1}x\n",
+        last.0,
+        first.0,
+        ratio(&last.1, &first.1),
+        ratio(&last.2, &first.2)
     )
 }
 

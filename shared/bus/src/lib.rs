@@ -23,7 +23,7 @@ pub mod signal;
 mod stats;
 
 pub use config::{InputSpec, NodeConfig, OutputSpec, Transport, NODE_CONFIG_ENV};
-pub use port::{Batch, Event, Input, Output};
+pub use port::{Batch, BatchWriter, Event, Input, Output};
 pub use stats::{NodeStats, PortStats, DATA_LOSS_COUNTER};
 
 use std::path::PathBuf;

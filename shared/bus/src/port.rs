@@ -12,6 +12,9 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::BackpressureAction;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
+use iceoryx2::sample_mut::SampleMut;
+use iceoryx2::sample_mut_uninit::SampleMutUninit;
+use std::mem::MaybeUninit;
 use wire::{Envelope, EnvelopeKind, Payload, WireHeader};
 
 use crate::ipc::{self as shm, IpcNode};
@@ -616,6 +619,156 @@ impl<P: Payload> Output<P> {
         self.send_impl(k, header, len, Fill::With(Box::new(fill)))
     }
 
+    /// Start a batch of exactly `len` items written in place, item by item,
+    /// with [`BatchWriter::push`]: into a loaned shared-memory sample over
+    /// iceoryx2 (zero copy), a `Vec` in process. The checksum is folded in
+    /// while the items are written, so [`Output::send_written`] only
+    /// publishes: its cost does not grow with the batch.
+    pub fn writer(&mut self, k: usize, len: usize) -> Result<BatchWriter<P>, BusError> {
+        if self.closed {
+            return Err(BusError::Port {
+                port: self.port.clone(),
+                problem: "send after close".into(),
+            });
+        }
+        if self.targets.is_empty() {
+            return Ok(BatchWriter {
+                target: k,
+                len,
+                written: 0,
+                sum: wire::Checksum::new(),
+                buf: WriterBuf::Counted,
+            });
+        }
+        if k >= self.targets.len() {
+            return Err(BusError::Port {
+                port: self.port.clone(),
+                problem: format!("no target {k} (the output has {})", self.targets.len()),
+            });
+        }
+        self.connect(k)?;
+        let buf = match &mut self.targets[k] {
+            Target::Ipc { publisher, .. } => {
+                WriterBuf::Ipc(publisher.loan_slice_uninit(len).map_err(ipc_err)?)
+            }
+            Target::Local { .. } => WriterBuf::Local(Vec::with_capacity(len)),
+        };
+        Ok(BatchWriter {
+            target: k,
+            len,
+            written: 0,
+            sum: wire::Checksum::new(),
+            buf,
+        })
+    }
+
+    /// Publish a batch written with [`Output::writer`]; every one of its
+    /// items must have been pushed.
+    pub fn send_written(
+        &mut self,
+        batch: BatchWriter<P>,
+        mut header: P::Header,
+    ) -> Result<(), BusError> {
+        if batch.written != batch.len {
+            return Err(BusError::Port {
+                port: self.port.clone(),
+                problem: format!(
+                    "batch sent with {} of its {} items written",
+                    batch.written, batch.len
+                ),
+            });
+        }
+        let k = batch.target;
+        let seq = self.seq.get(k).copied().unwrap_or(0);
+        let sum = batch.sum.finish();
+        *header.envelope_mut() = Envelope {
+            kind: EnvelopeKind::Data as u32,
+            publisher: self.publisher_index,
+            seq,
+            checksum: sum,
+        };
+        let start = Instant::now();
+        match batch.buf {
+            WriterBuf::Counted => {}
+            WriterBuf::Ipc(s) => {
+                // SAFETY: `written == len`: every element of the loaned slice
+                // was initialised by `push`.
+                let mut s = unsafe { s.assume_init() };
+                *s.user_header_mut() = header;
+                self.publish_ipc(k, s, start)?;
+            }
+            WriterBuf::Local(items) => {
+                self.publish_local(k, LocalMsg::Data { header, items })?;
+            }
+        }
+        self.count_sent(k, batch.len, sum, start);
+        Ok(())
+    }
+
+    fn publish_ipc(
+        &mut self,
+        k: usize,
+        s: SampleMut<ipc::Service, [P::Item], P::Header>,
+        start: Instant,
+    ) -> Result<(), BusError> {
+        let port = self.port.clone();
+        if let Target::Ipc { waker, .. } = &mut self.targets[k] {
+            s.send().map_err(|e| {
+                if signal::stop_requested() {
+                    BusError::Stopped
+                } else {
+                    BusError::BackpressureTimeout {
+                        port: port.clone(),
+                        seconds: start.elapsed().as_secs_f64(),
+                    }
+                    .with_detail(e)
+                }
+            })?;
+            if let Some(w) = waker {
+                let _ = w.notify();
+            }
+        }
+        Ok(())
+    }
+
+    fn publish_local(&mut self, k: usize, mut msg: LocalMsg<P>) -> Result<(), BusError> {
+        let stop = self.transport.clone_handle();
+        if let Target::Local { tx, wake } = &mut self.targets[k] {
+            loop {
+                match tx.send_timeout(msg, POLL) {
+                    Ok(()) => break,
+                    Err(SendTimeoutError::Timeout(m)) => {
+                        if stop.stop_requested() {
+                            return Err(BusError::Stopped);
+                        }
+                        msg = m;
+                    }
+                    Err(SendTimeoutError::Disconnected(_)) => {
+                        return Err(BusError::Port {
+                            port: self.port.clone(),
+                            problem: "the consumer is gone".into(),
+                        })
+                    }
+                }
+            }
+            let _ = wake.try_send(());
+        }
+        Ok(())
+    }
+
+    fn count_sent(&mut self, k: usize, len: usize, sum: u64, start: Instant) {
+        let blocked = start.elapsed().as_nanos() as u64;
+        if let Some(seq) = self.seq.get_mut(k) {
+            *seq += 1;
+        }
+        self.stats.update_port(false, &self.port, |p| {
+            p.batches += 1;
+            p.items += len as u64;
+            p.checksum = p.checksum.wrapping_add(sum);
+            p.blocked_ns += blocked;
+        });
+    }
+
     fn send_impl(
         &mut self,
         k: usize,
@@ -632,11 +785,14 @@ impl<P: Payload> Output<P> {
         self.connect(k)?;
         let seq = self.seq[k];
         let start = Instant::now();
-        let port = self.port.clone();
-        match &mut self.targets[k] {
-            Target::Ipc {
-                publisher, waker, ..
-            } => {
+        let mut envelope = Envelope {
+            kind: EnvelopeKind::Data as u32,
+            publisher: self.publisher_index,
+            seq,
+            checksum: 0,
+        };
+        let sum = match &mut self.targets[k] {
+            Target::Ipc { publisher, .. } => {
                 let s = publisher.loan_slice_uninit(len).map_err(ipc_err)?;
                 // Written once, straight into shared memory.
                 let mut s = match fill {
@@ -647,30 +803,13 @@ impl<P: Payload> Output<P> {
                         s
                     }
                 };
-                let sum = wire::checksum(s.payload());
-                *header.envelope_mut() = Envelope {
-                    kind: EnvelopeKind::Data as u32,
-                    publisher: self.publisher_index,
-                    seq,
-                    checksum: sum,
-                };
+                envelope.checksum = wire::checksum(s.payload());
+                *header.envelope_mut() = envelope;
                 *s.user_header_mut() = header;
-                s.send().map_err(|e| {
-                    if signal::stop_requested() {
-                        BusError::Stopped
-                    } else {
-                        BusError::BackpressureTimeout {
-                            port: port.clone(),
-                            seconds: start.elapsed().as_secs_f64(),
-                        }
-                        .with_detail(e)
-                    }
-                })?;
-                if let Some(w) = waker {
-                    let _ = w.notify();
-                }
+                self.publish_ipc(k, s, start)?;
+                envelope.checksum
             }
-            Target::Local { tx, wake } => {
+            Target::Local { .. } => {
                 let items = match fill {
                     Fill::Slice(items) => items.to_vec(),
                     Fill::With(f) => {
@@ -679,43 +818,13 @@ impl<P: Payload> Output<P> {
                         items
                     }
                 };
-                let sum = wire::checksum(&items);
-                *header.envelope_mut() = Envelope {
-                    kind: EnvelopeKind::Data as u32,
-                    publisher: self.publisher_index,
-                    seq,
-                    checksum: sum,
-                };
-                let mut msg = LocalMsg::Data { header, items };
-                loop {
-                    match tx.send_timeout(msg, POLL) {
-                        Ok(()) => break,
-                        Err(SendTimeoutError::Timeout(m)) => {
-                            if self.transport.stop_requested() {
-                                return Err(BusError::Stopped);
-                            }
-                            msg = m;
-                        }
-                        Err(SendTimeoutError::Disconnected(_)) => {
-                            return Err(BusError::Port {
-                                port,
-                                problem: "the consumer is gone".into(),
-                            })
-                        }
-                    }
-                }
-                let _ = wake.try_send(());
+                envelope.checksum = wire::checksum(&items);
+                *header.envelope_mut() = envelope;
+                self.publish_local(k, LocalMsg::Data { header, items })?;
+                envelope.checksum
             }
-        }
-        let blocked = start.elapsed().as_nanos() as u64;
-        let sum = header.envelope().checksum;
-        self.seq[k] += 1;
-        self.stats.update_port(false, &self.port, |p| {
-            p.batches += 1;
-            p.items += len as u64;
-            p.checksum = p.checksum.wrapping_add(sum);
-            p.blocked_ns += blocked;
-        });
+        };
+        self.count_sent(k, len, sum, start);
         Ok(())
     }
 
@@ -759,6 +868,57 @@ impl<P: Payload> Output<P> {
         self.closed = true;
         let _ = &self.node_ipc;
         Ok(())
+    }
+}
+
+/// A batch being written in place (see [`Output::writer`]).
+pub struct BatchWriter<P: Payload> {
+    target: usize,
+    len: usize,
+    written: usize,
+    sum: wire::Checksum,
+    buf: WriterBuf<P>,
+}
+
+enum WriterBuf<P: Payload> {
+    Ipc(SampleMutUninit<ipc::Service, [MaybeUninit<P::Item>], P::Header>),
+    Local(Vec<P::Item>),
+    /// An unconnected output: items are only counted.
+    Counted,
+}
+
+impl<P: Payload> BatchWriter<P> {
+    /// Write the next item in place. Returns `false` (and writes nothing)
+    /// when the batch already holds all the items it was opened for.
+    #[inline]
+    pub fn push(&mut self, item: P::Item) -> bool {
+        if self.written == self.len {
+            return false;
+        }
+        self.sum.update(std::slice::from_ref(&item));
+        match &mut self.buf {
+            WriterBuf::Ipc(s) => {
+                s.payload_mut()[self.written].write(item);
+            }
+            WriterBuf::Local(v) => v.push(item),
+            WriterBuf::Counted => {}
+        }
+        self.written += 1;
+        true
+    }
+
+    /// Items written so far.
+    pub fn written(&self) -> usize {
+        self.written
+    }
+
+    /// Items the batch was opened for.
+    pub fn capacity(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_full(&self) -> bool {
+        self.written == self.len
     }
 }
 

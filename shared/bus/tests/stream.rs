@@ -68,15 +68,27 @@ fn run_stream(
             let node = make(c, &hub);
             let mut out = node.output::<Scans>("scans").unwrap();
             for i in 0..batches {
-                let ranges = vec![i as f32; (i % 361) as usize];
-                out.send(
-                    ScanHeader {
-                        scan_index: i,
-                        ..Default::default()
-                    },
-                    &ranges,
-                )
-                .unwrap();
+                let header = ScanHeader {
+                    scan_index: i,
+                    ..Default::default()
+                };
+                let n = (i % 361) as usize;
+                if i % 2 == 0 {
+                    out.send(header, &vec![i as f32; n]).unwrap();
+                } else {
+                    // Written in place: the subscriber verifies the checksum
+                    // folded in item by item.
+                    let mut w = out.writer(0, n).unwrap();
+                    while w.push(i as f32) {}
+                    assert_eq!(w.written(), n);
+                    out.send_written(w, header).unwrap();
+                }
+            }
+            // A batch sent half written is refused, and nothing is published.
+            if batches > 0 {
+                let mut w = out.writer(0, 4).unwrap();
+                w.push(1.0);
+                assert!(out.send_written(w, ScanHeader::default()).is_err());
             }
             out.close().unwrap();
             node.finish().unwrap()

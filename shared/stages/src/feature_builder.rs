@@ -8,7 +8,7 @@ use bus::{Event, Node};
 use features::FeatureParams;
 use wire::{segment_flag, FeatureBatchHeader, FeatureRecord, Features, Segments, WireSegment};
 
-use crate::features_wire::{encode, SegmentInfo};
+use crate::features_wire::{encode_each, record_count, SegmentInfo};
 
 /// Records per chunk: large maps travel as several samples, not one huge one.
 pub const CHUNK_RECORDS: usize = 1 << 16;
@@ -93,38 +93,110 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     let t0 = std::time::Instant::now();
     let fm = features::build_features(&geometry, &feature_params(&args));
     node.count("features_ns", t0.elapsed().as_nanos() as u64);
-    let mut records: Vec<FeatureRecord> = Vec::new();
-    encode(&infos, &fm, &mut records);
+    // Written record by record straight into the outgoing shared-memory
+    // batches: the feature map is never staged in an intermediate buffer.
+    let mut batches = FeatureChunks::new(&mut out, 0, record_count(&infos, &fm));
+    encode_each(&infos, &fm, |r| batches.push(r))?;
+    batches.finish()?;
     node.count("segments", infos.len() as u64);
     node.count("relations", fm.relations.len() as u64);
     node.count("lines", fm.lines.len() as u64);
     node.count("corridors", fm.corridors.len() as u64);
-    send_chunks(&mut out, 0, &records)?;
     out.close()?;
     Ok(())
 }
 
-/// One epoch of the feature map, in chunks; the last one is marked final.
+/// One epoch of the feature map as a stream of chunks of at most
+/// `CHUNK_RECORDS` records, each written in place into its outgoing batch;
+/// the last chunk is marked final (an empty map is one empty final chunk).
+pub struct FeatureChunks<'a> {
+    out: &'a mut bus::Output<Features>,
+    epoch: u32,
+    total: usize,
+    sent: usize,
+    current: Option<bus::BatchWriter<Features>>,
+    /// With several downstream services one chunk is copied to each.
+    fan_out: Vec<FeatureRecord>,
+}
+
+impl<'a> FeatureChunks<'a> {
+    pub fn new(out: &'a mut bus::Output<Features>, epoch: u32, total: usize) -> Self {
+        FeatureChunks {
+            out,
+            epoch,
+            total,
+            sent: 0,
+            current: None,
+            fan_out: Vec::new(),
+        }
+    }
+
+    fn header(&self, last: bool) -> FeatureBatchHeader {
+        FeatureBatchHeader {
+            epoch: self.epoch,
+            final_chunk: last as u32,
+            total_records: self.total as u64,
+            ..Default::default()
+        }
+    }
+
+    pub fn push(&mut self, record: FeatureRecord) -> Result<()> {
+        if self.sent >= self.total {
+            anyhow::bail!("more feature records than the {} announced", self.total);
+        }
+        if self.out.targets() > 1 {
+            self.fan_out.push(record);
+            self.sent += 1;
+            if self.fan_out.len() == CHUNK_RECORDS || self.sent == self.total {
+                let h = self.header(self.sent == self.total);
+                self.out.send(h, &self.fan_out)?;
+                self.fan_out.clear();
+            }
+            return Ok(());
+        }
+        let w = match &mut self.current {
+            Some(w) => w,
+            None => {
+                let len = CHUNK_RECORDS.min(self.total - self.sent);
+                self.current.insert(self.out.writer(0, len)?)
+            }
+        };
+        w.push(record);
+        self.sent += 1;
+        if w.is_full() {
+            let w = self.current.take().expect("an open chunk");
+            let h = self.header(self.sent == self.total);
+            self.out.send_written(w, h)?;
+        }
+        Ok(())
+    }
+
+    /// Every announced record must have been pushed.
+    pub fn finish(self) -> Result<()> {
+        if self.sent != self.total {
+            anyhow::bail!(
+                "{} of the {} announced feature records were written",
+                self.sent,
+                self.total
+            );
+        }
+        if self.total == 0 {
+            let h = self.header(true);
+            self.out.send(h, &[])?;
+        }
+        Ok(())
+    }
+}
+
+/// One epoch of the feature map, from records already in memory.
 pub fn send_chunks(
     out: &mut bus::Output<Features>,
     epoch: u32,
     records: &[FeatureRecord],
 ) -> Result<()> {
-    let total = records.len() as u64;
-    let chunks: Vec<&[FeatureRecord]> = if records.is_empty() {
-        vec![&[]]
-    } else {
-        records.chunks(CHUNK_RECORDS).collect()
-    };
-    let n = chunks.len();
-    for (i, c) in chunks.into_iter().enumerate() {
-        let h = FeatureBatchHeader {
-            epoch,
-            final_chunk: (i + 1 == n) as u32,
-            total_records: total,
-            ..Default::default()
-        };
-        out.send(h, c)?;
+    let mut chunks = FeatureChunks::new(out, epoch, records.len());
+    for r in records {
+        chunks.push(*r)?;
     }
-    Ok(())
+    chunks.finish()
 }

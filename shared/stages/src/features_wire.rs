@@ -39,9 +39,27 @@ pub struct SegmentInfo {
 
 /// Encode a feature map over `segments` (same indices) into records.
 pub fn encode(segments: &[SegmentInfo], fm: &FeatureMap, out: &mut Vec<FeatureRecord>) {
-    out.reserve(segments.len() + fm.relations.len() + fm.lines.len() + fm.corridors.len());
+    out.reserve(record_count(segments, fm));
+    let _ = encode_each(segments, fm, |r| {
+        out.push(r);
+        Ok::<(), std::convert::Infallible>(())
+    });
+}
+
+/// How many records [`encode`] writes for this map.
+pub fn record_count(segments: &[SegmentInfo], fm: &FeatureMap) -> usize {
+    segments.len() + fm.relations.len() + fm.lines.len() + fm.corridors.len()
+}
+
+/// The records of [`encode`], one at a time, in the same order: a sender
+/// writes them straight into its outgoing (shared-memory) batches.
+pub fn encode_each<E>(
+    segments: &[SegmentInfo],
+    fm: &FeatureMap,
+    mut out: impl FnMut(FeatureRecord) -> Result<(), E>,
+) -> Result<(), E> {
     for (s, f) in segments.iter().zip(&fm.segments) {
-        out.push(FeatureRecord {
+        out(FeatureRecord {
             tag: record_tag::SEGMENT,
             kind: s.truth as u32,
             flags: if s.core { record_flag::CORE } else { 0 },
@@ -61,19 +79,19 @@ pub fn encode(segments: &[SegmentInfo], fm: &FeatureMap, out: &mut Vec<FeatureRe
                 f.line_position.map(|p| p as f64).unwrap_or(f64::NAN),
                 0.0,
             ],
-        });
+        })?;
     }
     for r in &fm.relations {
-        out.push(FeatureRecord {
+        out(FeatureRecord {
             tag: record_tag::RELATION,
             kind: RelationKind::ALL.iter().position(|k| *k == r.kind).unwrap() as u32,
             a: segments[r.a].id,
             b: segments[r.b].id,
             ..Default::default()
-        });
+        })?;
     }
     for (i, l) in fm.lines.iter().enumerate() {
-        out.push(FeatureRecord {
+        out(FeatureRecord {
             tag: record_tag::LINE,
             a: i as u64,
             geom: [l.centroid.x, l.centroid.y, l.direction.x, l.direction.y],
@@ -90,10 +108,10 @@ pub fn encode(segments: &[SegmentInfo], fm: &FeatureMap, out: &mut Vec<FeatureRe
                 0.0,
             ],
             ..Default::default()
-        });
+        })?;
     }
     for (i, c) in fm.corridors.iter().enumerate() {
-        out.push(FeatureRecord {
+        out(FeatureRecord {
             tag: record_tag::CORRIDOR,
             a: i as u64,
             values: [
@@ -109,8 +127,9 @@ pub fn encode(segments: &[SegmentInfo], fm: &FeatureMap, out: &mut Vec<FeatureRe
                 0.0,
             ],
             ..Default::default()
-        });
+        })?;
     }
+    Ok(())
 }
 
 /// A feature map decoded from records: local indices, with the ids they stand for.

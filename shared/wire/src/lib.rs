@@ -341,31 +341,92 @@ impl Payload for Acks {
 /// enough to prove a batch arrived unchanged. Four independent multiply-xor
 /// lanes over 32-byte blocks, so it runs at memory speed on large batches.
 pub fn checksum<T: Copy>(items: &[T]) -> u64 {
-    // SAFETY: `T: Copy` wire items are `#[repr(C)]` plain data; reading their
-    // bytes (padding included, which senders zero) is sound for hashing.
-    let bytes = unsafe {
-        std::slice::from_raw_parts(items.as_ptr() as *const u8, std::mem::size_of_val(items))
-    };
-    const K: u64 = 0x9e37_79b9_7f4a_7c15;
-    let mut lanes = [
-        0xcbf2_9ce4_8422_2325u64,
-        0x8422_2325_cbf2_9ce4,
-        0x1000_0000_01b3,
-        0x01b3_1000_0000,
-    ];
-    let mut blocks = bytes.chunks_exact(32);
-    for b in &mut blocks {
-        for (i, lane) in lanes.iter_mut().enumerate() {
-            let w = u64::from_le_bytes(b[i * 8..i * 8 + 8].try_into().unwrap());
-            *lane = (*lane ^ w).wrapping_mul(K).rotate_left(29);
+    let mut c = Checksum::new();
+    c.update(items);
+    c.finish()
+}
+
+const CHECKSUM_K: u64 = 0x9e37_79b9_7f4a_7c15;
+
+/// The [`checksum`] of a batch computed while it is written, item by item:
+/// a producer that writes its batch in place (e.g. into a loaned
+/// shared-memory sample) folds each item in while it is still in cache, so
+/// publishing the batch costs nothing that grows with its size.
+#[derive(Debug, Clone)]
+pub struct Checksum {
+    lanes: [u64; 4],
+    pending: [u8; 32],
+    pending_len: usize,
+    total: u64,
+}
+
+impl Default for Checksum {
+    fn default() -> Self {
+        Checksum::new()
+    }
+}
+
+impl Checksum {
+    pub fn new() -> Checksum {
+        Checksum {
+            lanes: [
+                0xcbf2_9ce4_8422_2325u64,
+                0x8422_2325_cbf2_9ce4,
+                0x1000_0000_01b3,
+                0x01b3_1000_0000,
+            ],
+            pending: [0; 32],
+            pending_len: 0,
+            total: 0,
         }
     }
-    let mut h =
-        lanes[0] ^ lanes[1].rotate_left(16) ^ lanes[2].rotate_left(32) ^ lanes[3].rotate_left(48);
-    for &b in blocks.remainder() {
-        h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+
+    #[inline]
+    fn block(&mut self, b: &[u8]) {
+        for (i, lane) in self.lanes.iter_mut().enumerate() {
+            let w = u64::from_le_bytes(b[i * 8..i * 8 + 8].try_into().unwrap());
+            *lane = (*lane ^ w).wrapping_mul(CHECKSUM_K).rotate_left(29);
+        }
     }
-    (h ^ bytes.len() as u64).wrapping_mul(K)
+
+    /// Fold in more items (their bytes, in order).
+    pub fn update<T: Copy>(&mut self, items: &[T]) {
+        // SAFETY: `T: Copy` wire items are `#[repr(C)]` plain data; reading their
+        // bytes (padding included, which senders zero) is sound for hashing.
+        let mut bytes = unsafe {
+            std::slice::from_raw_parts(items.as_ptr() as *const u8, std::mem::size_of_val(items))
+        };
+        self.total += bytes.len() as u64;
+        if self.pending_len > 0 {
+            let take = (32 - self.pending_len).min(bytes.len());
+            self.pending[self.pending_len..self.pending_len + take].copy_from_slice(&bytes[..take]);
+            self.pending_len += take;
+            bytes = &bytes[take..];
+            if self.pending_len < 32 {
+                return;
+            }
+            let p = self.pending;
+            self.block(&p);
+            self.pending_len = 0;
+        }
+        let mut blocks = bytes.chunks_exact(32);
+        for b in &mut blocks {
+            self.block(b);
+        }
+        let rest = blocks.remainder();
+        self.pending[..rest.len()].copy_from_slice(rest);
+        self.pending_len = rest.len();
+    }
+
+    /// The checksum of everything folded in so far.
+    pub fn finish(&self) -> u64 {
+        let l = &self.lanes;
+        let mut h = l[0] ^ l[1].rotate_left(16) ^ l[2].rotate_left(32) ^ l[3].rotate_left(48);
+        for &b in &self.pending[..self.pending_len] {
+            h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+        }
+        (h ^ self.total).wrapping_mul(CHECKSUM_K)
+    }
 }
 
 #[cfg(test)]
@@ -380,6 +441,41 @@ mod tests {
         b[2] = 3.0001;
         assert_ne!(checksum(&a), checksum(&b));
         assert_ne!(checksum::<f32>(&[]), checksum(&[0.0f32]));
+    }
+
+    #[test]
+    fn checksum_item_by_item_equals_whole_batch() {
+        #[derive(Clone, Copy)]
+        #[repr(C)]
+        struct Odd {
+            a: u64,
+            b: u32,
+            c: u8,
+            _pad: [u8; 3],
+        }
+        let items: Vec<Odd> = (0..97u64)
+            .map(|i| Odd {
+                a: i * 7919,
+                b: i as u32 ^ 0xdead,
+                c: i as u8,
+                _pad: [0; 3],
+            })
+            .collect();
+        for n in [0, 1, 2, 3, 4, 5, 31, 96, 97] {
+            let mut c = Checksum::new();
+            for it in &items[..n] {
+                c.update(std::slice::from_ref(it));
+            }
+            assert_eq!(c.finish(), checksum(&items[..n]), "{n} items");
+        }
+        // Uneven splits of bytes, too.
+        let bytes: Vec<u8> = (0..200u32).map(|i| (i * 31 % 251) as u8).collect();
+        for cut in [0, 1, 7, 31, 32, 33, 64, 199, 200] {
+            let mut c = Checksum::new();
+            c.update(&bytes[..cut]);
+            c.update(&bytes[cut..]);
+            assert_eq!(c.finish(), checksum(&bytes), "cut {cut}");
+        }
     }
 
     #[test]
