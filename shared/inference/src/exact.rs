@@ -143,46 +143,134 @@ struct Bucket {
     parent: Option<usize>,
 }
 
-/// Adds `vals` (over a scope whose strides along the cluster dims are `st`)
-/// into `out` (over dims `dims`, last dim contiguous).
-fn add_into(out: &mut [f64], dims: &[usize], st: &[usize], vals: &[f64], counter: &mut Vec<usize>) {
+/// Entries of the inner block [`add_inputs`] walks without an odometer step.
+const INNER_BLOCK: usize = 64;
+
+/// How one input of a cluster table is read within an inner block.
+enum BlockRead {
+    /// None of its variables in the block: one value for the whole block.
+    Scalar,
+    /// The block is a contiguous run of the input.
+    Contiguous,
+    /// Offsets of the block's entries in the input.
+    Gather(Vec<usize>),
+    /// A small input gathered ahead: the block at input index `ix` is
+    /// `expanded[ix * block..][..block]`.
+    Expanded(Vec<f64>),
+}
+
+/// Largest table (input entries x block entries) gathered ahead.
+const EXPANDED_ENTRIES: usize = 1 << 13;
+
+/// Adds every input `(strides along the cluster dims, values)` into `out`
+/// (over dims `dims`, last dim fastest).
+///
+/// The fastest dims form an inner block of at least [`INNER_BLOCK`] entries
+/// (cluster dims are mostly 2 or 3 values; an odometer step per 3 entries
+/// would cost more than the additions), and all inputs are added block by
+/// block, so the block stays in cache instead of the whole table being
+/// streamed once per input.
+fn add_inputs(
+    out: &mut [f64],
+    dims: &[usize],
+    inputs: &[(Vec<usize>, &[f64])],
+    counter: &mut Vec<usize>,
+) {
+    if inputs.is_empty() {
+        return;
+    }
     let d = dims.len();
-    let c = dims[d - 1];
-    let sl = st[d - 1];
+    let mut outer = d;
+    let mut block = 1usize;
+    while outer > 0 && block < INNER_BLOCK {
+        outer -= 1;
+        block *= dims[outer];
+    }
+    let reads: Vec<BlockRead> = inputs
+        .iter()
+        .map(|(st, vals)| {
+            if st[outer..].iter().all(|&s| s == 0) {
+                return BlockRead::Scalar;
+            }
+            // Offsets of the block's entries, row-major like `out`.
+            let mut off = vec![0usize];
+            for j in outer..d {
+                off = off
+                    .iter()
+                    .flat_map(|&o| (0..dims[j]).map(move |k| o + k * st[j]))
+                    .collect();
+            }
+            if off.iter().enumerate().all(|(i, &o)| o == i) {
+                BlockRead::Contiguous
+            } else if vals.len() * block <= EXPANDED_ENTRIES {
+                let last = *off.iter().max().unwrap_or(&0);
+                let mut e = vec![0.0; vals.len() * block];
+                for ix in 0..vals.len().saturating_sub(last) {
+                    for (x, &o) in e[ix * block..(ix + 1) * block].iter_mut().zip(&off) {
+                        *x = vals[ix + o];
+                    }
+                }
+                BlockRead::Expanded(e)
+            } else {
+                BlockRead::Gather(off)
+            }
+        })
+        .collect();
+    let mut idx = vec![0usize; inputs.len()];
     counter.clear();
-    counter.resize(d, 0);
-    let mut idx = 0usize;
+    counter.resize(outer, 0);
     let mut base = 0usize;
     let len = out.len();
     while base < len {
-        let row = &mut out[base..base + c];
-        if sl == 0 {
-            let x = vals[idx];
-            for r in row.iter_mut() {
-                *r += x;
-            }
-        } else if sl == 1 {
-            for (r, &x) in row.iter_mut().zip(&vals[idx..idx + c]) {
-                *r += x;
-            }
-        } else {
-            for (k, r) in row.iter_mut().enumerate() {
-                *r += vals[idx + k * sl];
+        let row = &mut out[base..base + block];
+        for ((read, (_, vals)), &ix) in reads.iter().zip(inputs).zip(&idx) {
+            match read {
+                BlockRead::Scalar => {
+                    let x = vals[ix];
+                    for r in row.iter_mut() {
+                        *r += x;
+                    }
+                }
+                BlockRead::Contiguous => {
+                    for (r, &x) in row.iter_mut().zip(&vals[ix..ix + block]) {
+                        *r += x;
+                    }
+                }
+                BlockRead::Gather(off) => {
+                    let src = &vals[ix..];
+                    for (r, &o) in row.iter_mut().zip(off) {
+                        *r += src[o];
+                    }
+                }
+                BlockRead::Expanded(e) => {
+                    for (r, &x) in row.iter_mut().zip(&e[ix * block..(ix + 1) * block]) {
+                        *r += x;
+                    }
+                }
             }
         }
-        base += c;
-        let mut j = d - 1;
+        base += block;
+        let mut j = outer;
         while j > 0 {
             j -= 1;
             counter[j] += 1;
-            idx += st[j];
             if counter[j] < dims[j] {
+                for (ix, (st, _)) in idx.iter_mut().zip(inputs) {
+                    *ix += st[j];
+                }
                 break;
             }
-            idx -= st[j] * dims[j];
+            for (ix, (st, _)) in idx.iter_mut().zip(inputs) {
+                *ix -= st[j] * (dims[j] - 1);
+            }
             counter[j] = 0;
         }
     }
+}
+
+/// Adds one input into `out`; see [`add_inputs`].
+fn add_into(out: &mut [f64], dims: &[usize], st: &[usize], vals: &[f64], counter: &mut Vec<usize>) {
+    add_inputs(out, dims, &[(st.to_vec(), vals)], counter);
 }
 
 /// Strides of a sub-scope along the dims of `full` (0 where absent), using a
@@ -251,16 +339,19 @@ pub(crate) fn solve_exact(p: &Problem, ord: &Ordering, max_marginals: bool) -> O
         let dims: Vec<usize> = vars.iter().map(|&u| cards[u]).collect();
         let size: usize = dims.iter().product();
         let mut table = vec![0.0; size];
+        let mut inputs: Vec<(Vec<usize>, &[f64])> = Vec::new();
         for &fi in &bucket_factors[i] {
             let f = &p.factors[fi];
             let st = strides_along(&vars, &f.vars, cards, &mut slot);
-            add_into(&mut table, &dims, &st, &f.vals, &mut counter);
+            inputs.push((st, &f.vals));
         }
         for &c in &children[i] {
             let cv = &buckets[c].vars;
             let st = strides_along(&vars, &cv[..cv.len() - 1], cards, &mut slot);
-            add_into(&mut table, &dims, &st, &buckets[c].message, &mut counter);
+            inputs.push((st, &buckets[c].message));
         }
+        add_inputs(&mut table, &dims, &inputs, &mut counter);
+        drop(inputs);
         let cv = cards[v];
         let message: Vec<f64> = table
             .chunks_exact(cv)
@@ -414,4 +505,67 @@ fn component_roots(buckets: &[Bucket]) -> Vec<usize> {
         };
     }
     root
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testnets::SplitMix64;
+
+    /// `add_inputs` against the entry-by-entry definition, on random cluster
+    /// shapes and sub-scopes of every size (scalar, contiguous, expanded and
+    /// gathered blocks all occur).
+    #[test]
+    fn blocked_addition_equals_entrywise_addition() {
+        let mut rng = SplitMix64::new(5);
+        let mut counter = Vec::new();
+        for case in 0..400 {
+            let d = 1 + rng.below(9);
+            let cards: Vec<usize> = (0..d).map(|_| 1 + rng.below(4)).collect();
+            let vars: Vec<usize> = (0..d).collect();
+            let size: usize = cards.iter().product();
+            let mut tables = Vec::new();
+            for _ in 0..1 + rng.below(4) {
+                let mut sub: Vec<usize> =
+                    vars.iter().copied().filter(|_| rng.unit() < 0.5).collect();
+                // Scopes are in any order.
+                if sub.len() > 1 && rng.unit() < 0.5 {
+                    sub.reverse();
+                }
+                let n: usize = sub.iter().map(|&v| cards[v]).product();
+                let vals: Vec<f64> = (0..n).map(|_| rng.unit()).collect();
+                tables.push((sub, vals));
+            }
+            let mut slot = vec![0usize; d];
+            let inputs: Vec<(Vec<usize>, &[f64])> = tables
+                .iter()
+                .map(|(sub, vals)| {
+                    (
+                        strides_along(&vars, sub, &cards, &mut slot),
+                        vals.as_slice(),
+                    )
+                })
+                .collect();
+            let mut got = vec![0.5; size];
+            add_inputs(&mut got, &cards, &inputs, &mut counter);
+            for (e, g) in got.iter().enumerate() {
+                // Digits of entry e, last variable fastest.
+                let mut x = vec![0usize; d];
+                let mut r = e;
+                for j in (0..d).rev() {
+                    x[j] = r % cards[j];
+                    r /= cards[j];
+                }
+                let want: f64 = 0.5
+                    + tables
+                        .iter()
+                        .map(|(sub, vals)| vals[sub.iter().fold(0, |a, &v| a * cards[v] + x[v])])
+                        .sum::<f64>();
+                assert!(
+                    (g - want).abs() < 1e-12,
+                    "case {case}, entry {e}: {g} vs {want}"
+                );
+            }
+        }
+    }
 }
