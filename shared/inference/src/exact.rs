@@ -146,6 +146,103 @@ struct Bucket {
 /// Entries of the inner block [`add_inputs`] walks without an odometer step.
 const INNER_BLOCK: usize = 64;
 
+/// The inner block of a table over `dims`: the fastest dims from `outer` on,
+/// at least [`INNER_BLOCK`] entries (or the whole table); returns `(outer, entries)`.
+fn block_layout(dims: &[usize]) -> (usize, usize) {
+    let mut outer = dims.len();
+    let mut block = 1usize;
+    while outer > 0 && block < INNER_BLOCK {
+        outer -= 1;
+        block *= dims[outer];
+    }
+    (outer, block)
+}
+
+/// Offsets in an input with strides `st` of the entries of one block, row-major.
+fn block_offsets(dims: &[usize], st: &[usize], outer: usize) -> Vec<usize> {
+    let mut off = vec![0usize];
+    for j in outer..dims.len() {
+        off = off
+            .iter()
+            .flat_map(|&o| (0..dims[j]).map(move |k| o + k * st[j]))
+            .collect();
+    }
+    off
+}
+
+/// `out[sep] = max(out[sep], belief - up[sep])` over a table `belief` over
+/// `dims`, where `sep` indexes a sub-scope with strides `st` (the message from
+/// a cluster to a child, `up` being the child's own message). Where `up` is
+/// -inf the child's entries are all -inf, so any value works; -inf avoids
+/// -inf - -inf = NaN.
+fn max_minus_into(
+    out: &mut [f64],
+    up: &[f64],
+    belief: &[f64],
+    dims: &[usize],
+    st: &[usize],
+    counter: &mut Vec<usize>,
+) {
+    let (outer, block) = block_layout(dims);
+    let off = block_offsets(dims, st, outer);
+    counter.clear();
+    counter.resize(outer, 0);
+    let mut ix = 0usize;
+    for row in belief.chunks_exact(block) {
+        for (&val, &o) in row.iter().zip(&off) {
+            let u = up[ix + o];
+            let t = if u == f64::NEG_INFINITY {
+                f64::NEG_INFINITY
+            } else {
+                val - u
+            };
+            if t > out[ix + o] {
+                out[ix + o] = t;
+            }
+        }
+        let mut j = outer;
+        while j > 0 {
+            j -= 1;
+            counter[j] += 1;
+            ix += st[j];
+            if counter[j] < dims[j] {
+                break;
+            }
+            ix -= st[j] * dims[j];
+            counter[j] = 0;
+        }
+    }
+}
+
+/// Maximum of each run of `c` entries (no NaN in the tables: plain compares).
+fn row_maxima(table: &[f64], c: usize) -> Vec<f64> {
+    match c {
+        2 => table
+            .chunks_exact(2)
+            .map(|r| if r[1] > r[0] { r[1] } else { r[0] })
+            .collect(),
+        3 => table
+            .chunks_exact(3)
+            .map(|r| {
+                let m = if r[1] > r[0] { r[1] } else { r[0] };
+                if r[2] > m {
+                    r[2]
+                } else {
+                    m
+                }
+            })
+            .collect(),
+        _ => table
+            .chunks_exact(c)
+            .map(|r| {
+                r.iter()
+                    .copied()
+                    .fold(f64::NEG_INFINITY, |m, x| if x > m { x } else { m })
+            })
+            .collect(),
+    }
+}
+
 /// How one input of a cluster table is read within an inner block.
 enum BlockRead {
     /// None of its variables in the block: one value for the whole block.
@@ -180,26 +277,14 @@ fn add_inputs(
         return;
     }
     let d = dims.len();
-    let mut outer = d;
-    let mut block = 1usize;
-    while outer > 0 && block < INNER_BLOCK {
-        outer -= 1;
-        block *= dims[outer];
-    }
+    let (outer, block) = block_layout(dims);
     let reads: Vec<BlockRead> = inputs
         .iter()
         .map(|(st, vals)| {
             if st[outer..].iter().all(|&s| s == 0) {
                 return BlockRead::Scalar;
             }
-            // Offsets of the block's entries, row-major like `out`.
-            let mut off = vec![0usize];
-            for j in outer..d {
-                off = off
-                    .iter()
-                    .flat_map(|&o| (0..dims[j]).map(move |k| o + k * st[j]))
-                    .collect();
-            }
+            let off = block_offsets(dims, st, outer);
             if off.iter().enumerate().all(|(i, &o)| o == i) {
                 BlockRead::Contiguous
             } else if vals.len() * block <= EXPANDED_ENTRIES {
@@ -353,10 +438,7 @@ pub(crate) fn solve_exact(p: &Problem, ord: &Ordering, max_marginals: bool) -> O
         add_inputs(&mut table, &dims, &inputs, &mut counter);
         drop(inputs);
         let cv = cards[v];
-        let message: Vec<f64> = table
-            .chunks_exact(cv)
-            .map(|row| row.iter().copied().fold(f64::NEG_INFINITY, f64::max))
-            .collect();
+        let message = row_maxima(&table, cv);
         let parent = vars[..vars.len() - 1].iter().map(|&u| pos[u]).min();
         match parent {
             Some(pb) => children[pb].push(i),
@@ -392,7 +474,7 @@ pub(crate) fn solve_exact(p: &Problem, ord: &Ordering, max_marginals: bool) -> O
         x[b.vars[d - 1]] = best;
     }
     let log_max_marginals = if max_marginals {
-        downward_pass(p, &buckets, &mut slot)
+        downward_pass(p, &mut buckets, &mut slot)
     } else {
         Vec::new()
     };
@@ -404,7 +486,7 @@ pub(crate) fn solve_exact(p: &Problem, ord: &Ordering, max_marginals: bool) -> O
 }
 
 /// Downward messages and the max-marginal of each bucket's variable.
-fn downward_pass(p: &Problem, buckets: &[Bucket], slot: &mut [usize]) -> Vec<Vec<f64>> {
+fn downward_pass(p: &Problem, buckets: &mut [Bucket], slot: &mut [usize]) -> Vec<Vec<f64>> {
     let cards = &p.cards;
     let nb = buckets.len();
     // down[i] is over the scope of buckets[i].message.
@@ -418,15 +500,18 @@ fn downward_pass(p: &Problem, buckets: &[Bucket], slot: &mut [usize]) -> Vec<Vec
     }
     let mut counter = Vec::new();
     for i in (0..nb).rev() {
-        let b = &buckets[i];
+        // Children come before their parent in elimination order.
+        let (before, rest) = buckets.split_at_mut(i);
+        let b = &mut rest[0];
         let d = b.vars.len();
         let dims: Vec<usize> = b.vars.iter().map(|&u| cards[u]).collect();
-        // Belief of the cluster: its table plus the message from the parent.
-        let mut belief = b.table.clone();
+        // Belief of the cluster, in place (decoding is done): its table plus
+        // the message from the parent.
         if b.parent.is_some() {
             let st = strides_along(&b.vars, &b.vars[..d - 1], cards, slot);
-            add_into(&mut belief, &dims, &st, &down[i], &mut counter);
+            add_into(&mut b.table, &dims, &st, &down[i], &mut counter);
         }
+        let belief = &b.table;
         let cv = dims[d - 1];
         let mut m = vec![f64::NEG_INFINITY; cv];
         for row in belief.chunks_exact(cv) {
@@ -438,39 +523,13 @@ fn downward_pass(p: &Problem, buckets: &[Bucket], slot: &mut [usize]) -> Vec<Vec
         }
         mm[b.vars[d - 1]] = m;
         // Messages to the children: belief minus the child's own message,
-        // maximised onto the child's separator. Where the child's message is
-        // -inf the child's cluster entries are all -inf, so any value works;
-        // -inf avoids -inf - -inf = NaN.
+        // maximised onto the child's separator.
         for &c in &children[i] {
-            let cb = &buckets[c];
+            let cb = &before[c];
             let sep = &cb.vars[..cb.vars.len() - 1];
             let st = strides_along(&b.vars, sep, cards, slot);
             let mut out = vec![f64::NEG_INFINITY; cb.message.len()];
-            counter.clear();
-            counter.resize(d, 0);
-            let mut idx = 0usize;
-            for &val in &belief {
-                let up = cb.message[idx];
-                let t = if up == f64::NEG_INFINITY {
-                    f64::NEG_INFINITY
-                } else {
-                    val - up
-                };
-                if t > out[idx] {
-                    out[idx] = t;
-                }
-                let mut j = d;
-                while j > 0 {
-                    j -= 1;
-                    counter[j] += 1;
-                    idx += st[j];
-                    if counter[j] < dims[j] {
-                        break;
-                    }
-                    idx -= st[j] * dims[j];
-                    counter[j] = 0;
-                }
-            }
+            max_minus_into(&mut out, &cb.message, belief, &dims, &st, &mut counter);
             down[c] = out;
         }
     }
