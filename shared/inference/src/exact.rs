@@ -276,7 +276,6 @@ fn add_inputs(
     if inputs.is_empty() {
         return;
     }
-    let d = dims.len();
     let (outer, block) = block_layout(dims);
     let reads: Vec<BlockRead> = inputs
         .iter()
