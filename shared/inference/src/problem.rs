@@ -84,21 +84,31 @@ pub(crate) fn reduce_table(
     cards: &[usize],
     observed: &[Option<usize>],
 ) -> (Vec<usize>, Vec<f64>) {
-    let st = strides(scope, cards);
+    // Strides from the last variable back; hidden ones collected in reverse.
     let mut base = 0;
-    let mut hvars = Vec::new();
-    let mut hstr = Vec::new();
-    for (j, &v) in scope.iter().enumerate() {
+    let mut hvars = Vec::with_capacity(scope.len());
+    let mut hstr = Vec::with_capacity(scope.len());
+    let mut acc = 1;
+    for &v in scope.iter().rev() {
         match observed[v] {
-            Some(x) => base += x * st[j],
+            Some(x) => base += x * acc,
             None => {
                 hvars.push(v);
-                hstr.push(st[j]);
+                hstr.push(acc);
             }
         }
+        acc *= cards[v];
     }
+    hvars.reverse();
+    hstr.reverse();
     let size: usize = hvars.iter().map(|&v| cards[v]).product();
     let mut out = Vec::with_capacity(size);
+    if let [v] = hvars[..] {
+        // The common case in grounded networks: one label left.
+        let s = hstr[0];
+        out.extend((0..cards[v]).map(|k| vals[base + k * s].ln()));
+        return (hvars, out);
+    }
     let d = hvars.len();
     let mut counter = vec![0usize; d];
     let mut idx = base;

@@ -443,9 +443,11 @@ pub fn write_evidence(evidence: &Evidence, out: &mut impl Write) -> io::Result<(
 /// Writes an MPE solution in the UAI competition output form:
 /// `MPE`, then `1` (one solution), then `n v1 .. vn`.
 pub fn write_mpe_solution(assignment: &[usize], out: &mut impl Write) -> io::Result<()> {
-    let mut s = format!("MPE\n1\n{}", assignment.len());
+    use std::fmt::Write as _;
+    let mut s = String::with_capacity(16 + 2 * assignment.len());
+    let _ = write!(s, "MPE\n1\n{}", assignment.len());
     for v in assignment {
-        s.push_str(&format!(" {v}"));
+        let _ = write!(s, " {v}");
     }
     s.push('\n');
     out.write_all(s.as_bytes())
