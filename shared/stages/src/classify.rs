@@ -24,6 +24,16 @@ pub struct Classification {
     pub variables: usize,
 }
 
+/// The model grounded over a segment map's ABox (segments, pairs, lines).
+pub fn ground_map(
+    onto: &Ontology,
+    segments: &[Segment],
+    fm: &FeatureMap,
+) -> Result<cralc::GroundNetwork> {
+    let abox = abox::segment_map_abox(segments, fm).restricted_to(onto);
+    cralc::ground_ontology(onto, &abox).context("grounding the model over the map")
+}
+
 pub fn classify(
     onto: &Ontology,
     segments: &[Segment],
@@ -32,8 +42,7 @@ pub fn classify(
 ) -> Result<Classification> {
     let n = segments.len();
     let t0 = std::time::Instant::now();
-    let abox = abox::segment_map_abox(segments, fm).restricted_to(onto);
-    let g = cralc::ground_ontology(onto, &abox).context("grounding the model over the map")?;
+    let g = ground_map(onto, segments, fm)?;
     let ground_ns = t0.elapsed().as_nanos() as u64;
     let t1 = std::time::Instant::now();
     let type_node = onto.node_by_name(abox::TYPE_PARTITION).with_context(|| {

@@ -9,8 +9,8 @@ use bus::{Event, Node};
 use inference::SolveOptions;
 use wire::{Acks, LabelBatchHeader, Labels, Partitions, WireLabel, WorkAck};
 
-use crate::classify::classify;
-use crate::features_wire::decode;
+use crate::classify::{classify, Classification};
+use crate::features_wire::{decode, Decoded};
 
 /// An ack with this partition id says "worker (re)started": the partitioner
 /// re-sends what the previous incarnation left unanswered.
@@ -31,6 +31,27 @@ pub struct Args {
     /// Testing aid: sleep this many milliseconds per partition (a slow worker).
     #[arg(long, default_value_t = 0)]
     pub delay_ms: u64,
+}
+
+/// The wire labels of one classified partition: every core and halo segment,
+/// the halo flagged so the aggregator prefers a core answer.
+pub fn partition_labels(decoded: &Decoded, c: &Classification) -> Vec<WireLabel> {
+    decoded
+        .segments
+        .iter()
+        .enumerate()
+        .map(|(i, s)| WireLabel {
+            segment: s.id,
+            label: c.labels[i].index() as u8,
+            truth: s.truth,
+            core: s.core as u8,
+            indeterminate: c.indeterminate[i] as u8,
+            confidence: c.confidence[i] as f32,
+            depth_inside: if s.core { 1.0 } else { 0.0 },
+            revision: s.revision,
+            geom: crate::convert::geom_of(&s.segment),
+        })
+        .collect()
 }
 
 pub fn run(node: &Node, args: Args) -> Result<()> {
@@ -68,19 +89,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                     std::thread::sleep(std::time::Duration::from_millis(args.delay_ms));
                 }
                 labels.clear();
-                for (i, s) in decoded.segments.iter().enumerate() {
-                    labels.push(WireLabel {
-                        segment: s.id,
-                        label: c.labels[i].index() as u8,
-                        truth: s.truth,
-                        core: s.core as u8,
-                        indeterminate: c.indeterminate[i] as u8,
-                        confidence: c.confidence[i] as f32,
-                        depth_inside: if s.core { 1.0 } else { 0.0 },
-                        revision: s.revision,
-                        geom: crate::convert::geom_of(&s.segment),
-                    });
-                }
+                labels.extend(partition_labels(&decoded, &c));
                 let header = LabelBatchHeader {
                     partition: h.partition,
                     revision: h.revision,
