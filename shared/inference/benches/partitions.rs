@@ -88,6 +88,20 @@ fn lintel_loop(bin: &Path, files: &[PathBuf]) -> (Duration, Vec<String>) {
     (t.elapsed(), outs)
 }
 
+/// `lintel --version` once per file: the cost of starting the binary.
+fn startup_loop(bin: &Path, files: &[PathBuf]) -> Duration {
+    let t = Instant::now();
+    for _ in files {
+        let st = Command::new(bin)
+            .arg("--version")
+            .stdout(Stdio::null())
+            .status()
+            .expect("running lintel");
+        assert!(st.success());
+    }
+    t.elapsed()
+}
+
 /// One toulbar2 process per file; solutions go to `FILE.tb`.
 fn toulbar2_loop(files: &[PathBuf]) -> Duration {
     let t = Instant::now();
@@ -186,17 +200,20 @@ fn main() {
     }
     println!("lintel binary: {}", bin.display());
 
-    let (mut tl, mut tt) = (Vec::new(), Vec::new());
+    let (mut tl, mut tt, mut ts) = (Vec::new(), Vec::new(), Vec::new());
     let mut outs = Vec::new();
     for r in 0..repeats {
         let (d, o) = lintel_loop(&bin, &files);
         let e = toulbar2_loop(&files);
+        let v = startup_loop(&bin, &files);
         println!(
-            "round {}: lintel {:.3} s, toulbar2 {:.3} s",
+            "round {}: lintel {:.3} s, toulbar2 {:.3} s, lintel --version {:.3} s",
             r + 1,
             d.as_secs_f64(),
-            e.as_secs_f64()
+            e.as_secs_f64(),
+            v.as_secs_f64()
         );
+        ts.push(v.as_secs_f64());
         tl.push(d.as_secs_f64());
         tt.push(e.as_secs_f64());
         outs = o;
@@ -231,12 +248,13 @@ fn main() {
     }
     let (ml, mt) = (median(tl.clone()), median(tt.clone()));
     println!();
-    println!("| files | lintel in process (read + solve) | lintel processes | toulbar2 processes | toulbar2 / lintel | same optimum | lintel better | toulbar2 better |");
-    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("| files | lintel in process (read + solve) | `lintel --version` per file | lintel processes | toulbar2 processes | toulbar2 / lintel | same optimum | lintel better | toulbar2 better |");
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     println!(
-        "| {} | {:.3} s | {:.3} s | {:.3} s | {:.2}x | {}/{} | {} | {} |",
+        "| {} | {:.3} s | {:.3} s | {:.3} s | {:.3} s | {:.2}x | {}/{} | {} | {} |",
         files.len(),
         median(in_process),
+        median(ts),
         ml,
         mt,
         mt / ml,
