@@ -105,6 +105,22 @@ struct Tokens<'a> {
     /// Byte offset of the last token returned (the end of the text after the
     /// last token was asked for and none was left).
     last_start: usize,
+    /// Recently parsed numbers: a grounded network's tables repeat a few
+    /// hundred distinct values in ~10^5 entries, and comparing a token with
+    /// a cached one is much cheaper than parsing it.
+    floats: Vec<(&'a str, f64)>,
+}
+
+/// Slots of [`Tokens::floats`] (a power of two).
+const FLOAT_CACHE: usize = 1024;
+
+fn float_slot(t: &str) -> usize {
+    let b = t.as_bytes();
+    let mut h = b.len() as u64;
+    for &c in &b[b.len().saturating_sub(8)..] {
+        h = h.wrapping_mul(0x100_0000_01b3) ^ c as u64;
+    }
+    (h.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize & (FLOAT_CACHE - 1)
 }
 
 impl<'a> Tokens<'a> {
@@ -115,6 +131,7 @@ impl<'a> Tokens<'a> {
             pos: 0,
             count: 0,
             last_start: 0,
+            floats: Vec::new(),
         }
     }
 
@@ -175,8 +192,19 @@ impl<'a> Tokens<'a> {
 
     fn f64(&mut self, what: impl Fn() -> String) -> Result<f64, UaiError> {
         let t = self.expect(&what)?;
+        if self.floats.is_empty() {
+            self.floats = vec![("", 0.0); FLOAT_CACHE];
+        }
+        let slot = float_slot(t);
+        let (cached, x) = self.floats[slot];
+        if cached == t {
+            return Ok(x);
+        }
         match t.parse::<f64>() {
-            Ok(x) if !x.is_nan() => Ok(x),
+            Ok(x) if !x.is_nan() => {
+                self.floats[slot] = (t, x);
+                Ok(x)
+            }
             _ => Err(self.error(UaiProblem::NotANumber {
                 expected: what(),
                 found: t.to_string(),
@@ -520,6 +548,40 @@ mod tests {
             Table::Point(vec![0.210, 0.333, 0.457, 0.811, 0.0, 0.189])
         );
         n.validate().unwrap();
+    }
+
+    #[test]
+    fn repeated_numbers_parse_like_fresh_ones() {
+        // Tokens sharing their last bytes, lengths and cache slots, repeated.
+        let words = [
+            "0.25",
+            "0.250",
+            "10.25",
+            "20.25",
+            "0.125",
+            "1e-3",
+            "0.001",
+            "0.3",
+            "0.30000000000000004",
+            "0.29442970822281167",
+            "0.39442970822281167",
+            "0",
+            "1",
+            "0.0",
+        ];
+        let mut vals = Vec::new();
+        for i in 0..3000 {
+            vals.push(words[(i * 7 + i / 13) % words.len()]);
+        }
+        let text = format!(
+            "MARKOV\n1\n{}\n1\n1 0\n{} {}\n",
+            vals.len(),
+            vals.len(),
+            vals.join(" ")
+        );
+        let net = parse_uai(&text, "repeats.uai").unwrap();
+        let want: Vec<f64> = vals.iter().map(|t| t.parse().unwrap()).collect();
+        assert_eq!(net.factors[0].table, Table::Point(want));
     }
 
     #[test]
