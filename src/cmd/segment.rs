@@ -41,17 +41,38 @@ fn read_recording(path: &Path) -> anyhow::Result<Scans> {
     let name = path.to_string_lossy().to_ascii_lowercase();
     if name.ends_with(".mcap") {
         let topics = recordings::mcap_io::ScanTopics::default();
-        let reader = recordings::mcap_io::McapScanReader::open(path, &topics)
+        let mut reader = recordings::mcap_io::McapScanReader::open(path, &topics)
             .with_context(|| format!("opening MCAP recording {}", path.display()))?;
         let mut scans = Vec::new();
         let mut unreadable = 0;
-        for item in reader {
+        for item in reader.by_ref() {
             match item {
                 Ok(s) => scans.push(s),
                 Err(e) => {
                     unreadable += 1;
                     eprintln!("warning: {e}");
                 }
+            }
+        }
+        // What the reader tolerated is not an error, but the user hears of it.
+        let st = reader.stats();
+        let tolerated = [
+            (
+                st.backward_scan_times,
+                "with a log time before the previous scan's (used in file order)",
+            ),
+            (
+                st.scans_before_first_pose,
+                "before the first pose (given the first pose)",
+            ),
+            (
+                st.scans_without_next_pose,
+                "without a later pose to interpolate to (given the latest pose)",
+            ),
+        ];
+        for (n, what) in tolerated {
+            if n > 0 {
+                eprintln!("warning: {}: {n} scan(s) {what}", path.display());
             }
         }
         if scans.is_empty() && unreadable > 0 {
@@ -126,13 +147,22 @@ fn write_pictures(dir: &Path, title: &str, segments: &[MapSegment]) -> anyhow::R
         pic.add_segment(m.segment, render::Paint::Unlabelled);
     }
     pic.subtitle(format!("{} fused segments", segments.len()));
-    let svg = dir.join("map.svg");
-    pic.write_svg(&svg)
-        .with_context(|| format!("writing {}", svg.display()))?;
-    let png = dir.join("map.png");
-    pic.write_png(&png, 1600)
-        .with_context(|| format!("writing {}", png.display()))?;
+    write_whole(&dir.join("map.svg"), |tmp| Ok(pic.write_svg(tmp)?))?;
+    write_whole(&dir.join("map.png"), |tmp| Ok(pic.write_png(tmp, 1600)?))?;
     Ok(())
+}
+
+/// Writes `path` through `write` into a temporary file beside it, renamed
+/// over `path` once complete: an existing file is never left half-written.
+fn write_whole(path: &Path, write: impl FnOnce(&Path) -> anyhow::Result<()>) -> anyhow::Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".partial");
+    let tmp = PathBuf::from(tmp);
+    let result = write(&tmp).and_then(|()| Ok(std::fs::rename(&tmp, path)?));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.with_context(|| format!("writing {}", path.display()))
 }
 
 fn median_length(segments: &[MapSegment]) -> f64 {
@@ -199,7 +229,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let labels = dir.join("labels.json");
         let text = serde_json::to_string_pretty(&labels_json(&run.segments))?;
-        std::fs::write(&labels, text).with_context(|| format!("writing {}", labels.display()))?;
+        write_whole(&labels, |tmp| {
+            std::fs::write(tmp, &text).map_err(anyhow::Error::from)
+        })?;
         write_pictures(&dir, &name, &run.segments)?;
         let (near, near_long) = if args.coverage {
             let segs: Vec<Segment> = run.segments.iter().map(|m| m.segment).collect();

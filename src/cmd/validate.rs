@@ -12,6 +12,27 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     match manifest::load_manifest(&args.file) {
         Ok(m) => {
+            // Binaries as `lintel run` would start them: an explicit path
+            // that is not there is a problem of the manifest; a service not
+            // built yet is one of the build, said but not failed on.
+            let exe_dir = std::env::current_exe()?
+                .parent()
+                .map(std::path::Path::to_path_buf)
+                .unwrap_or_default();
+            let missing = manifest::check_binaries(&m, &exe_dir);
+            let mut errors = 0;
+            for p in &missing {
+                if p.field.as_deref() == Some("path") {
+                    errors += 1;
+                    eprintln!("{p}");
+                } else {
+                    eprintln!("warning: {p}");
+                }
+            }
+            if errors > 0 {
+                eprintln!("{errors} problem{}", if errors == 1 { "" } else { "s" });
+                return Ok(ExitCode::from(1));
+            }
             println!("ok: {} nodes, {} edges", m.nodes.len(), m.edges().len());
             Ok(ExitCode::SUCCESS)
         }

@@ -65,6 +65,8 @@ pub enum ProblemKind {
     /// Neither or both of `service` and `path`.
     BinaryChoice,
     UnknownService,
+    /// The binary of a node is not there (see [`crate::check_binaries`]).
+    MissingBinary,
 }
 
 /// One problem of a manifest.

@@ -4,6 +4,7 @@ use crate::catalogue::{service_info, CATALOGUE};
 use crate::model::*;
 use crate::problem::{did_you_mean, Problem, ProblemKind};
 use std::collections::{BTreeMap, HashMap, HashSet};
+use std::path::Path;
 
 /// Every graph-level problem of `manifest` (those a parse cannot see):
 /// duplicate or badly formed ids, unknown services, external binaries that
@@ -12,6 +13,42 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 /// `restart = "on-failure"`, zero replicas.
 pub fn validate(manifest: &Manifest) -> Vec<Problem> {
     validate_except(manifest, &HashSet::new())
+}
+
+/// Whether every node's binary exists where a run would start it: a
+/// service next to `exe_dir` (the directory of the `lintel` executable), an
+/// explicit `path` relative to the manifest. Separate from [`validate`]
+/// because it depends on the machine, not on the text; a node whose binary
+/// choice is already a problem of its own is skipped.
+pub fn check_binaries(manifest: &Manifest, exe_dir: &Path) -> Vec<Problem> {
+    let mut problems = Vec::new();
+    for node in &manifest.nodes {
+        let field = match &node.binary {
+            BinarySource::Service(s) if service_info(s).is_some() => "service",
+            BinarySource::Path(_) if manifest.graph.allow_external_binaries => "path",
+            _ => continue,
+        };
+        if let Err(crate::ResolveError::NotFound { path, .. }) =
+            manifest.resolve_binary(node, exe_dir)
+        {
+            problems.push(Problem {
+                file: manifest.file.clone(),
+                location: node.locations.of(field),
+                node: Some(node.id.clone()),
+                field: Some(field.to_string()),
+                kind: ProblemKind::MissingBinary,
+                message: if field == "service" {
+                    format!(
+                        "the service binary {} is not built (cargo build --release --workspace)",
+                        path.display()
+                    )
+                } else {
+                    format!("the binary {} does not exist", path.display())
+                },
+            });
+        }
+    }
+    problems
 }
 
 /// As [`validate`], but references to `dropped` ids (nodes that had parse

@@ -5,6 +5,14 @@ use manifest::parse_manifest;
 use proptest::prelude::*;
 use std::path::Path;
 
+/// `PROPTEST_CASES=N` overrides the case count for a longer run.
+fn cases(default: u32) -> u32 {
+    std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
 fn check(text: &str) {
     if let Err(e) = parse_manifest(text, Path::new("fuzz.toml")) {
         assert!(!e.problems.is_empty());
@@ -90,7 +98,7 @@ fn manifest_like() -> impl Strategy<Value = String> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(2000))]
+    #![proptest_config(ProptestConfig::with_cases(cases(2000)))]
 
     #[test]
     fn arbitrary_text_never_panics(text in "\\PC{0,200}") {

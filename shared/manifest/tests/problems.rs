@@ -379,3 +379,35 @@ fn a_missing_file_is_an_io_problem() {
         .to_string()
         .starts_with("no/such/manifest.toml: cannot read the manifest:"));
 }
+
+#[test]
+fn missing_binaries_are_named_with_their_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("m.toml");
+    let text = "[graph]\nallow_external_binaries = true\n\n[[node]]\nid = \"segment-source\"\nservice = \"segment-source\"\n\n[[node]]\nid = \"custom\"\npath = \"bin/custom\"\ninputs = { segments = \"segment-source/segments\" }\noutputs = { segments = \"segments\" }\n";
+    let m = parse_manifest(text, &file).unwrap();
+    let exe_dir = dir.path().join("target");
+    let found: Vec<(ProblemKind, String)> = manifest::check_binaries(&m, &exe_dir)
+        .iter()
+        .map(|p| (p.kind, p.to_string()))
+        .collect();
+    let f = file.display();
+    assert_eq!(
+        found,
+        vec![
+            (
+                ProblemKind::MissingBinary,
+                format!("{f}:6:11: node 'segment-source', field 'service': the service binary {} is not built (cargo build --release --workspace)", exe_dir.join("segment-source").display())
+            ),
+            (
+                ProblemKind::MissingBinary,
+                format!("{f}:10:8: node 'custom', field 'path': the binary {} does not exist", dir.path().join("bin/custom").display())
+            ),
+        ]
+    );
+    std::fs::create_dir_all(dir.path().join("bin")).unwrap();
+    std::fs::create_dir_all(&exe_dir).unwrap();
+    std::fs::write(dir.path().join("bin/custom"), "").unwrap();
+    std::fs::write(exe_dir.join("segment-source"), "").unwrap();
+    assert!(manifest::check_binaries(&m, &exe_dir).is_empty());
+}

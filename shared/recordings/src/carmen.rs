@@ -164,6 +164,15 @@ impl CarmenReader {
         let n: usize = n_word
             .parse()
             .map_err(|_| self.line_error("n", format!("`{n_word}` is not a beam count")))?;
+        if n == 0 {
+            // A scan without beams is no scan (the MCAP reader refuses one too).
+            return Err(self.line_error("n", "a scan needs at least one beam, n is 0"));
+        }
+        // `2 + n` must not wrap (a wrapped sum would pass the length check
+        // below and slice out of bounds).
+        if n.checked_add(2 + 9).is_none() {
+            return Err(self.line_error("n", format!("{n} is not a beam count a line can hold")));
+        }
         // After the ranges: x y theta odom_x odom_y odom_theta timestamp, and
         // (in logs written after 2003) host logger_timestamp.
         let trailing = words.len().saturating_sub(2 + n);
@@ -415,6 +424,12 @@ mod tests {
         expect_line_error(short, 1, "range[3]");
         let no_n = "FLASER\n";
         expect_line_error(no_n, 1, "n");
+        // No beams, and counts so large that `2 + n` wraps (found by fuzzing:
+        // it used to slice out of bounds).
+        let msg = expect_line_error("FLASER 0 1 2 3 4 5 6 7\n", 1, "n");
+        assert!(msg.contains("at least one beam"), "{msg}");
+        expect_line_error("FLASER 18446744073709551615 1 2 3 4 5 6\n", 1, "n");
+        expect_line_error("FLASER 18446744073709551614 1 2 3 4 5 6 7\n", 1, "n");
     }
 
     #[test]

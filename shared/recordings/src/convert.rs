@@ -15,7 +15,8 @@ pub struct ConvertReport {
 }
 
 /// Streams the `FLASER` scans of a CARMEN log into an MCAP recording (scan +
-/// pose per scan). On error nothing is left under `output`.
+/// pose per scan). On error (a log without any scan is one) nothing is
+/// left under `output`.
 pub fn convert_carmen_to_mcap(
     input: &Path,
     output: &Path,
@@ -27,6 +28,14 @@ pub fn convert_carmen_to_mcap(
         writer.write_scan(&scan?)?;
     }
     let scans_written = writer.scans_written();
+    if scans_written == 0 {
+        // An empty recording is never what was meant; the writer's partial
+        // file goes with it.
+        return Err(RecordingError::MissingData {
+            path: input.to_path_buf(),
+            problem: "no FLASER line in the log: nothing to convert".into(),
+        });
+    }
     writer.finish()?;
     Ok(ConvertReport {
         scans_written,

@@ -126,6 +126,11 @@ struct ChannelState {
 struct Channels {
     schemas: HashMap<u16, records::SchemaRecord>,
     channels: HashMap<u16, ChannelState>,
+    /// From the summary section: the mcap writer puts schema and channel
+    /// records in the first chunk, so one bad byte there would otherwise
+    /// orphan every later message.
+    fallback_schemas: HashMap<u16, records::SchemaRecord>,
+    fallback_channels: HashMap<u16, records::ChannelRecord>,
 }
 
 impl Channels {
@@ -147,52 +152,90 @@ impl Channels {
             }
             op::CHANNEL => {
                 let c = records::parse_channel(rec.body).ok_or_else(|| corrupt("channel"))?;
-                if self.channels.contains_key(&c.id) {
-                    return Ok(());
-                }
-                let (schema_name, schema_encoding) = match self.schemas.get(&c.schema_id) {
-                    Some(s) => (s.name.clone(), s.encoding.clone()),
-                    None => (String::new(), String::new()),
-                };
-                let (kind, expected) = match topics {
-                    Some(t) if c.topic == t.scan => (Kind::Scan, ros2::LASER_SCAN),
-                    Some(t) if c.topic == t.pose => (Kind::Pose, ros2::POSE_STAMPED),
-                    Some(t) if c.topic == t.tf => (Kind::Tf, ros2::TF_MESSAGE),
-                    _ => (Kind::Other, ""),
-                };
-                let state = ChannelState {
-                    topic: c.topic.clone(),
-                    schema_name,
-                    schema_encoding,
-                    message_encoding: c.message_encoding,
-                    kind,
-                    messages: 0,
-                };
-                let wrong = kind != Kind::Other
-                    && (state.schema_name != expected
-                        || state.message_encoding != ros2::MESSAGE_ENCODING);
-                // Keep the channel (its messages are skipped) so the error is reported once.
-                let error = wrong.then(|| RecordingError::WrongSchema {
-                    path: path.to_path_buf(),
-                    topic: state.topic.clone(),
-                    expected: format!("{expected} ({})", ros2::MESSAGE_ENCODING),
-                    found: if state.schema_name.is_empty() {
-                        "(none)".into()
-                    } else {
-                        state.schema_name.clone()
-                    },
-                    encoding: state.message_encoding.clone(),
-                });
-                let state = ChannelState {
-                    kind: if wrong { Kind::Other } else { kind },
-                    ..state
-                };
-                self.channels.insert(c.id, state);
-                if let Some(e) = error {
-                    return Err(e);
-                }
+                self.insert_channel(c, topics, path)?;
             }
             _ => {}
+        }
+        Ok(())
+    }
+
+    /// Takes the schemas and channels of the file's summary section, for
+    /// messages whose channel record was lost (in a corrupt chunk).
+    fn with_fallback(data: &[u8]) -> Self {
+        let mut c = Channels::default();
+        if let Some((schemas, channels, _)) = records::summary_section(data) {
+            c.fallback_schemas = schemas.into_iter().map(|s| (s.id, s)).collect();
+            c.fallback_channels = channels.into_iter().map(|ch| (ch.id, ch)).collect();
+        }
+        c
+    }
+
+    /// Registers channel `id` from the summary section, if it has it.
+    /// `Some(Err)` when it is a scan/pose channel of the wrong type.
+    fn adopt_from_summary(
+        &mut self,
+        id: u16,
+        topics: Option<&ScanTopics>,
+        path: &Path,
+    ) -> Option<Result<(), RecordingError>> {
+        let c = self.fallback_channels.remove(&id)?;
+        if !self.schemas.contains_key(&c.schema_id) {
+            if let Some(s) = self.fallback_schemas.get(&c.schema_id) {
+                self.schemas.insert(s.id, s.clone());
+            }
+        }
+        Some(self.insert_channel(c, topics, path))
+    }
+
+    fn insert_channel(
+        &mut self,
+        c: records::ChannelRecord,
+        topics: Option<&ScanTopics>,
+        path: &Path,
+    ) -> Result<(), RecordingError> {
+        // A channel is registered once (the summary repeats it).
+        if self.channels.contains_key(&c.id) {
+            return Ok(());
+        }
+        let (schema_name, schema_encoding) = match self.schemas.get(&c.schema_id) {
+            Some(s) => (s.name.clone(), s.encoding.clone()),
+            None => (String::new(), String::new()),
+        };
+        let (kind, expected) = match topics {
+            Some(t) if c.topic == t.scan => (Kind::Scan, ros2::LASER_SCAN),
+            Some(t) if c.topic == t.pose => (Kind::Pose, ros2::POSE_STAMPED),
+            Some(t) if c.topic == t.tf => (Kind::Tf, ros2::TF_MESSAGE),
+            _ => (Kind::Other, ""),
+        };
+        let state = ChannelState {
+            topic: c.topic.clone(),
+            schema_name,
+            schema_encoding,
+            message_encoding: c.message_encoding,
+            kind,
+            messages: 0,
+        };
+        let wrong = kind != Kind::Other
+            && (state.schema_name != expected || state.message_encoding != ros2::MESSAGE_ENCODING);
+        // Keep the channel (its messages are skipped) so the error is reported once.
+        let error = wrong.then(|| RecordingError::WrongSchema {
+            path: path.to_path_buf(),
+            topic: state.topic.clone(),
+            expected: format!("{expected} ({})", ros2::MESSAGE_ENCODING),
+            found: if state.schema_name.is_empty() {
+                "(none)".into()
+            } else {
+                state.schema_name.clone()
+            },
+            encoding: state.message_encoding.clone(),
+        });
+        let state = ChannelState {
+            kind: if wrong { Kind::Other } else { kind },
+            ..state
+        };
+        self.channels.insert(c.id, state);
+        if let Some(e) = error {
+            return Err(e);
         }
         Ok(())
     }
@@ -271,12 +314,13 @@ impl McapScanReader {
                 return Err(e);
             }
         }
+        let channels = Channels::with_fallback(&data);
         Ok(Self {
             path: path.to_path_buf(),
             data,
             topics: topics.clone(),
             walker: RecordWalker::new(),
-            channels: Channels::default(),
+            channels,
             pending: VecDeque::new(),
             ready: VecDeque::new(),
             prev_pose: None,
@@ -399,6 +443,14 @@ impl McapScanReader {
                 }));
                 continue;
             };
+            if !self.channels.channels.contains_key(&header.channel_id) {
+                if let Some(Err(e)) =
+                    self.channels
+                        .adopt_from_summary(header.channel_id, Some(&self.topics), path)
+                {
+                    self.ready.push_back(Err(e));
+                }
+            }
             let Some(channel) = self.channels.channels.get_mut(&header.channel_id) else {
                 self.ready.push_back(Err(RecordingError::Corrupt {
                     path: path.clone(),
@@ -670,7 +722,7 @@ pub fn read_json_channel(
 ) -> Result<Option<serde_json::Value>, RecordingError> {
     let data = open_bytes(path)?;
     let mut walker = RecordWalker::new();
-    let mut channels = Channels::default();
+    let mut channels = Channels::with_fallback(&data);
     let mut last: Option<(u64, u64, Vec<u8>)> = None;
     while let Some(rec) = walker.next(&data, path) {
         let rec = rec?;
@@ -680,6 +732,9 @@ pub fn read_json_channel(
                 let Some((header, payload)) = records::parse_message(rec.body) else {
                     continue;
                 };
+                if !channels.channels.contains_key(&header.channel_id) {
+                    channels.adopt_from_summary(header.channel_id, None, path);
+                }
                 let Some(c) = channels.channels.get_mut(&header.channel_id) else {
                     continue;
                 };

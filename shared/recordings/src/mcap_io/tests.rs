@@ -619,6 +619,40 @@ fn huge_length_fields_fail_without_giant_allocation() {
 }
 
 #[test]
+fn a_corrupt_first_chunk_does_not_orphan_the_later_ones() {
+    // The mcap writer puts the schema and channel records in the first
+    // chunk; when it is corrupt the channels come from the summary section.
+    let mut raw = Raw::with(
+        mcap::WriteOptions::new()
+            .compression(None)
+            .chunk_size(Some(600)),
+    );
+    let sid = raw.scan_channel();
+    let pid = raw.pose_channel();
+    for i in 0..12u64 {
+        let t = 1_000_000_000 + i * 100_000_000;
+        raw.message(pid, t, &pose_msg(t, i as f64, 0.0, 0.0));
+        raw.message(sid, t, &scan_msg(t, vec![1.0; 20], 0.1));
+    }
+    let mut bytes = raw.finish();
+    let at = find_record(&bytes, records::op::CHUNK);
+    bytes[at + 100] ^= 0x5a;
+    let f = fixture_bytes(&bytes);
+    let (scans, errors) = read_all(&f.path);
+    assert!(
+        matches!(&errors[..], [RecordingError::Corrupt { offset, problem, .. }] if *offset as usize == at && problem.contains("CRC")),
+        "{errors:?}"
+    );
+    assert!(
+        scans.len() >= 8,
+        "{} scans after the bad chunk",
+        scans.len()
+    );
+    // The JSON-channel reader adopts them the same way.
+    assert!(read_json_channel(&f.path, "/scan").is_err());
+}
+
+#[test]
 fn summary_without_statistics_is_counted_by_reading() {
     let mut raw = Raw::with(mcap::WriteOptions::new().emit_statistics(false));
     let sid = raw.scan_channel();
@@ -673,7 +707,11 @@ mod never_panics {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 256, .. ProptestConfig::default() })]
+        // `PROPTEST_CASES=N` overrides the case count for a longer run.
+        #![proptest_config(ProptestConfig {
+            cases: std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(256),
+            .. ProptestConfig::default()
+        })]
 
         #[test]
         fn truncations_and_corruptions(cut in 0usize..4000, flips in proptest::collection::vec((0usize..4000, any::<u8>()), 0..6)) {
