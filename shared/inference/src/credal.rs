@@ -183,7 +183,7 @@ pub fn solve_credal_map(
         max_marginals: true,
         ..opts.clone()
     };
-    let centre_sol = solve_problem(&centre, &centre_opts)?;
+    let centre_sol = solve_problem(centre, &centre_opts)?;
     let mut undominated = Vec::with_capacity(n);
     for v in 0..n {
         if let Some(x) = observed[v] {

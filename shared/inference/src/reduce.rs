@@ -15,8 +15,6 @@
 //!   are conditioned on it, which cuts the graph (grounded networks often
 //!   shrink from tens of hidden variables per clique to a few).
 
-use std::collections::HashMap;
-
 use crate::problem::{strides, LogFactor, Problem};
 
 /// Calls `f(idx)` for every entry of a table over `vars`, visiting the values
@@ -54,9 +52,9 @@ fn for_each_entry(vars: &[usize], st: &[usize], values: &[Vec<usize>], mut f: im
 }
 
 /// The same factor over its variables in ascending order.
-fn sorted_factor(f: &LogFactor, cards: &[usize]) -> LogFactor {
+fn sorted_factor(f: LogFactor, cards: &[usize]) -> LogFactor {
     if f.vars.windows(2).all(|w| w[0] < w[1]) {
-        return f.clone();
+        return f;
     }
     let mut vars = f.vars.clone();
     vars.sort_unstable();
@@ -114,28 +112,38 @@ fn add_sub_factor(big: &mut LogFactor, small: &LogFactor, cards: &[usize]) {
 
 /// Sums factors with equal scopes and adds factors into factors whose scope
 /// contains theirs (variables of every resulting factor in ascending order).
-pub(crate) fn merge_factors(p: &Problem) -> Problem {
-    let cards = &p.cards;
-    let mut by_scope: HashMap<Vec<usize>, usize> = HashMap::new();
-    let mut merged: Vec<LogFactor> = Vec::new();
-    for f in &p.factors {
-        let f = sorted_factor(f, cards);
-        match by_scope.get(&f.vars) {
-            Some(&i) => {
-                for (a, b) in merged[i].vals.iter_mut().zip(&f.vals) {
+pub(crate) fn merge_factors(p: Problem) -> Problem {
+    let Problem {
+        cards,
+        observed,
+        factors,
+        constant,
+    } = p;
+    let mut sorted: Vec<LogFactor> = factors
+        .into_iter()
+        .map(|f| sorted_factor(f, &cards))
+        .collect();
+    // Largest scopes first (a factor is absorbed only into a kept, larger
+    // one), equal scopes next to each other.
+    sorted.sort_by(|a, b| {
+        b.vars
+            .len()
+            .cmp(&a.vars.len())
+            .then_with(|| a.vars.cmp(&b.vars))
+    });
+    let mut merged: Vec<LogFactor> = Vec::with_capacity(sorted.len());
+    for f in sorted {
+        match merged.last_mut() {
+            Some(last) if last.vars == f.vars => {
+                for (a, b) in last.vals.iter_mut().zip(&f.vals) {
                     *a += b;
                 }
             }
-            None => {
-                by_scope.insert(f.vars.clone(), merged.len());
-                merged.push(f);
-            }
+            _ => merged.push(f),
         }
     }
-    // Largest scopes first: a factor is absorbed only into a kept, larger one.
-    merged.sort_by(|a, b| b.vars.len().cmp(&a.vars.len()).then(a.vars.cmp(&b.vars)));
     let mut kept: Vec<LogFactor> = Vec::with_capacity(merged.len());
-    let mut of_var: Vec<Vec<usize>> = vec![Vec::new(); p.n()];
+    let mut of_var: Vec<Vec<usize>> = vec![Vec::new(); cards.len()];
     for f in merged {
         // Smallest kept superset (fewest entries to walk).
         let host = f.vars.first().and_then(|&v0| {
@@ -149,7 +157,7 @@ pub(crate) fn merge_factors(p: &Problem) -> Problem {
                 .min_by_key(|&k| kept[k].vals.len())
         });
         match host {
-            Some(k) => add_sub_factor(&mut kept[k], &f, cards),
+            Some(k) => add_sub_factor(&mut kept[k], &f, &cards),
             None => {
                 for &v in &f.vars {
                     of_var[v].push(kept.len());
@@ -159,10 +167,10 @@ pub(crate) fn merge_factors(p: &Problem) -> Problem {
         }
     }
     Problem {
-        cards: p.cards.clone(),
-        observed: p.observed.clone(),
+        cards,
+        observed,
         factors: kept,
-        constant: p.constant,
+        constant,
     }
 }
 
@@ -323,7 +331,7 @@ fn restrict(p: &Problem, values: &[Vec<usize>]) -> Problem {
             factors.push(LogFactor { vars, vals });
         }
     }
-    merge_factors(&Problem {
+    merge_factors(Problem {
         cards,
         observed,
         factors,
@@ -374,7 +382,7 @@ mod tests {
     #[test]
     fn merging_keeps_every_value() {
         let p = problem();
-        let m = merge_factors(&p);
+        let m = merge_factors(p.clone());
         assert_eq!(m.factors.len(), 1);
         assert_eq!(m.factors[0].vars, vec![0, 1]);
         for a in 0..2 {
@@ -388,7 +396,7 @@ mod tests {
 
     #[test]
     fn pruning_keeps_the_optimum() {
-        let p = merge_factors(&problem());
+        let p = merge_factors(problem());
         let pr = prune_dominated(&p);
         let best = |q: &Problem, vals: Option<&Pruned>| {
             let mut best = f64::NEG_INFINITY;

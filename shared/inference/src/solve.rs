@@ -176,13 +176,13 @@ pub fn solve_map(
 ) -> Result<MapSolution, InferenceError> {
     let start = Instant::now();
     let p = build_problem(net, evidence)?;
-    let mut sol = solve_problem(&p, opts)?;
+    let mut sol = solve_problem(p, opts)?;
     sol.stats.elapsed = start.elapsed();
     Ok(sol)
 }
 
 pub(crate) fn solve_problem(
-    p: &Problem,
+    p: Problem,
     opts: &SolveOptions,
 ) -> Result<MapSolution, InferenceError> {
     let start = Instant::now();
