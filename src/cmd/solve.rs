@@ -91,6 +91,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         read_time.as_secs_f64() * 1e3,
         sol.stats.elapsed.as_secs_f64() * 1e3
     );
+    // The process exits next: leave the network's ~10^4 allocations to the OS
+    // instead of freeing them one by one.
+    std::mem::forget(net);
+    std::mem::forget(sol);
     Ok(ExitCode::SUCCESS)
 }
 
