@@ -263,14 +263,21 @@ fn main() {
         lintel_better,
         tb_better.len()
     );
-    println!(
-        "\nrounds (s): lintel {:?}, toulbar2 {:?}",
-        tl.iter()
-            .map(|x| (x * 1e3).round() / 1e3)
-            .collect::<Vec<_>>(),
-        tt.iter()
+    let round3 = |v: &[f64]| {
+        v.iter()
             .map(|x| (x * 1e3).round() / 1e3)
             .collect::<Vec<_>>()
+    };
+    let ratios: Vec<f64> = tt.iter().zip(&tl).map(|(t, l)| t / l).collect();
+    println!(
+        "\nrounds (s): lintel {:?}, toulbar2 {:?}; toulbar2 / lintel per round {:?}, median {:.2}x",
+        round3(&tl),
+        round3(&tt),
+        ratios
+            .iter()
+            .map(|x| (x * 100.0).round() / 100.0)
+            .collect::<Vec<_>>(),
+        median(ratios.clone())
     );
     assert!(
         tb_better.is_empty(),
