@@ -160,12 +160,19 @@ fn block_layout(dims: &[usize]) -> (usize, usize) {
 
 /// Offsets in an input with strides `st` of the entries of one block, row-major.
 fn block_offsets(dims: &[usize], st: &[usize], outer: usize) -> Vec<usize> {
-    let mut off = vec![0usize];
+    let block: usize = dims[outer..].iter().product();
+    let mut off = Vec::with_capacity(block);
+    off.push(0usize);
+    // Row-major: each dim (slowest first) replicates what is there so far.
     for j in outer..dims.len() {
-        off = off
-            .iter()
-            .flat_map(|&o| (0..dims[j]).map(move |k| o + k * st[j]))
-            .collect();
+        let prev = off.len();
+        off.resize(prev * dims[j], 0);
+        for i in (0..prev).rev() {
+            let o = off[i];
+            for k in 0..dims[j] {
+                off[i * dims[j] + k] = o + k * st[j];
+            }
+        }
     }
     off
 }
@@ -183,7 +190,12 @@ fn max_minus_into(
     st: &[usize],
     counter: &mut Vec<usize>,
 ) {
-    let (outer, block) = block_layout(dims);
+    let (outer, block) = if belief.len() < SMALL_TABLE {
+        // Small: an odometer step per entry is cheaper than block set-up.
+        (dims.len(), 1)
+    } else {
+        block_layout(dims)
+    };
     let off = block_offsets(dims, st, outer);
     counter.clear();
     counter.resize(outer, 0);
@@ -256,6 +268,9 @@ enum BlockRead {
     Expanded(Vec<f64>),
 }
 
+/// Tables smaller than this are walked row by row ([`add_rows`]).
+const SMALL_TABLE: usize = 4 * INNER_BLOCK;
+
 /// Largest table (input entries x block entries) gathered ahead.
 const EXPANDED_ENTRIES: usize = 1 << 13;
 
@@ -277,6 +292,14 @@ fn add_inputs(
         return;
     }
     let (outer, block) = block_layout(dims);
+    if out.len() < SMALL_TABLE {
+        for (st, vals) in inputs {
+            add_rows(out, dims, st, vals, counter);
+        }
+        return;
+    }
+    // Gathering ahead pays only when the expanded rows are reused.
+    let out_len = out.len();
     let reads: Vec<BlockRead> = inputs
         .iter()
         .map(|(st, vals)| {
@@ -286,7 +309,7 @@ fn add_inputs(
             let off = block_offsets(dims, st, outer);
             if off.iter().enumerate().all(|(i, &o)| o == i) {
                 BlockRead::Contiguous
-            } else if vals.len() * block <= EXPANDED_ENTRIES {
+            } else if vals.len() * block <= EXPANDED_ENTRIES.min(out_len / 4) {
                 let last = *off.iter().max().unwrap_or(&0);
                 let mut e = vec![0.0; vals.len() * block];
                 for ix in 0..vals.len().saturating_sub(last) {
@@ -347,6 +370,50 @@ fn add_inputs(
             for (ix, (st, _)) in idx.iter_mut().zip(inputs) {
                 *ix -= st[j] * (dims[j] - 1);
             }
+            counter[j] = 0;
+        }
+    }
+}
+
+/// Adds `vals` (over a scope whose strides along the cluster dims are `st`)
+/// into `out` (over dims `dims`, last dim contiguous), a row of the last dim
+/// at a time: for small tables, where [`add_inputs`]' block set-up would cost
+/// more than it saves.
+fn add_rows(out: &mut [f64], dims: &[usize], st: &[usize], vals: &[f64], counter: &mut Vec<usize>) {
+    let d = dims.len();
+    let c = dims[d - 1];
+    let sl = st[d - 1];
+    counter.clear();
+    counter.resize(d, 0);
+    let mut idx = 0usize;
+    let mut base = 0usize;
+    let len = out.len();
+    while base < len {
+        let row = &mut out[base..base + c];
+        if sl == 0 {
+            let x = vals[idx];
+            for r in row.iter_mut() {
+                *r += x;
+            }
+        } else if sl == 1 {
+            for (r, &x) in row.iter_mut().zip(&vals[idx..idx + c]) {
+                *r += x;
+            }
+        } else {
+            for (k, r) in row.iter_mut().enumerate() {
+                *r += vals[idx + k * sl];
+            }
+        }
+        base += c;
+        let mut j = d - 1;
+        while j > 0 {
+            j -= 1;
+            counter[j] += 1;
+            idx += st[j];
+            if counter[j] < dims[j] {
+                break;
+            }
+            idx -= st[j] * dims[j];
             counter[j] = 0;
         }
     }
@@ -569,6 +636,53 @@ fn component_roots(buckets: &[Bucket]) -> Vec<usize> {
 mod tests {
     use super::*;
     use crate::testnets::SplitMix64;
+
+    /// `max_minus_into` against its entry-by-entry definition, small and
+    /// blocked tables, with -inf in the child's message.
+    #[test]
+    fn blocked_child_message_equals_entrywise_maximum() {
+        let mut rng = SplitMix64::new(9);
+        let mut counter = Vec::new();
+        for case in 0..300 {
+            let d = 1 + rng.below(8);
+            let cards: Vec<usize> = (0..d).map(|_| 1 + rng.below(4)).collect();
+            let vars: Vec<usize> = (0..d).collect();
+            let size: usize = cards.iter().product();
+            let sep: Vec<usize> = vars.iter().copied().filter(|_| rng.unit() < 0.6).collect();
+            let n: usize = sep.iter().map(|&v| cards[v]).product();
+            let up: Vec<f64> = (0..n)
+                .map(|_| {
+                    if rng.unit() < 0.1 {
+                        f64::NEG_INFINITY
+                    } else {
+                        rng.unit()
+                    }
+                })
+                .collect();
+            let belief: Vec<f64> = (0..size).map(|_| rng.unit()).collect();
+            let mut slot = vec![0usize; d];
+            let st = strides_along(&vars, &sep, &cards, &mut slot);
+            let mut got = vec![f64::NEG_INFINITY; n];
+            max_minus_into(&mut got, &up, &belief, &cards, &st, &mut counter);
+            let mut want = vec![f64::NEG_INFINITY; n];
+            for (e, &b) in belief.iter().enumerate() {
+                let mut x = vec![0usize; d];
+                let mut r = e;
+                for j in (0..d).rev() {
+                    x[j] = r % cards[j];
+                    r /= cards[j];
+                }
+                let k = sep.iter().fold(0, |a, &v| a * cards[v] + x[v]);
+                let t = if up[k] == f64::NEG_INFINITY {
+                    f64::NEG_INFINITY
+                } else {
+                    b - up[k]
+                };
+                want[k] = want[k].max(t);
+            }
+            assert_eq!(got, want, "case {case}");
+        }
+    }
 
     /// `add_inputs` against the entry-by-entry definition, on random cluster
     /// shapes and sub-scopes of every size (scalar, contiguous, expanded and
