@@ -199,6 +199,9 @@ pub(crate) fn solve_problem(
     let mut sol = solve_simplified(&pruned.problem, opts, start)?;
     sol.assignment = pruned.original_assignment(&sol.assignment);
     sol.stats.removed_values = pruned.removed;
+    if sol.method == Method::Exact {
+        sol.stats.algorithm = "dominance pruning, then bucket elimination (min-fill), max-product";
+    }
     sol.stats.reduced_hidden_variables = pruned.problem.hidden().count();
     sol.stats.hidden_variables = hidden;
     Ok(sol)
