@@ -22,6 +22,10 @@ pub struct NodeOutcome {
     pub wall: Duration,
 }
 
+fn mib(kib: u64) -> String {
+    format!("{:.0} MiB", kib as f64 / 1024.0)
+}
+
 fn ms(ns: u64) -> String {
     format!("{:.0} ms", ns as f64 / 1e6)
 }
@@ -34,8 +38,8 @@ pub fn report(
 ) -> RunReport {
     let mut lines = Vec::new();
     lines.push(format!(
-        "{:<20} {:<22} {:>8} {:>10} {:>10}  {}",
-        "node", "status", "restarts", "wall", "cpu", "notes"
+        "{:<20} {:<22} {:>8} {:>10} {:>10} {:>10}  {}",
+        "node", "status", "restarts", "wall", "cpu", "peak mem", "notes"
     ));
     for inst in &plan.instances {
         let id = &inst.config.instance_id;
@@ -51,7 +55,7 @@ pub fn report(
             })
             .unwrap_or_default();
         lines.push(format!(
-            "{:<20} {:<22} {:>8} {:>10} {:>10}  {}",
+            "{:<20} {:<22} {:>8} {:>10} {:>10} {:>10}  {}",
             id,
             out.map(|o| o.status.as_str()).unwrap_or("-"),
             out.map(|o| o.restarts).unwrap_or(0),
@@ -59,8 +63,31 @@ pub fn report(
                 .or(out.map(|o| ms(o.wall.as_nanos() as u64)))
                 .unwrap_or_default(),
             st.map(|s| ms(s.cpu_ns)).unwrap_or_else(|| "-".into()),
+            st.filter(|s| s.max_rss_kib > 0)
+                .map(|s| mib(s.max_rss_kib))
+                .unwrap_or_else(|| "-".into()),
             counters.join(" ")
         ));
+    }
+    let in_process = plan
+        .instances
+        .first()
+        .is_some_and(|i| matches!(i.config.transport, bus::Transport::InProcess));
+    let peaks: Vec<u64> = stats.values().map(|s| s.max_rss_kib).collect();
+    if !peaks.is_empty() {
+        lines.push(if in_process {
+            format!(
+                "peak memory: {} (one process)",
+                mib(peaks.iter().copied().max().unwrap_or(0))
+            )
+        } else {
+            format!(
+                "peak memory: {} summed over the {} processes (largest {})",
+                mib(peaks.iter().sum()),
+                peaks.len(),
+                mib(peaks.iter().copied().max().unwrap_or(0))
+            )
+        });
     }
     lines.push(String::new());
     lines.push(format!(

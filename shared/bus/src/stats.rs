@@ -29,6 +29,10 @@ pub struct NodeStats {
     pub instance_id: String,
     pub wall_ns: u64,
     pub cpu_ns: u64,
+    /// Peak resident memory of the node's process, KiB (in process: of the
+    /// whole process all nodes share).
+    #[serde(default)]
+    pub max_rss_kib: u64,
     pub inputs: BTreeMap<String, PortStats>,
     pub outputs: BTreeMap<String, PortStats>,
     pub counters: BTreeMap<String, u64>,
@@ -98,6 +102,7 @@ impl StatsRegistry {
         s.instance_id = id.to_string();
         s.wall_ns = wall.as_nanos() as u64;
         s.cpu_ns = cpu.as_nanos() as u64;
+        s.max_rss_kib = max_rss_kib();
         s
     }
 }
@@ -111,4 +116,14 @@ pub(crate) fn cpu_time() -> Duration {
     // SAFETY: plain syscall into a stack value.
     unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
     Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+}
+
+/// Peak resident set size of this process, KiB.
+pub(crate) fn max_rss_kib() -> u64 {
+    // SAFETY: plain syscall filling a zeroed stack value.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) } != 0 {
+        return 0;
+    }
+    ru.ru_maxrss.max(0) as u64
 }
