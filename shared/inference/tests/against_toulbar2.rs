@@ -110,6 +110,26 @@ fn same_optima_as_toulbar2_and_uai_eval_agrees() {
             Err(inference::InferenceError::ZeroProbability) => continue,
             Err(e) => panic!("{name}: {e}"),
         };
+        // As `lintel solve` runs it: no max-marginals, so dominance pruning on.
+        let pruned = solve_map(
+            &net2,
+            &ev2,
+            &SolveOptions {
+                max_marginals: false,
+                ..SolveOptions::default()
+            },
+        )
+        .unwrap();
+        assert!(
+            (pruned.log_prob - sol.log_prob).abs() <= 1e-9 * (1.0 + sol.log_prob.abs()),
+            "{name}: pruned {} vs unpruned {}",
+            pruned.log_prob,
+            sol.log_prob
+        );
+        assert!(
+            (net.log_value(&pruned.assignment).unwrap() - pruned.log_prob).abs() < 1e-9,
+            "{name}: the pruned solve's assignment does not have its value"
+        );
         let tb = run_toulbar2(&path);
         assert_eq!(
             tb.len(),
