@@ -54,8 +54,33 @@ enum Command {
     Eval(cmd::eval::Args),
 }
 
+/// Environment variable overriding the file-creation mask (octal, e.g. `022`).
+const UMASK_ENV: &str = "LINTEL_UMASK";
+
+/// Files, directories and shared memory that lintel and the nodes it starts
+/// create are the running user's only (mask `077`), unless `LINTEL_UMASK`
+/// says otherwise. Children inherit the mask.
+fn apply_umask() -> Result<(), String> {
+    let mask = match std::env::var(UMASK_ENV) {
+        Ok(v) => u32::from_str_radix(v.trim(), 8)
+            .ok()
+            .filter(|m| *m <= 0o777)
+            .ok_or_else(|| {
+                format!("{UMASK_ENV}='{v}' is not an octal file mode mask (e.g. 022)")
+            })?,
+        Err(_) => 0o077,
+    };
+    // SAFETY: umask only swaps the process's mask.
+    unsafe { libc::umask(mask as libc::mode_t) };
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Err(e) = apply_umask() {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
     let result = match cli.command {
         Command::Run(a) => cmd::run::run(a),
         Command::Validate(a) => cmd::validate::run(a),

@@ -204,6 +204,14 @@ fn run_processes(
         let program = manifest
             .resolve_binary(node, &exe_dir)
             .map_err(|e| anyhow!("{}: {e}", manifest.file.display()))?;
+        if inst.service.is_none() && inst.config.replica == 0 {
+            // Allowed by the manifest's `graph.allow_external_binaries`; never silently.
+            eprintln!(
+                "lintel: node '{}' runs an external binary, {} (the manifest allows external binaries)",
+                inst.node_id,
+                program.display()
+            );
+        }
         let mut env = inst.env.clone();
         env.insert(bus::NODE_CONFIG_ENV.into(), inst.config.to_env_value());
         let mut args = inst.args.clone();

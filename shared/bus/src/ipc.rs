@@ -173,8 +173,12 @@ pub struct RunServices {
 
 impl RunServices {
     pub fn new(prefix: &str) -> Result<RunServices, BusError> {
+        let node = create_node(prefix, "lintel-launcher")?;
+        // The first node of a prefix creates its management files; every
+        // process of the run is this user's, so nobody else needs them.
+        restrict_run_files(prefix);
         Ok(RunServices {
-            node: create_node(prefix, "lintel-launcher")?,
+            node,
             pubsub: Vec::new(),
             events: Vec::new(),
             stoppers: Vec::new(),
@@ -308,6 +312,44 @@ pub fn remove_run_files(prefix: &str) -> usize {
         walk(&d, prefix, &mut removed);
     }
     removed
+}
+
+/// Make every file of a run (names starting with `prefix`) readable and
+/// writable by its user only: iceoryx2 opens a few of them (the per-prefix
+/// `global_mgmt` file) to everyone. Returns the number of files changed.
+pub fn restrict_run_files(prefix: &str) -> usize {
+    use std::os::unix::fs::PermissionsExt;
+    fn walk(dir: &std::path::Path, prefix: &str, changed: &mut usize) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            match e.file_type() {
+                Ok(t) if t.is_dir() => walk(&e.path(), prefix, changed),
+                Ok(_) if name.starts_with(prefix) => {
+                    if let Ok(m) = e.metadata() {
+                        let mode = m.permissions().mode() & 0o777;
+                        if mode & 0o077 != 0
+                            && std::fs::set_permissions(
+                                e.path(),
+                                std::fs::Permissions::from_mode(mode & 0o700),
+                            )
+                            .is_ok()
+                        {
+                            *changed += 1;
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    let mut changed = 0;
+    for d in resource_dirs() {
+        walk(&d, prefix, &mut changed);
+    }
+    changed
 }
 
 /// Prefixes of lintel runs whose launcher process is gone (killed with

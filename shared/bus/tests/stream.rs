@@ -129,6 +129,23 @@ fn shared_memory_stream_is_lossless_and_ordered() {
     services.create_wake("src.0").unwrap();
     services.create_wake("src.1").unwrap();
     run_stream(pubs, sub, None, 3000);
+    // The run's shared memory is its user's only, whatever the umask.
+    use std::os::unix::fs::PermissionsExt;
+    let files: Vec<_> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .collect();
+    assert!(!files.is_empty(), "the services live in /dev/shm");
+    for f in &files {
+        let mode = f.metadata().unwrap().permissions().mode() & 0o777;
+        assert_eq!(
+            mode & 0o077,
+            0,
+            "{:?} is open to others ({mode:o})",
+            f.path()
+        );
+    }
     drop(services);
     bus::ipc::remove_run_files(&prefix);
     let left: Vec<_> = std::fs::read_dir("/dev/shm")
