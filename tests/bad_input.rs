@@ -1594,7 +1594,7 @@ fn uai_evidence_out_of_range() {
 }
 
 #[test]
-#[ignore = "inference::uai: the table size of a scope is a wrapping product (64 binary variables give 0); shared/inference is not this suite's to change"]
+#[ignore = "bug in shared/inference (not this suite's to change): Network::table_size is a wrapping product, so 64 binary variables give 0, the reader accepts an empty table and `lintel solve` panics (index out of bounds in reduce.rs)"]
 fn uai_table_size_overflowing_usize() {
     // 64 binary variables in one scope: 2^64 entries. The reader must refuse
     // the factor, not accept an empty table because the product wrapped.
@@ -1607,7 +1607,7 @@ fn uai_table_size_overflowing_usize() {
 }
 
 #[test]
-#[ignore = "inference::uai: a huge declared table size is allocated up front (Vec::with_capacity(got)) before its entries are read; shared/inference is not this suite's to change"]
+#[ignore = "bug in shared/inference (not this suite's to change): parse_uai calls Vec::with_capacity(declared table size) before reading the entries, so `lintel solve` aborts on a 1 TiB allocation"]
 fn uai_huge_table_size_is_not_allocated() {
     // One variable of cardinality 2^37 and a factor over it that claims all
     // its 2^37 entries, with one present: an error, not a 1 TiB allocation.
@@ -1628,4 +1628,121 @@ fn usage_errors_exit_2() {
     assert_fails(&o, 2, &["OUTPUT"]);
     let o = lintel(&["solve", "x.uai", "--method", "magic"]);
     assert_fails(&o, 2, &["magic"]);
+}
+
+#[test]
+fn carmen_timestamp_beyond_a_ros2_time() {
+    // CARMEN times are seconds as f64; an MCAP holds int32 seconds.
+    convert_fails(
+        "late.log",
+        &format!(
+            "{}{}",
+            three_beams(1.0),
+            flaser(
+                3,
+                "1.0 2.0 3.0",
+                "1.0 2.0 0.5 1.0 2.0 0.5 3000000000 nohost 0.0"
+            )
+        ),
+        1,
+        &["late.log:2", "field `timestamp`", "after 2038"],
+    );
+}
+
+#[test]
+fn model_ground_over_an_existing_network_replaces_it_whole() {
+    let d = Dir::new();
+    let m = d.file("good.map", GOOD_MAP);
+    let uai = d.file("net.uai", b"MARKOV\n0\n0\n");
+    let o = lintel(&[
+        "model",
+        "ground",
+        "--model",
+        MODEL,
+        "--segments",
+        s(&m),
+        "--scale",
+        "10",
+        "--uai",
+        s(&uai),
+    ]);
+    assert_eq!(o.code, Some(0), "{}", o.all());
+    let text = std::fs::read_to_string(&uai).unwrap();
+    assert!(text.starts_with("BAYES"), "{text}");
+    let mut names = listing(d.0.path());
+    names.sort();
+    assert_eq!(
+        names,
+        vec!["good.map".to_string(), "net.uai".into()],
+        "no temporary file left"
+    );
+    // What was written reads back as a network lintel can solve.
+    let o = lintel(&["solve", s(&uai)]);
+    assert_eq!(o.code, Some(0), "{}", o.all());
+}
+
+#[test]
+fn train_names_the_bad_map_and_keeps_the_old_model() {
+    let d = Dir::new();
+    let good = d.file("good.map", GOOD_MAP);
+    let bad = d.file("bad.map", format!("{GOOD_MAP}L9_1:  (1,1) -- (1,1) W\n"));
+    let out = d.file("learned.cralc", "# the model of yesterday\n");
+    let o = lintel(&[
+        "train",
+        "--maps",
+        s(&good),
+        s(&bad),
+        "--model",
+        "launch/models/full-template.cralc",
+        "--scale",
+        "10",
+        "--out",
+        s(&out),
+    ]);
+    assert_fails(&o, 1, &["bad.map: line 5, column 1", "zero-length segment"]);
+    assert_eq!(
+        std::fs::read_to_string(&out).unwrap(),
+        "# the model of yesterday\n"
+    );
+}
+
+#[test]
+fn train_names_the_bad_template() {
+    let d = Dir::new();
+    let good = d.file("good.map", GOOD_MAP);
+    let model = d.file(
+        "template.cralc",
+        "sort Segment\npartition SegType : Segment = {Door, Wall, Other}\nP(SegType) = (?, ?)\n",
+    );
+    let out = d.path("learned.cralc");
+    let o = lintel(&[
+        "train",
+        "--maps",
+        s(&good),
+        "--model",
+        s(&model),
+        "--out",
+        s(&out),
+    ]);
+    assert_fails(&o, 1, &["template.cralc:3:"]);
+    assert!(!out.exists());
+}
+
+#[test]
+fn features_of_a_bad_map_and_a_bad_scale() {
+    let d = Dir::new();
+    let bad = d.file("bad.csv", "id,x1,y1,x2,y2\na,0,0,1,0\na,1,1,2,2\n");
+    let o = lintel(&["features", "--segments", s(&bad)]);
+    assert_fails(
+        &o,
+        1,
+        &["bad.csv: line 3", "duplicate id 'a'", "first at line 2"],
+    );
+    let good = d.file("good.map", GOOD_MAP);
+    let o = lintel(&["features", "--segments", s(&good), "--scale", "nan"]);
+    assert_fails(
+        &o,
+        1,
+        &["good.map", "scale NaN must be finite and positive"],
+    );
 }

@@ -240,19 +240,9 @@ fn ground(
     } else {
         g.network.clone()
     };
-    let mut out = std::io::BufWriter::new(
-        std::fs::File::create(uai).with_context(|| format!("creating {}", uai.display()))?,
-    );
-    inference::uai::write_uai(&net, &mut out)
-        .with_context(|| format!("writing {}", uai.display()))?;
-    out.flush()?;
+    write_whole(uai, |out| inference::uai::write_uai(&net, out))?;
     if let Some(ev) = evidence {
-        let mut out = std::io::BufWriter::new(
-            std::fs::File::create(ev).with_context(|| format!("creating {}", ev.display()))?,
-        );
-        inference::uai::write_evidence(&g.evidence, &mut out)
-            .with_context(|| format!("writing {}", ev.display()))?;
-        out.flush()?;
+        write_whole(ev, |out| inference::uai::write_evidence(&g.evidence, out))?;
     }
     let segs = labels.len();
     println!(
@@ -324,19 +314,9 @@ fn ground_partitions(
             g.network.clone()
         };
         let path = dir.join(format!("partition-{:04}.uai", p.id));
-        let mut out = std::io::BufWriter::new(
-            std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?,
-        );
-        inference::uai::write_uai(&net, &mut out)
-            .with_context(|| format!("writing {}", path.display()))?;
-        out.flush()?;
+        write_whole(&path, |out| inference::uai::write_uai(&net, out))?;
         let ev = dir.join(format!("partition-{:04}.uai.evid", p.id));
-        let mut out = std::io::BufWriter::new(
-            std::fs::File::create(&ev).with_context(|| format!("creating {}", ev.display()))?,
-        );
-        inference::uai::write_evidence(&g.evidence, &mut out)
-            .with_context(|| format!("writing {}", ev.display()))?;
-        out.flush()?;
+        write_whole(&ev, |out| inference::uai::write_evidence(&g.evidence, out))?;
         variables += net.variables.len();
     }
     println!(
@@ -348,4 +328,28 @@ fn ground_partitions(
         variables
     );
     Ok(())
+}
+
+/// Writes `path` through a temporary file beside it that is renamed over it
+/// once complete: an existing file is never left half-written.
+fn write_whole(
+    path: &Path,
+    write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
+) -> anyhow::Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".partial");
+    let tmp = PathBuf::from(tmp);
+    let result = (|| -> anyhow::Result<()> {
+        let file =
+            std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        let mut out = std::io::BufWriter::new(file);
+        write(&mut out)?;
+        out.flush()?;
+        std::fs::rename(&tmp, path)?;
+        Ok(())
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.with_context(|| format!("writing {}", path.display()))
 }

@@ -54,9 +54,12 @@ impl CarmenLaserParams {
             400 | 401 => 100f64.to_radians(),
             _ => PI,
         };
+        // A field of view beyond a full turn is not a laser's (found by
+        // fuzzing: `fov 1e308` made the beam geometry infinite); such a PARAM
+        // is ignored like one that does not parse.
         let fov = self
             .fov
-            .filter(|f| f.is_finite() && *f > 0.0)
+            .filter(|f| f.is_finite() && *f > 0.0 && *f <= 2.0 * PI)
             .unwrap_or(nominal_fov);
         let guessed_increment = match n {
             180 | 181 => PI / 180.0,
@@ -70,7 +73,12 @@ impl CarmenLaserParams {
             .map(f64::to_radians)
             // A resolution that does not fit the beams into the field of view
             // (plus one step of slack) is not about this laser.
-            .filter(|r| r.is_finite() && *r > 0.0 && r * (n.max(1) - 1) as f64 <= fov + r * 1.01)
+            .filter(|r| {
+                r.is_finite()
+                    && *r > 0.0
+                    && *r <= 2.0 * PI
+                    && r * (n.max(1) - 1) as f64 <= fov + r * 1.01
+            })
             .unwrap_or(guessed_increment);
         ((-fov / 2.0) as f32, increment as f32)
     }
@@ -118,6 +126,11 @@ impl CarmenReader {
             repaired_stamps: 0,
             failed: false,
         }
+    }
+
+    /// 1-based number of the line read last (of the last scan yielded).
+    pub fn line(&self) -> usize {
+        self.line_no
     }
 
     /// Laser parameters seen so far.
@@ -426,6 +439,14 @@ mod tests {
         expect_line_error(no_n, 1, "n");
         // No beams, and counts so large that `2 + n` wraps (found by fuzzing:
         // it used to slice out of bounds).
+        // A field of view or resolution beyond a full turn is ignored.
+        let scans = read_str(&format!(
+            "PARAM laser_front_laser_fov 1e308\nPARAM laser_front_laser_resolution 1e300\n{}",
+            flaser(5, 1.0)
+        ))
+        .unwrap();
+        let expected = CarmenLaserParams::default().beam_geometry(5);
+        assert_eq!((scans[0].angle_min, scans[0].angle_increment), expected);
         let msg = expect_line_error("FLASER 0 1 2 3 4 5 6 7\n", 1, "n");
         assert!(msg.contains("at least one beam"), "{msg}");
         expect_line_error("FLASER 18446744073709551615 1 2 3 4 5 6\n", 1, "n");

@@ -24,8 +24,21 @@ pub fn convert_carmen_to_mcap(
 ) -> Result<ConvertReport, RecordingError> {
     let mut reader = CarmenReader::open(input)?;
     let mut writer = McapRecordingWriter::create(output, options)?;
-    for scan in reader.by_ref() {
-        writer.write_scan(&scan?)?;
+    while let Some(scan) = reader.next() {
+        let scan = scan?;
+        // A CARMEN time the MCAP cannot hold is the log's fault: say where.
+        if crate::mcap_io::ros2::Time::from_ns(scan.stamp_ns).is_none() {
+            return Err(RecordingError::CarmenLine {
+                path: input.to_path_buf(),
+                line: reader.line(),
+                field: "timestamp".into(),
+                problem: format!(
+                    "{} s is after 2038-01-19, beyond a ROS 2 time (int32 seconds)",
+                    scan.stamp_ns / 1_000_000_000
+                ),
+            });
+        }
+        writer.write_scan(&scan)?;
     }
     let scans_written = writer.scans_written();
     if scans_written == 0 {
