@@ -850,7 +850,14 @@ fn run_scale(a: ScaleArgs) -> anyhow::Result<ExitCode> {
         if !map.exists() {
             eprintln!("scale: simulating a campus of {corridors} corridors...");
             let st = Command::new(&exe)
-                .args(["simulate", "--layout", "campus", "--seed", "1", "--corridors"])
+                .args([
+                    "simulate",
+                    "--layout",
+                    "campus",
+                    "--seed",
+                    "1",
+                    "--corridors",
+                ])
                 .arg(corridors.to_string())
                 .arg("--segments-out")
                 .arg(&map)
@@ -870,11 +877,14 @@ fn run_scale(a: ScaleArgs) -> anyhow::Result<ExitCode> {
             let out = tmp.join(format!("run-{corridors}-{w}"));
             let mut cmd = Command::new(&exe);
             cmd.arg("run").arg("--segments").arg(&map);
-            cmd.args(["--workers", &w.to_string(), "-q", "--out"]).arg(&out);
+            cmd.args(["--workers", &w.to_string(), "-q", "--out"])
+                .arg(&out);
             if let Some(m) = &a.model {
                 cmd.arg("--model").arg(m);
             }
-            cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::piped());
+            cmd.stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped());
             let start = Instant::now();
             let output = cmd.output().context("running lintel run")?;
             let wall_s = start.elapsed().as_secs_f64();

@@ -128,7 +128,13 @@ struct Grounder<'a> {
     net: Network,
     node_vars: HashMap<(NodeId, IndividualId), VarId>,
     role_vars: HashMap<(RoleId, IndividualId, IndividualId), VarId>,
-    memo: HashMap<(String, IndividualId), G>,
+    /// Quantified concepts grounded so far, by (concept label id, individual).
+    memo: HashMap<(usize, IndividualId), G>,
+    /// Concept (by address in the ontology) → id of its printed label; equal
+    /// labels share one id, so textually equal concepts share their variables.
+    concept_ids: HashMap<*const Concept, usize>,
+    label_ids: HashMap<String, usize>,
+    labels: Vec<String>,
     aux: usize,
 }
 
@@ -257,8 +263,21 @@ impl Grounder<'_> {
             }
             Concept::Exists(r, body) | Concept::Forall(r, body) => {
                 let exists = matches!(c, Concept::Exists(..));
-                let label = format!("{}({})", concept_to_unicode(c, self.o), self.ind(x));
-                if let Some(g) = self.memo.get(&(label.clone(), x)) {
+                // Printing a concept is costly: once per concept, not per individual.
+                let cid = match self.concept_ids.get(&(c as *const Concept)) {
+                    Some(&id) => id,
+                    None => {
+                        let text = concept_to_unicode(c, self.o);
+                        let next = self.labels.len();
+                        let id = *self.label_ids.entry(text.clone()).or_insert(next);
+                        if id == next {
+                            self.labels.push(text);
+                        }
+                        self.concept_ids.insert(c as *const Concept, id);
+                        id
+                    }
+                };
+                if let Some(g) = self.memo.get(&(cid, x)) {
                     return g.clone();
                 }
                 let role = &self.o.roles[*r];
@@ -284,11 +303,12 @@ impl Grounder<'_> {
                 let out = if matches!(g, G::Const(_) | G::Test(..)) {
                     g
                 } else {
+                    let label = format!("{}({})", self.labels[cid], self.ind(x));
                     let g = self.reduce(g, &label);
-                    let v = self.deterministic(label.clone(), &g);
+                    let v = self.deterministic(label, &g);
                     G::Test(v, 2)
                 };
-                self.memo.insert((label, x), out.clone());
+                self.memo.insert((cid, x), out.clone());
                 out
             }
         }
@@ -443,6 +463,9 @@ pub fn ground_ontology(onto: &Ontology, abox: &ABox) -> Result<GroundNetwork, Gr
         node_vars: HashMap::new(),
         role_vars: HashMap::new(),
         memo: HashMap::new(),
+        concept_ids: HashMap::new(),
+        label_ids: HashMap::new(),
+        labels: Vec::new(),
         aux: 0,
     };
     let mut evidence = Evidence::new();

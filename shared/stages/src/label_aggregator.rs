@@ -305,28 +305,57 @@ pub fn write_outputs(
     struct LabelsFile<'a> {
         segments: &'a [LabelledSegment],
     }
-    let json = serde_json::to_vec_pretty(&LabelsFile { segments })?;
-    write_atomic(&dir.join("labels.json"), &json)?;
+    // Streamed to the file: a million segments never sit in memory as text.
+    write_atomic_with(&dir.join("labels.json"), |w| {
+        serde_json::to_writer_pretty(&mut *w, &LabelsFile { segments })?;
+        Ok(())
+    })?;
     write_atomic(
         &dir.join("summary.json"),
         &serde_json::to_vec_pretty(summary)?,
     )?;
-    let mut csv = String::from("id,x1,y1,x2,y2,label,confidence,partition,truth\n");
-    for s in segments {
-        csv.push_str(&format!(
-            "{},{},{},{},{},{},{:.4},{},{}\n",
-            s.id,
-            s.x1,
-            s.y1,
-            s.x2,
-            s.y2,
-            s.label,
-            s.confidence,
-            s.partition,
-            s.truth.map(|t| t.as_str()).unwrap_or("")
-        ));
-    }
-    write_atomic(&dir.join("labels.csv"), csv.as_bytes())?;
+    write_atomic_with(&dir.join("labels.csv"), |w| {
+        use std::io::Write;
+        w.write_all(b"id,x1,y1,x2,y2,label,confidence,partition,truth\n")?;
+        for s in segments {
+            writeln!(
+                w,
+                "{},{},{},{},{},{},{:.4},{},{}",
+                s.id,
+                s.x1,
+                s.y1,
+                s.x2,
+                s.y2,
+                s.label,
+                s.confidence,
+                s.partition,
+                s.truth.map(|t| t.as_str()).unwrap_or("")
+            )?;
+        }
+        Ok(())
+    })?;
+    Ok(())
+}
+
+/// Write a file through a buffered writer to `<path>.partial`, then rename
+/// it into place: a reader never sees half a file.
+pub fn write_atomic_with(
+    path: &std::path::Path,
+    fill: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<()>,
+) -> Result<()> {
+    let tmp = path.with_extension(format!(
+        "{}.partial",
+        path.extension().and_then(|e| e.to_str()).unwrap_or("")
+    ));
+    let f = std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
+    fill(&mut w).with_context(|| format!("writing {}", tmp.display()))?;
+    let f = w
+        .into_inner()
+        .map_err(|e| anyhow::anyhow!("writing {}: {}", tmp.display(), e.error()))?;
+    f.sync_all().ok();
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} into place", tmp.display()))?;
     Ok(())
 }
 

@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use geometry::Label;
 use render::{MapPicture, Paint};
-use serde_json::json;
+use serde::Serialize;
 
 use crate::label_aggregator::{LabelledSegment, MapSummary};
 
@@ -42,9 +42,9 @@ pub fn write_pictures(
 }
 
 /// Colours of the scene (same palette as the pictures).
-fn colour(label: Label) -> serde_json::Value {
+fn label_rgb(label: Label) -> (u8, u8, u8) {
     let [r, g, b] = Paint::Label(label).rgb();
-    json!({"r": r as f64 / 255.0, "g": g as f64 / 255.0, "b": b as f64 / 255.0, "a": 1.0})
+    (r, g, b)
 }
 
 /// JSON schema of the part of `foxglove.SceneUpdate` lintel writes.
@@ -76,39 +76,156 @@ pub const SCENE_UPDATE_SCHEMA: &str = r#"{
   }
 }"#;
 
+// The SceneUpdate's parts as typed records: serialised straight to JSON,
+// without a `serde_json::Value` tree (which costs ~1 KB per segment).
+#[derive(Serialize)]
+pub struct ScenePoint {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+#[derive(Serialize)]
+struct SceneTime {
+    sec: u32,
+    nsec: u32,
+}
+
+#[derive(Serialize)]
+struct SceneQuaternion {
+    x: f64,
+    y: f64,
+    z: f64,
+    w: f64,
+}
+
+#[derive(Serialize)]
+struct ScenePose {
+    position: ScenePoint,
+    orientation: SceneQuaternion,
+}
+
+#[derive(Serialize)]
+struct SceneColor {
+    r: f64,
+    g: f64,
+    b: f64,
+    a: f64,
+}
+
+#[derive(Serialize)]
+struct SceneKeyValue {
+    key: &'static str,
+    value: String,
+}
+
+#[derive(Serialize)]
+struct SceneLine {
+    r#type: u32,
+    pose: ScenePose,
+    thickness: f64,
+    scale_invariant: bool,
+    points: Vec<ScenePoint>,
+    color: SceneColor,
+    colors: [(); 0],
+    indices: [(); 0],
+}
+
+#[derive(Serialize)]
+struct SceneEntity {
+    timestamp: SceneTime,
+    frame_id: &'static str,
+    id: String,
+    lifetime: SceneTime,
+    frame_locked: bool,
+    metadata: Vec<SceneKeyValue>,
+    arrows: [(); 0],
+    cubes: [(); 0],
+    spheres: [(); 0],
+    cylinders: [(); 0],
+    triangles: [(); 0],
+    texts: [(); 0],
+    models: [(); 0],
+    lines: Vec<SceneLine>,
+}
+
+/// One `foxglove.SceneUpdate` message (JSON encoding).
+#[derive(Serialize)]
+pub struct SceneUpdate {
+    deletions: [(); 0],
+    entities: Vec<SceneEntity>,
+}
+
 /// The labelled map as one `foxglove.SceneUpdate` on `/labels` (one entity
 /// per label, each a line list), in `labels.mcap`.
-pub fn scene_update(segments: &[LabelledSegment]) -> serde_json::Value {
-    let identity = json!({"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}});
+pub fn scene_update(segments: &[LabelledSegment]) -> SceneUpdate {
     let mut entities = Vec::new();
     for label in Label::ALL {
         let mut points = Vec::new();
         for s in segments.iter().filter(|s| s.label == label) {
-            points.push(json!({"x": s.x1, "y": s.y1, "z": 0.0}));
-            points.push(json!({"x": s.x2, "y": s.y2, "z": 0.0}));
+            points.push(ScenePoint {
+                x: s.x1,
+                y: s.y1,
+                z: 0.0,
+            });
+            points.push(ScenePoint {
+                x: s.x2,
+                y: s.y2,
+                z: 0.0,
+            });
         }
         let count = points.len() / 2;
-        entities.push(json!({
-            "timestamp": {"sec": 0, "nsec": 0},
-            "frame_id": "map",
-            "id": format!("lintel/{}", label.as_str()),
-            "lifetime": {"sec": 0, "nsec": 0},
-            "frame_locked": false,
-            "metadata": [{"key": "segments", "value": count.to_string()}],
-            "arrows": [], "cubes": [], "spheres": [], "cylinders": [], "triangles": [], "texts": [], "models": [],
-            "lines": [{
-                "type": 2,
-                "pose": identity,
-                "thickness": if label == Label::Door { 0.08 } else { 0.04 },
-                "scale_invariant": false,
-                "points": points,
-                "color": colour(label),
-                "colors": [],
-                "indices": []
-            }]
-        }));
+        let (r, g, b) = label_rgb(label);
+        entities.push(SceneEntity {
+            timestamp: SceneTime { sec: 0, nsec: 0 },
+            frame_id: "map",
+            id: format!("lintel/{}", label.as_str()),
+            lifetime: SceneTime { sec: 0, nsec: 0 },
+            frame_locked: false,
+            metadata: vec![SceneKeyValue {
+                key: "segments",
+                value: count.to_string(),
+            }],
+            arrows: [],
+            cubes: [],
+            spheres: [],
+            cylinders: [],
+            triangles: [],
+            texts: [],
+            models: [],
+            lines: vec![SceneLine {
+                r#type: 2,
+                pose: ScenePose {
+                    position: ScenePoint {
+                        x: 0.0,
+                        y: 0.0,
+                        z: 0.0,
+                    },
+                    orientation: SceneQuaternion {
+                        x: 0.0,
+                        y: 0.0,
+                        z: 0.0,
+                        w: 1.0,
+                    },
+                },
+                thickness: if label == Label::Door { 0.08 } else { 0.04 },
+                scale_invariant: false,
+                points,
+                color: SceneColor {
+                    r: r as f64 / 255.0,
+                    g: g as f64 / 255.0,
+                    b: b as f64 / 255.0,
+                    a: 1.0,
+                },
+                colors: [],
+                indices: [],
+            }],
+        });
     }
-    json!({"deletions": [], "entities": entities})
+    SceneUpdate {
+        deletions: [],
+        entities,
+    }
 }
 
 pub fn write_scene_mcap(dir: &Path, segments: &[LabelledSegment]) -> Result<()> {

@@ -271,7 +271,7 @@ impl McapRecordingWriter {
         topic: &str,
         schema_name: &str,
         json_schema: &str,
-        value: &serde_json::Value,
+        value: &impl serde::Serialize,
         stamp_ns: u64,
     ) -> Result<(), RecordingError> {
         if !self.json_channels.contains_key(topic) {
