@@ -1746,3 +1746,22 @@ fn features_of_a_bad_map_and_a_bad_scale() {
         &["good.map", "scale NaN must be finite and positive"],
     );
 }
+
+#[test]
+fn run_with_a_malformed_carmen_log() {
+    require_services();
+    let d = Dir::new();
+    let log = d.file(
+        "bad.log",
+        format!("{}{}FLASER 3 1.0 2.0\n", three_beams(1.0), three_beams(2.0)),
+    );
+    let o = lintel(&[
+        "run",
+        "-q",
+        "--recording",
+        s(&log),
+        "--out",
+        s(&d.path("runs")),
+    ]);
+    assert_fails(&o, 1, &["bad.log:3", "field `range[2]`"]);
+}
