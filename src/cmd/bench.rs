@@ -821,6 +821,7 @@ struct ScaleRow {
     cpu_s: f64,
     rss_sum_kib: u64,
     rss_max_kib: u64,
+    pss_peak_kib: u64,
     partitions: u64,
     code: i32,
 }
@@ -910,6 +911,11 @@ fn run_scale(a: ScaleArgs) -> anyhow::Result<ExitCode> {
                 cpu_s: stats.iter().map(|s| s.cpu_ns).sum::<u64>() as f64 / 1e9,
                 rss_sum_kib: stats.iter().map(|s| s.max_rss_kib).sum(),
                 rss_max_kib: stats.iter().map(|s| s.max_rss_kib).max().unwrap_or(0),
+                pss_peak_kib: stats
+                    .iter()
+                    .filter_map(|s| s.counters.get("run_peak_pss_kib").copied())
+                    .max()
+                    .unwrap_or(0),
                 partitions: stats
                     .iter()
                     .find(|s| s.instance_id.starts_with("partitioner"))
@@ -924,15 +930,15 @@ fn run_scale(a: ScaleArgs) -> anyhow::Result<ExitCode> {
         "End to end from a segment map file (`lintel run --segments`), simulated campus, one run each; load before: {load_before}, after: {}\n\n",
         load_average()
     );
-    t.push_str("| segments | partitions | workers | wall s | µs per segment (wall) | CPU s (all nodes) | speed-up vs 1 worker | peak memory, sum of processes | largest process | exit |\n");
-    t.push_str("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    t.push_str("| segments | partitions | workers | wall s | µs per segment (wall) | CPU s (all nodes) | speed-up vs 1 worker | peak memory of the run (PSS) | sum of per-process peak RSS | largest process | exit |\n");
+    t.push_str("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for r in &rows {
         let one = rows
             .iter()
             .find(|o| o.segments == r.segments && o.workers == 1)
             .map(|o| o.wall_s);
         t.push_str(&format!(
-            "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {} | {:.0} MiB | {:.0} MiB | {} |\n",
+            "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {} | {:.0} MiB | {:.0} MiB | {:.0} MiB | {} |\n",
             r.segments,
             r.partitions,
             r.workers,
@@ -942,6 +948,7 @@ fn run_scale(a: ScaleArgs) -> anyhow::Result<ExitCode> {
             one.filter(|_| r.workers > 1)
                 .map(|o| format!("{:.2}x", o / r.wall_s))
                 .unwrap_or_else(|| "-".into()),
+            r.pss_peak_kib as f64 / 1024.0,
             r.rss_sum_kib as f64 / 1024.0,
             r.rss_max_kib as f64 / 1024.0,
             r.code

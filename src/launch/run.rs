@@ -243,7 +243,9 @@ fn run_processes(
     let mut failed: Vec<String> = Vec::new();
     let mut stopping: Option<(Instant, u8)> = None;
     let mut interrupted = false;
+    let mut memory = super::supervisor::MemorySampler::default();
     while !sup.is_empty() {
+        memory.sample(&sup.pids());
         if bus::signal::stop_requested() && stopping.is_none() {
             eprintln!("lintel: stop requested: asking every node to finish");
             interrupted = true;
@@ -331,7 +333,28 @@ fn run_processes(
     }
     drop(services);
     let stats = read_stats(plan, run_dir);
-    let report = report(plan, &stats, &outcomes, !interrupted);
+    let mut report = report(plan, &stats, &outcomes, !interrupted);
+    if memory.peak_kib > 0 {
+        // What the run took of the machine at its peak: shared memory once.
+        if let Some(i) = report
+            .lines
+            .iter()
+            .position(|l| l.starts_with("peak memory"))
+        {
+            report.lines[i] = format!(
+                "peak memory of the run: {:.0} MiB (PSS of all {} processes together, sampled every 0.1 s); {}",
+                memory.peak_kib as f64 / 1024.0,
+                plan.instances.len() + 1,
+                report.lines[i].replace("peak memory: ", "peak RSS ")
+            );
+        }
+        let launcher = bus::NodeStats {
+            instance_id: "lintel-launcher".into(),
+            counters: [("run_peak_pss_kib".to_string(), memory.peak_kib)].into(),
+            ..Default::default()
+        };
+        let _ = launcher.write(&run_dir.join("lintel-launcher.stats.json"));
+    }
     Ok(RunResult {
         run_dir: run_dir.to_path_buf(),
         report,

@@ -231,6 +231,11 @@ impl Supervisor {
         self.running.is_empty()
     }
 
+    /// Process ids of the running children.
+    pub fn pids(&self) -> Vec<u32> {
+        self.running.values().map(|r| r.pid).collect()
+    }
+
     pub fn running_ids(&self) -> Vec<String> {
         self.running.keys().cloned().collect()
     }
@@ -313,5 +318,41 @@ fn pump_lines(
             Some(pb) => pb.suspend(print),
             None => print(),
         }
+    }
+}
+
+/// Proportional set size of a process, KiB: its private memory plus its
+/// share of pages mapped by several processes (shared memory counts once
+/// across the run, not once per process that touched it).
+pub fn pss_kib(pid: u32) -> Option<u64> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
+    text.lines()
+        .find_map(|l| l.strip_prefix("Pss:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+}
+
+/// Peak memory of the whole run: the sum of its processes' PSS, sampled.
+#[derive(Default)]
+pub struct MemorySampler {
+    last: Option<Instant>,
+    pub peak_kib: u64,
+}
+
+impl MemorySampler {
+    pub fn sample(&mut self, pids: &[u32]) {
+        if self
+            .last
+            .is_some_and(|t| t.elapsed() < Duration::from_millis(100))
+        {
+            return;
+        }
+        self.last = Some(Instant::now());
+        let total: u64 = pids
+            .iter()
+            .copied()
+            .chain([std::process::id()])
+            .filter_map(pss_kib)
+            .sum();
+        self.peak_kib = self.peak_kib.max(total);
     }
 }

@@ -204,34 +204,45 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     if !map_ready && !records.is_empty() {
         anyhow::bail!("the feature map ended without its final chunk");
     }
-    let decoded = decode(&records);
-    let geometry = decoded.geometry();
     let t0 = std::time::Instant::now();
     let params = partition::PartitionParams {
         max_segments: args.max_segments,
         ..Default::default()
     };
-    let plan = partition::plan_partitions(&decoded.features, &geometry, &params);
+    // The decoded map is only needed for the plan: dropped right after it.
+    let plan = {
+        let decoded = decode(&records);
+        partition::plan_partitions(&decoded.features, &decoded.geometry(), &params)
+    };
     node.count("plan_ns", t0.elapsed().as_nanos() as u64);
     node.count("partitions", plan.partitions.len() as u64);
     let index = RecordIndex::new(&records);
-    let mut queue: std::collections::VecDeque<(u64, Vec<FeatureRecord>, PartitionHeader)> = plan
-        .partitions
-        .iter()
-        .map(|p| {
-            let recs = partition_records(&records, &index, &p.core, &p.halo);
-            let header = PartitionHeader {
-                partition: p.id as u64,
-                revision: 0,
-                core_segments: p.core.len() as u32,
-                halo_segments: p.halo.len() as u32,
-                ..Default::default()
-            };
-            (p.id as u64, recs, header)
-        })
-        .collect();
+    // A partition's records are built when it is dispatched, and kept only
+    // while it is in flight (to re-send if its worker dies): memory holds
+    // the map once, not once more as partitions.
+    let build = |p: &partition::Partition| {
+        let recs = partition_records(&records, &index, &p.core, &p.halo);
+        let header = PartitionHeader {
+            partition: p.id as u64,
+            revision: 0,
+            core_segments: p.core.len() as u32,
+            halo_segments: p.halo.len() as u32,
+            ..Default::default()
+        };
+        (p.id as u64, recs, header)
+    };
+    let mut pending = plan.partitions.iter();
+    let mut queue: std::collections::VecDeque<(u64, Vec<FeatureRecord>, PartitionHeader)> =
+        std::collections::VecDeque::new();
     let mut redispatched = 0u64;
-    while !queue.is_empty() || d.outstanding() > 0 {
+    loop {
+        if queue.is_empty() {
+            match pending.next() {
+                Some(p) => queue.push_back(build(p)),
+                None if d.outstanding() == 0 => break,
+                None => {}
+            }
+        }
         // Answers first: they free workers and reveal restarted ones.
         loop {
             match acks.try_recv()? {
