@@ -496,3 +496,74 @@ fn bad_input_gets_a_clear_error_and_no_run() {
         text(&o)
     );
 }
+
+/// `kill -9` of a node that is not restarted: the run stops with an error
+/// that names the node, in bounded time, and leaves nothing behind.
+fn killing_a_node_stops_the_run_cleanly(name: &str, comm: &str) {
+    let (mut child, kids) = start_endless_replay(name, Stdio::piped());
+    let launcher = child.id();
+    let victim = children_of(launcher)
+        .into_iter()
+        .find(|(_, c)| comm.starts_with(c.as_str()) || c.starts_with(comm))
+        .map(|(p, _)| p)
+        .unwrap_or_else(|| panic!("no {comm} process among {:?}", children_of(launcher)));
+    unsafe { libc::kill(victim as i32, libc::SIGKILL) };
+    let status = wait_exit(&mut child, Duration::from_secs(30));
+    assert_eq!(status.code(), Some(1), "a failed node fails the run");
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert!(
+        err.contains(&format!("node '{comm}' failed")) && err.contains("SIGKILL"),
+        "the error names the node and how it died: {err}"
+    );
+    for k in kids {
+        assert!(!alive(k), "child {k} survived");
+    }
+    assert!(
+        shm_files_of(launcher).is_empty(),
+        "shared memory left: {:?}",
+        shm_files_of(launcher)
+    );
+}
+
+#[test]
+fn a_killed_feature_builder_stops_the_run_with_a_clear_error() {
+    killing_a_node_stops_the_run_cleanly("kill-features", "feature-builder");
+}
+
+#[test]
+fn a_killed_aggregator_stops_the_run_with_a_clear_error() {
+    killing_a_node_stops_the_run_cleanly("kill-aggregator", "label-aggregator");
+}
+
+#[test]
+fn an_interrupted_run_leaves_complete_outputs_and_says_so() {
+    let (mut child, _kids) = start_endless_replay("sigint-outputs", Stdio::piped());
+    let launcher = child.id();
+    unsafe { libc::kill(launcher as i32, libc::SIGINT) };
+    let status = wait_exit(&mut child, Duration::from_secs(30));
+    assert!(!status.success());
+    let out =
+        std::env::temp_dir().join(format!("lintel-e2e-{}-sigint-outputs", std::process::id()));
+    let run = latest(&out);
+    // Every output is a whole, readable file, and the summary says the run stopped early.
+    let labels: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("labels.json")).unwrap()).unwrap();
+    assert!(labels["segments"].is_array());
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["interrupted"], serde_json::Value::Bool(true));
+    let csv = std::fs::read_to_string(run.join("labels.csv")).unwrap();
+    assert!(csv.starts_with("id,x1,y1,x2,y2,label"));
+    let scene = recordings::mcap_io::read_json_channel(&run.join("labels.mcap"), "/labels")
+        .expect("labels.mcap is a readable MCAP");
+    assert!(scene.is_some(), "labels.mcap holds the scene update");
+    let png = std::fs::read(run.join("map.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let leftovers: Vec<_> = std::fs::read_dir(&run)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".partial"))
+        .collect();
+    assert!(leftovers.is_empty(), "half-written files: {leftovers:?}");
+}

@@ -128,6 +128,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     let mut input = node.input::<Labels>("labels")?;
     let mut stitcher = Stitcher::default();
     let mut solve_ns = 0u64;
+    let mut interrupted = false;
     loop {
         match input.recv()? {
             Event::Input(b) => {
@@ -139,6 +140,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
             Event::Stop => {
                 // Interrupted: write what has arrived, marked as partial.
                 node.note("interrupted", "true");
+                interrupted = true;
                 break;
             }
         }
@@ -202,7 +204,8 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         }
     }
     let dir = args.out.clone().or_else(|| node.config().out_dir.clone());
-    let summary = summarise(&out, stitcher.partitions(), stitcher.workers());
+    let mut summary = summarise(&out, stitcher.partitions(), stitcher.workers());
+    summary.interrupted = interrupted;
     if let Some(dir) = dir {
         write_outputs(&dir, &out, &summary)
             .with_context(|| format!("writing outputs to {}", dir.display()))?;
@@ -231,6 +234,9 @@ pub struct MapSummary {
     pub partitions: usize,
     pub workers: usize,
     pub indeterminate: usize,
+    /// The run was stopped before its input ended: the outputs hold the
+    /// partitions that had arrived.
+    pub interrupted: bool,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub accuracy: Option<f64>,
     #[serde(skip)]
@@ -287,6 +293,7 @@ pub fn summarise(segments: &[LabelledSegment], partitions: usize, workers: usize
         partitions,
         workers,
         indeterminate,
+        interrupted: false,
         accuracy: has_truth.then(|| confusion.accuracy()),
         confusion: has_truth.then_some(confusion),
     }
