@@ -1594,7 +1594,6 @@ fn uai_evidence_out_of_range() {
 }
 
 #[test]
-#[ignore = "bug in shared/inference (not this suite's to change): Network::table_size is a wrapping product, so 64 binary variables give 0, the reader accepts an empty table and `lintel solve` panics (index out of bounds in reduce.rs)"]
 fn uai_table_size_overflowing_usize() {
     // 64 binary variables in one scope: 2^64 entries. The reader must refuse
     // the factor, not accept an empty table because the product wrapped.
@@ -1607,7 +1606,6 @@ fn uai_table_size_overflowing_usize() {
 }
 
 #[test]
-#[ignore = "bug in shared/inference (not this suite's to change): parse_uai calls Vec::with_capacity(declared table size) before reading the entries, so `lintel solve` aborts on a 1 TiB allocation"]
 fn uai_huge_table_size_is_not_allocated() {
     // One variable of cardinality 2^37 and a factor over it that claims all
     // its 2^37 entries, with one present: an error, not a 1 TiB allocation.
@@ -1615,7 +1613,7 @@ fn uai_huge_table_size_is_not_allocated() {
     let d = Dir::new();
     let f = d.file("huge.uai", text);
     let o = lintel_with(&["solve", s(&f)], Some(SMALL_MEMORY));
-    assert_fails(&o, 1, &["huge.uai", "ends early"]);
+    assert_fails(&o, 1, &["huge.uai", "factor 0", "more than"]);
 }
 
 // ---------------------------------------------------------------- usage

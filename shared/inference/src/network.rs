@@ -120,6 +120,13 @@ impl Network {
     }
 
     /// Number of table entries a scope needs.
+    /// The table size of `scope`, or `None` when it does not fit a `usize`.
+    pub fn checked_table_size(&self, scope: &[VarId]) -> Option<usize> {
+        scope
+            .iter()
+            .try_fold(1usize, |n, &v| n.checked_mul(self.variables[v].cardinality))
+    }
+
     pub fn table_size(&self, scope: &[VarId]) -> usize {
         scope
             .iter()
@@ -169,7 +176,8 @@ impl Network {
                     });
                 }
             }
-            let expected = self.table_size(&f.scope);
+            // A scope too large to count has no table that could match it.
+            let expected = self.checked_table_size(&f.scope).unwrap_or(usize::MAX);
             let check = |vals: &[f64]| -> Result<(), NetworkError> {
                 if vals.len() != expected {
                     return Err(NetworkError::TableSize {

@@ -24,6 +24,10 @@ use thiserror::Error;
 use crate::network::{Evidence, Network, NetworkKind, Table};
 
 /// What went wrong in a UAI file.
+/// Largest factor table a UAI file may declare (2^32 entries, 32 GiB of
+/// `f64`): beyond it the file is refused before anything is allocated.
+pub const MAX_TABLE_ENTRIES: usize = 1 << 32;
+
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum UaiProblem {
     #[error("cannot read the file: {0}")]
@@ -44,6 +48,8 @@ pub enum UaiProblem {
     },
     #[error("factor {factor}: scope names variable {var} twice")]
     RepeatedScopeVariable { factor: usize, var: usize },
+    #[error("factor {factor}: its scope's table would have more than {max} entries")]
+    TableTooLarge { factor: usize, max: usize },
     #[error("factor {factor}: table has {got} entries, its scope needs {expected}")]
     TableSize {
         factor: usize,
@@ -294,7 +300,15 @@ pub fn parse_uai(text: &str, name: &str) -> Result<Network, UaiError> {
         scopes.push(scope);
     }
     for (f, scope) in scopes.into_iter().enumerate() {
-        let expected = net.table_size(&scope);
+        let Some(expected) = net
+            .checked_table_size(&scope)
+            .filter(|&n| n <= MAX_TABLE_ENTRIES)
+        else {
+            return Err(t.error(UaiProblem::TableTooLarge {
+                factor: f,
+                max: MAX_TABLE_ENTRIES,
+            }));
+        };
         let got = t.usize(|| format!("the table size of factor {f}"))?;
         if got != expected {
             return Err(t.error(UaiProblem::TableSize {
@@ -304,7 +318,9 @@ pub fn parse_uai(text: &str, name: &str) -> Result<Network, UaiError> {
             }));
         }
         let read_values = |t: &mut Tokens, what: &'static str| -> Result<Vec<f64>, UaiError> {
-            let mut vals = Vec::with_capacity(got);
+            // Entries are counted as they are read: a claimed size never
+            // reserves memory the file does not back.
+            let mut vals = Vec::with_capacity(got.min(1 << 16));
             for e in 0..got {
                 let x = t.f64(|| format!("entry {e} of the table of factor {f}"))?;
                 if !(x.is_finite() && x >= 0.0) || (kind == NetworkKind::Bayes && x > 1.0 + 1e-9) {
