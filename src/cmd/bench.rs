@@ -98,6 +98,11 @@ pub struct IpcArgs {
     /// Pause between two ping-pongs, microseconds (the subscriber goes back to sleep).
     #[arg(long, default_value_t = 200)]
     pub pause_us: u64,
+    /// Control for cache state: before every hop, whatever its size, write
+    /// this many KiB of an unrelated buffer, so every batch size starts its
+    /// hop with equally cold caches (0 = off).
+    #[arg(long, default_value_t = 0)]
+    pub scrub_kib: usize,
     /// Recording replayed through the graph (MCAP or CARMEN .log.gz).
     #[arg(long, default_value = "../shared/datasets/carmen/freiburg-079.log.gz")]
     pub replay_log: PathBuf,
@@ -255,6 +260,15 @@ fn ping_pong(node: &Node, a: &IpcArgs) -> anyhow::Result<Vec<HopRow>> {
         })
         .collect();
     let pause = Duration::from_micros(a.pause_us);
+    let mut scrub = vec![0u64; a.scrub_kib * 128];
+    let mut scrub_round = 0u64;
+    let mut scrub_caches = || {
+        scrub_round += 1;
+        for (i, w) in scrub.iter_mut().enumerate() {
+            *w = scrub_round ^ i as u64;
+        }
+        std::hint::black_box(&scrub);
+    };
     let mut results = Vec::new();
     for &size in &a.sizes {
         // The two ways of sending, alternating batch by batch so both see the
@@ -271,6 +285,7 @@ fn ping_pong(node: &Node, a: &IpcArgs) -> anyhow::Result<Vec<HopRow>> {
                 for it in &items[..size] {
                     w.push(*it);
                 }
+                scrub_caches();
                 std::thread::sleep(pause);
                 let t0 = monotonic_ns();
                 out.send_written(
@@ -282,6 +297,7 @@ fn ping_pong(node: &Node, a: &IpcArgs) -> anyhow::Result<Vec<HopRow>> {
                 )?;
                 (t0, monotonic_ns())
             } else {
+                scrub_caches();
                 std::thread::sleep(pause);
                 let t0 = monotonic_ns();
                 out.send(
@@ -670,10 +686,15 @@ fn run_ipc(a: IpcArgs) -> anyhow::Result<ExitCode> {
     eprintln!("latency: threads...");
     let threads = latency_threads(&a).context("latency between threads")?;
     report.push_str(&format!(
-        "One hop, ping-pong, {} batches per size after {} warm-up, {} µs pause between batches; load after: {}\n\n",
+        "One hop, ping-pong, {} batches per size after {} warm-up, {} µs pause between batches{}; load after: {}\n\n",
         a.batches,
         a.warmup,
         a.pause_us,
+        if a.scrub_kib > 0 {
+            format!(", {} KiB of an unrelated buffer written before every hop", a.scrub_kib)
+        } else {
+            String::new()
+        },
         load_average()
     ));
     report.push_str(&latency_table(&procs, &threads));
