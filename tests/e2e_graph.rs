@@ -567,3 +567,80 @@ fn an_interrupted_run_leaves_complete_outputs_and_says_so() {
         .collect();
     assert!(leftovers.is_empty(), "half-written files: {leftovers:?}");
 }
+
+#[test]
+fn a_slow_worker_under_real_time_replay_loses_nothing() {
+    // Real-time replay of 4 s of the corridor, small partitions, and map
+    // workers that take 40 ms more per partition than they need.
+    let work = tmp("slow-realtime");
+    let graph = std::fs::read_to_string(root().join("launch/default.toml")).unwrap();
+    let graph = graph
+        .replace(
+            "args = [\"--recording\", \"../recordings/office.mcap\"]",
+            &format!(
+                "args = [\"--recording\", \"{}\", \"--duration\", \"4\"]",
+                root().join("recordings/corridor.mcap").display()
+            ),
+        )
+        .replace(
+            "args = [\"--model\", \"models/seed-table3.cralc\"]",
+            &format!(
+                "args = [\"--model\", \"{}\", \"--delay-ms\", \"40\"]",
+                root().join("launch/models/seed-table3.cralc").display()
+            ),
+        )
+        .replace(
+            "inputs = { features = \"feature-builder/features\" }",
+            "inputs = { features = \"feature-builder/features\" }\nargs = [\"--max-segments\", \"10\"]",
+        )
+        .replace(
+            "args = [\"--ground-truth\", \"../recordings/office.mcap\", \"--title\", \"office.mcap\"]",
+            "",
+        );
+    let manifest = work.join("slow-realtime.toml");
+    std::fs::write(&manifest, graph).unwrap();
+    let out = work.join("out");
+    let o = run(&[
+        "run",
+        "--manifest",
+        manifest.to_str().unwrap(),
+        "--rate",
+        "1",
+        "--workers",
+        "2",
+        "-q",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let t = text(&o);
+    assert!(!t.contains("MISMATCH") && !t.contains("incomplete"), "{t}");
+    let run_dir = latest(&out);
+    let scans = stats(&run_dir, "scan-reader")["outputs"]["scans"]["batches"]
+        .as_u64()
+        .unwrap();
+    assert!(
+        (18..=23).contains(&scans),
+        "4 s of a 5 Hz recording: {scans} scans"
+    );
+    // Every partition the partitioner made came back labelled, once.
+    let made = stats(&run_dir, "partitioner")["counters"]["partitions"]
+        .as_u64()
+        .unwrap();
+    let labelled = stats(&run_dir, "label-aggregator")["counters"]["partitions"]
+        .as_u64()
+        .unwrap();
+    assert!(made > 4, "small partitions: {made}");
+    assert_eq!(labelled, made);
+    for node in ["scan-reader", "segmenter", "feature-builder", "partitioner"] {
+        let s = stats(&run_dir, node);
+        for (_, p) in s["outputs"].as_object().unwrap() {
+            assert_eq!(p["dropped"].as_u64(), Some(0), "{node} dropped batches");
+        }
+    }
+    // Memory stays bounded: the whole run's peak, as the launcher sampled it.
+    let peak = stats(&run_dir, "lintel-launcher")["counters"]["run_peak_pss_kib"]
+        .as_u64()
+        .unwrap();
+    assert!(peak < 512 * 1024, "peak memory {peak} KiB");
+}
