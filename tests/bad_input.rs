@@ -883,6 +883,34 @@ fn run_with_a_corrupt_chunk_completes_with_data_loss() {
     assert_fails(&o, 3, &["crc.mcap", &format!("byte offset {at}"), "CRC"]);
 }
 
+#[test]
+fn run_with_a_corrupt_first_chunk_replays_the_later_ones() {
+    require_services();
+    let mut raw = Raw::with(
+        mcap::WriteOptions::new()
+            .compression(None)
+            .chunk_size(Some(4000)),
+    );
+    room_recording(&mut raw, 12, |_, _, _, _| {});
+    let mut bytes = raw.finish();
+    // The first chunk (with the channel records): the scan reader reads on.
+    let at = find_nth_record(&bytes, OP_CHUNK, 0);
+    bytes[at + 200] ^= 0x5a;
+    let d = Dir::new();
+    let f = d.file("first.mcap", &bytes);
+    let runs = d.path("runs");
+    let o = lintel(&["run", "-q", "--recording", s(&f), "--out", s(&runs)]);
+    assert_fails(&o, 3, &["first.mcap", &format!("byte offset {at}"), "CRC"]);
+    let stats: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(runs.join("latest/scan-reader.stats.json")).unwrap())
+            .unwrap();
+    let sent = stats["outputs"]["scans"]["batches"].as_u64().unwrap();
+    assert!(
+        sent > 0 && sent < 12,
+        "the scans of the later chunks were replayed: {sent}"
+    );
+}
+
 // ---------------------------------------------------------------- CARMEN: lintel convert carmen
 
 fn flaser(n: usize, ranges: &str, tail: &str) -> String {

@@ -75,11 +75,15 @@ fn load_mcap(args: &Args) -> Result<(Vec<LaserScan>, Option<String>)> {
     let reader = recordings::mcap_io::McapScanReader::open(&args.recording, &topics(&args.remap)?)
         .with_context(|| format!("opening {}", args.recording.display()))?;
     let mut scans = Vec::new();
+    // A damaged part (a bad chunk, one bad message) costs what it holds, not
+    // the rest of the recording: read on, count, report.
+    let (mut lost, mut first_loss): (usize, Option<String>) = (0, None);
     for item in reader {
         match item {
             Ok(s) => scans.push(s),
-            Err(e) if !scans.is_empty() && e.is_data_loss() => {
-                return Ok((scans, Some(e.to_string())))
+            Err(e) if e.is_data_loss() => {
+                lost += 1;
+                first_loss.get_or_insert_with(|| e.to_string());
             }
             Err(e) => {
                 return Err(
@@ -88,7 +92,18 @@ fn load_mcap(args: &Args) -> Result<(Vec<LaserScan>, Option<String>)> {
             }
         }
     }
-    Ok((scans, None))
+    match first_loss {
+        Some(e) if scans.is_empty() => Err(anyhow::anyhow!(
+            "{}: no readable scan ({e})",
+            args.recording.display()
+        )),
+        Some(e) if lost > 1 => Ok((
+            scans,
+            Some(format!("{e} (and {} more unreadable parts)", lost - 1)),
+        )),
+        Some(e) => Ok((scans, Some(e))),
+        None => Ok((scans, None)),
+    }
 }
 
 fn scan_header(scan: &LaserScan, index: u64, stamp_ns: u64) -> ScanHeader {
@@ -111,7 +126,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     if let Some(e) = &cut {
         // Replay what was readable; the run completes "with data loss" (exit 3).
         eprintln!(
-            "warning: {e}; replaying the {} scans read before it",
+            "warning: {e}; replaying the {} scans that could be read",
             scans.len()
         );
         node.count(bus::DATA_LOSS_COUNTER, 1);
