@@ -156,6 +156,9 @@ pub struct SegmentMap {
     candidates: Vec<u32>,
     stamp: Vec<u32>,
     epoch: u32,
+    /// Slots of dead entries, reused for new ones: a map that keeps seeing
+    /// the same building (a looped replay) does not grow.
+    free: Vec<u32>,
 }
 
 /// Geometry of a candidate fusion, on plain values so that observations and
@@ -194,6 +197,7 @@ impl SegmentMap {
             candidates: Vec::new(),
             stamp: Vec::new(),
             epoch: 0,
+            free: Vec::new(),
         }
     }
 
@@ -271,7 +275,11 @@ impl SegmentMap {
         }
         match best {
             None => {
-                let idx = self.entries.len() as u32;
+                let idx = self
+                    .free
+                    .last()
+                    .copied()
+                    .unwrap_or(self.entries.len() as u32);
                 let id = self.next_id;
                 self.next_id += 1;
                 self.stats.created_segments += 1;
@@ -292,8 +300,13 @@ impl SegmentMap {
                     cells: (0, 0, -1, -1),
                 };
                 refit(&mut e);
-                self.entries.push(e);
-                self.stamp.push(0);
+                if self.free.pop().is_some() {
+                    self.entries[idx as usize] = e;
+                    self.stamp[idx as usize] = 0;
+                } else {
+                    self.entries.push(e);
+                    self.stamp.push(0);
+                }
                 self.register(idx);
                 self.mark_dirty(idx);
             }
@@ -356,6 +369,10 @@ impl SegmentMap {
             self.unregister(gone);
             let g = self.entries[gone as usize].clone();
             self.entries[gone as usize].alive = false;
+            // A slot still on the dirty list is freed when that list is next walked.
+            if !self.entries[gone as usize].dirty {
+                self.free.push(gone);
+            }
             if g.emitted_revision.is_some() {
                 self.retired.push(g.id);
                 self.stats.retired += 1;
@@ -537,6 +554,10 @@ impl SegmentMap {
         for idx in dirty {
             let e = &self.entries[idx as usize];
             if !e.alive {
+                if e.dirty {
+                    self.entries[idx as usize].dirty = false;
+                    self.free.push(idx);
+                }
                 continue;
             }
             if !ready(e) {
@@ -550,6 +571,7 @@ impl SegmentMap {
                 let e = &mut self.entries[idx as usize];
                 e.alive = false;
                 e.dirty = false;
+                self.free.push(idx);
                 continue;
             }
             let revision = e.emitted_revision.unwrap_or(0);
