@@ -768,7 +768,6 @@ fn run_ipc(a: IpcArgs) -> anyhow::Result<ExitCode> {
 }
 
 fn run_stitch(a: StitchArgs) -> anyhow::Result<ExitCode> {
-    use stages::features_wire::{encode, SegmentInfo};
     let onto = cralc::load_ontology(&a.model)
         .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("loading model {}", a.model.display()))?;
@@ -801,22 +800,12 @@ fn run_stitch(a: StitchArgs) -> anyhow::Result<ExitCode> {
         let map = recordings::segment_map::read_segment_map(path, scale)
             .with_context(|| format!("reading segment map {}", path.display()))?;
         let geometry: Vec<geometry::Segment> = map.segments.iter().map(|r| r.segment).collect();
-        // The feature builder's records, exactly as the partitioner receives them.
-        let fm = features::build_features(&geometry, &features::FeatureParams::default());
-        let infos: Vec<SegmentInfo> = geometry
-            .iter()
-            .enumerate()
-            .map(|(i, s)| SegmentInfo {
-                id: i as u64,
-                revision: 0,
-                truth: wire::NO_LABEL,
-                core: true,
-                segment: *s,
-            })
-            .collect();
-        let mut records = Vec::new();
-        encode(&infos, &fm, &mut records);
-        eprintln!("stitch: {} ({} segments)...", path.display(), infos.len());
+        let (_, records) = stages::features_wire::segment_map_records(&geometry);
+        eprintln!(
+            "stitch: {} ({} segments)...",
+            path.display(),
+            geometry.len()
+        );
         let r = stages::stitch_check::compare_stitched_with_whole(&onto, &records, &params, &opts)
             .with_context(|| format!("classifying {}", path.display()))?;
         segs += r.segments;
@@ -1039,17 +1028,6 @@ fn process_tree(root: u32) -> Vec<u32> {
     tree
 }
 
-fn pss_of_kib(pid: u32) -> u64 {
-    std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup"))
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find_map(|l| l.strip_prefix("Pss:"))
-                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-        })
-        .unwrap_or(0)
-}
-
 fn run_files(prefix: &str) -> (usize, u64) {
     use std::os::unix::fs::MetadataExt;
     let mut n = 0;
@@ -1098,7 +1076,10 @@ fn run_soak(a: SoakArgs) -> anyhow::Result<ExitCode> {
             bail!("the run ended early ({st})");
         }
         let tree = process_tree(launcher);
-        let pss: u64 = tree.iter().map(|&p| pss_of_kib(p)).sum();
+        let pss: u64 = tree
+            .iter()
+            .filter_map(|&p| crate::launch::supervisor::pss_kib(p))
+            .sum();
         let (files, bytes) = run_files(&prefix);
         rows.push((start.elapsed().as_secs_f64(), tree.len(), pss, files, bytes));
         eprintln!(

@@ -268,7 +268,7 @@ fn ground_partitions(
     max_segments: usize,
     credal: bool,
 ) -> anyhow::Result<()> {
-    use stages::features_wire::{decode, encode, SegmentInfo};
+    use stages::features_wire::decode;
     use stages::partitioner::{partition_records, RecordIndex};
     let onto = cralc::load_ontology(model)
         .map_err(|e| anyhow::anyhow!("{e}"))
@@ -276,21 +276,8 @@ fn ground_partitions(
     let map = recordings::segment_map::read_segment_map(segments, scale)
         .with_context(|| format!("reading segment map {}", segments.display()))?;
     let segs: Vec<geometry::Segment> = map.segments.iter().map(|r| r.segment).collect();
-    // The same features as the pipeline's feature builder.
-    let fm = features::build_features(&segs, &features::FeatureParams::default());
-    let infos: Vec<SegmentInfo> = segs
-        .iter()
-        .enumerate()
-        .map(|(i, s)| SegmentInfo {
-            id: i as u64,
-            revision: 0,
-            truth: wire::NO_LABEL,
-            core: true,
-            segment: *s,
-        })
-        .collect();
-    let mut records = Vec::new();
-    encode(&infos, &fm, &mut records);
+    // The same features and records as the pipeline's feature builder.
+    let (fm, records) = stages::features_wire::segment_map_records(&segs);
     let plan = partition::plan_partitions(
         &fm,
         &segs,

@@ -46,6 +46,27 @@ pub fn encode(segments: &[SegmentInfo], fm: &FeatureMap, out: &mut Vec<FeatureRe
     });
 }
 
+/// The feature builder's records of a whole segment map (ids = indices,
+/// no ground truth), exactly as the partitioner receives them, with the
+/// feature map they encode.
+pub fn segment_map_records(segments: &[Segment]) -> (FeatureMap, Vec<FeatureRecord>) {
+    let fm = features::build_features(segments, &features::FeatureParams::default());
+    let infos: Vec<SegmentInfo> = segments
+        .iter()
+        .enumerate()
+        .map(|(i, s)| SegmentInfo {
+            id: i as u64,
+            revision: 0,
+            truth: wire::NO_LABEL,
+            core: true,
+            segment: *s,
+        })
+        .collect();
+    let mut records = Vec::new();
+    encode(&infos, &fm, &mut records);
+    (fm, records)
+}
+
 /// How many records [`encode`] writes for this map.
 pub fn record_count(segments: &[SegmentInfo], fm: &FeatureMap) -> usize {
     segments.len() + fm.relations.len() + fm.lines.len() + fm.corridors.len()
