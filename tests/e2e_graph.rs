@@ -542,7 +542,7 @@ fn an_interrupted_run_leaves_complete_outputs_and_says_so() {
     let launcher = child.id();
     unsafe { libc::kill(launcher as i32, libc::SIGINT) };
     let status = wait_exit(&mut child, Duration::from_secs(30));
-    assert!(!status.success());
+    assert_eq!(status.code(), Some(130), "an interrupted run exits 130");
     let out =
         std::env::temp_dir().join(format!("lintel-e2e-{}-sigint-outputs", std::process::id()));
     let run = latest(&out);

@@ -129,13 +129,22 @@ pub fn run(args: Args) -> Result<ExitCode> {
         eprintln!("lintel: failed: {}", result.failed.join(", "));
         return Ok(ExitCode::from(1));
     }
+    if result.interrupted {
+        // A stop is not a loss: batches in flight at the stop are simply not
+        // processed, and the outputs hold what was (whole files).
+        if result.report.mismatched_edges > 0 {
+            eprintln!(
+                "lintel: interrupted ({} edge(s) had batches in flight at the stop)",
+                result.report.mismatched_edges
+            );
+        } else {
+            eprintln!("lintel: interrupted");
+        }
+        return Ok(ExitCode::from(130));
+    }
     if result.report.lost > 0 || result.report.mismatched_edges > 0 {
         eprintln!("lintel: completed with data loss");
         return Ok(ExitCode::from(3));
-    }
-    if result.interrupted {
-        eprintln!("lintel: interrupted");
-        return Ok(ExitCode::from(130));
     }
     Ok(ExitCode::SUCCESS)
 }
