@@ -9,12 +9,14 @@
 //! replay through the process graph (`lintel run`) need the service binaries
 //! built next to `lintel` (`cargo build --release --workspace`).
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::io::Cursor;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use recordings::mcap_io::ros2::{self, Header, LaserScanMsg, PoseStampedMsg, Time};
 
@@ -70,11 +72,7 @@ const SMALL_MEMORY: u64 = 768 << 20;
 /// optionally with its address space limited to `memory_limit` bytes.
 fn lintel_with(args: &[&str], memory_limit: Option<u64>) -> Out {
     let mut cmd = Command::new(exe());
-    cmd.args(args)
-        .current_dir(root())
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
+    cmd.args(args).current_dir(root()).stdin(Stdio::null());
     if let Some(limit) = memory_limit {
         // SAFETY: only async-signal-safe setrlimit between fork and exec.
         unsafe {
@@ -90,39 +88,12 @@ fn lintel_with(args: &[&str], memory_limit: Option<u64>) -> Out {
             });
         }
     }
-    let mut child = cmd.spawn().expect("lintel starts");
-    let (mut so, mut se) = (child.stdout.take().unwrap(), child.stderr.take().unwrap());
-    let o = std::thread::spawn(move || {
-        let mut v = Vec::new();
-        std::io::Read::read_to_end(&mut so, &mut v).ok();
-        v
-    });
-    let e = std::thread::spawn(move || {
-        let mut v = Vec::new();
-        std::io::Read::read_to_end(&mut se, &mut v).ok();
-        v
-    });
-    let start = Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
-        }
-        if start.elapsed() > Duration::from_secs(90) {
-            unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
-            std::thread::sleep(Duration::from_secs(5));
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!(
-                "lintel {args:?} hung for 90 s: {}",
-                String::from_utf8_lossy(&e.join().unwrap())
-            );
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    };
+    let o = common::output_within(&mut cmd, Duration::from_secs(90), Duration::from_secs(5));
+    let status = o.status;
     let out = Out {
         code: status.code(),
-        stdout: String::from_utf8_lossy(&o.join().unwrap()).into_owned(),
-        stderr: String::from_utf8_lossy(&e.join().unwrap()).into_owned(),
+        stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
     };
     if status.code().is_none() {
         use std::os::unix::process::ExitStatusExt;

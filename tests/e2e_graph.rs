@@ -6,6 +6,8 @@
 //! The service binaries must be built next to `lintel`
 //! (`cargo build --release --workspace`, as the README's test command does).
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -47,45 +49,11 @@ fn tmp(name: &str) -> PathBuf {
 /// Run lintel to the end, but never hang a test run: a run that takes more
 /// than two minutes is killed and the test fails.
 fn run(args: &[&str]) -> Output {
-    let mut child = lintel()
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("lintel runs");
-    let (mut out, mut err) = (child.stdout.take().unwrap(), child.stderr.take().unwrap());
-    let o = std::thread::spawn(move || {
-        let mut v = Vec::new();
-        std::io::Read::read_to_end(&mut out, &mut v).ok();
-        v
-    });
-    let e = std::thread::spawn(move || {
-        let mut v = Vec::new();
-        std::io::Read::read_to_end(&mut err, &mut v).ok();
-        v
-    });
-    let start = Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
-        }
-        if start.elapsed() > Duration::from_secs(120) {
-            unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
-            std::thread::sleep(Duration::from_secs(8));
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!(
-                "lintel {args:?} hung for two minutes: {}",
-                String::from_utf8_lossy(&e.join().unwrap())
-            );
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    Output {
-        status,
-        stdout: o.join().unwrap(),
-        stderr: e.join().unwrap(),
-    }
+    common::output_within(
+        lintel().args(args),
+        Duration::from_secs(120),
+        Duration::from_secs(8),
+    )
 }
 
 fn text(o: &Output) -> String {

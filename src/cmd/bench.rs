@@ -1028,21 +1028,16 @@ fn process_tree(root: u32) -> Vec<u32> {
     tree
 }
 
+/// How many files a run has in shared memory and iceoryx2's directory, and their size on disk.
 fn run_files(prefix: &str) -> (usize, u64) {
     use std::os::unix::fs::MetadataExt;
-    let mut n = 0;
-    let mut bytes = 0;
-    for dir in ["/dev/shm", "/tmp/iceoryx2/services", "/tmp/iceoryx2/nodes"] {
-        if let Ok(entries) = std::fs::read_dir(dir) {
-            for e in entries.flatten() {
-                if e.file_name().to_string_lossy().starts_with(prefix) {
-                    n += 1;
-                    bytes += e.metadata().map(|m| m.blocks() * 512).unwrap_or(0);
-                }
-            }
-        }
-    }
-    (n, bytes)
+    let files = bus::ipc::run_files(prefix);
+    let bytes = files
+        .iter()
+        .filter_map(|p| std::fs::symlink_metadata(p).ok())
+        .map(|m| m.blocks() * 512)
+        .sum();
+    (files.len(), bytes)
 }
 
 fn run_soak(a: SoakArgs) -> anyhow::Result<ExitCode> {

@@ -1,12 +1,12 @@
 //! `lintel model`: check CRALC ontologies, ground them over a segment map.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
 use cralc::{NodeKind, Ontology};
 use geometry::Label;
+use stages::outputs::write_whole;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -240,9 +240,11 @@ fn ground(
     } else {
         g.network.clone()
     };
-    write_whole(uai, |out| inference::uai::write_uai(&net, out))?;
+    write_whole(uai, |out| Ok(inference::uai::write_uai(&net, out)?))?;
     if let Some(ev) = evidence {
-        write_whole(ev, |out| inference::uai::write_evidence(&g.evidence, out))?;
+        write_whole(ev, |out| {
+            Ok(inference::uai::write_evidence(&g.evidence, out)?)
+        })?;
     }
     let segs = labels.len();
     println!(
@@ -301,9 +303,11 @@ fn ground_partitions(
             g.network.clone()
         };
         let path = dir.join(format!("partition-{:04}.uai", p.id));
-        write_whole(&path, |out| inference::uai::write_uai(&net, out))?;
+        write_whole(&path, |out| Ok(inference::uai::write_uai(&net, out)?))?;
         let ev = dir.join(format!("partition-{:04}.uai.evid", p.id));
-        write_whole(&ev, |out| inference::uai::write_evidence(&g.evidence, out))?;
+        write_whole(&ev, |out| {
+            Ok(inference::uai::write_evidence(&g.evidence, out)?)
+        })?;
         variables += net.variables.len();
     }
     println!(
@@ -315,28 +319,4 @@ fn ground_partitions(
         variables
     );
     Ok(())
-}
-
-/// Writes `path` through a temporary file beside it that is renamed over it
-/// once complete: an existing file is never left half-written.
-fn write_whole(
-    path: &Path,
-    write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
-) -> anyhow::Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".partial");
-    let tmp = PathBuf::from(tmp);
-    let result = (|| -> anyhow::Result<()> {
-        let file =
-            std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        let mut out = std::io::BufWriter::new(file);
-        write(&mut out)?;
-        out.flush()?;
-        std::fs::rename(&tmp, path)?;
-        Ok(())
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.with_context(|| format!("writing {}", path.display()))
 }

@@ -10,6 +10,7 @@ use geometry::{
     latest_revisions, point_coverage, MapSegment, Point2, ScanRef, Segment, Segmenter,
     SegmenterParams,
 };
+use stages::outputs::write_whole_file;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -147,22 +148,9 @@ fn write_pictures(dir: &Path, title: &str, segments: &[MapSegment]) -> anyhow::R
         pic.add_segment(m.segment, render::Paint::Unlabelled);
     }
     pic.subtitle(format!("{} fused segments", segments.len()));
-    write_whole(&dir.join("map.svg"), |tmp| Ok(pic.write_svg(tmp)?))?;
-    write_whole(&dir.join("map.png"), |tmp| Ok(pic.write_png(tmp, 1600)?))?;
+    write_whole_file(&dir.join("map.svg"), |tmp| Ok(pic.write_svg(tmp)?))?;
+    write_whole_file(&dir.join("map.png"), |tmp| Ok(pic.write_png(tmp, 1600)?))?;
     Ok(())
-}
-
-/// Writes `path` through `write` into a temporary file beside it, renamed
-/// over `path` once complete: an existing file is never left half-written.
-fn write_whole(path: &Path, write: impl FnOnce(&Path) -> anyhow::Result<()>) -> anyhow::Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".partial");
-    let tmp = PathBuf::from(tmp);
-    let result = write(&tmp).and_then(|()| Ok(std::fs::rename(&tmp, path)?));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.with_context(|| format!("writing {}", path.display()))
 }
 
 fn median_length(segments: &[MapSegment]) -> f64 {
@@ -229,9 +217,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let labels = dir.join("labels.json");
         let text = serde_json::to_string_pretty(&labels_json(&run.segments))?;
-        write_whole(&labels, |tmp| {
-            std::fs::write(tmp, &text).map_err(anyhow::Error::from)
-        })?;
+        write_whole_file(&labels, |tmp| Ok(std::fs::write(tmp, &text)?))?;
         write_pictures(&dir, &name, &run.segments)?;
         let (near, near_long) = if args.coverage {
             let segs: Vec<Segment> = run.segments.iter().map(|m| m.segment).collect();

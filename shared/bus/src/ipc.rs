@@ -279,12 +279,19 @@ fn resource_dirs() -> Vec<std::path::PathBuf> {
     ]
 }
 
-/// Remove every file of a run (all names starting with `prefix`) from shared
-/// memory and iceoryx2's root directory. Call only when no process of the run
-/// is alive. Returns the number of files removed.
-pub fn remove_run_files(prefix: &str) -> usize {
-    fn walk(dir: &std::path::Path, prefix: &str, removed: &mut usize) {
-        let Ok(entries) = std::fs::read_dir(dir) else {
+/// Visit every file below iceoryx2's resource directories (shared memory and
+/// its root directory) with its path and name, and each directory after its
+/// contents.
+fn walk_resources(
+    file: &mut dyn FnMut(&std::path::Path, &str),
+    dir: &mut dyn FnMut(&std::path::Path, &str),
+) {
+    fn walk(
+        at: &std::path::Path,
+        file: &mut dyn FnMut(&std::path::Path, &str),
+        dir: &mut dyn FnMut(&std::path::Path, &str),
+    ) {
+        let Ok(entries) = std::fs::read_dir(at) else {
             return;
         };
         for e in entries.flatten() {
@@ -292,25 +299,52 @@ pub fn remove_run_files(prefix: &str) -> usize {
             let name = e.file_name().to_string_lossy().to_string();
             match e.file_type() {
                 Ok(t) if t.is_dir() => {
-                    walk(&path, prefix, removed);
-                    // Per-node directories are named by node id; drop them once empty.
-                    if name.chars().all(|c| c.is_ascii_digit()) {
-                        let _ = std::fs::remove_dir(&path);
-                    }
+                    walk(&path, file, dir);
+                    dir(&path, &name);
                 }
-                Ok(_) if name.starts_with(prefix) => {
-                    if std::fs::remove_file(&path).is_ok() {
-                        *removed += 1;
-                    }
-                }
-                _ => {}
+                Ok(_) => file(&path, &name),
+                Err(_) => {}
             }
         }
     }
-    let mut removed = 0;
     for d in resource_dirs() {
-        walk(&d, prefix, &mut removed);
+        walk(&d, file, dir);
     }
+}
+
+/// Every file of a run (all names starting with `prefix`) in shared memory
+/// and iceoryx2's root directory.
+pub fn run_files(prefix: &str) -> Vec<std::path::PathBuf> {
+    let mut found = Vec::new();
+    walk_resources(
+        &mut |path, name| {
+            if name.starts_with(prefix) {
+                found.push(path.to_path_buf());
+            }
+        },
+        &mut |_, _| {},
+    );
+    found
+}
+
+/// Remove every file of a run (all names starting with `prefix`) from shared
+/// memory and iceoryx2's root directory. Call only when no process of the run
+/// is alive. Returns the number of files removed.
+pub fn remove_run_files(prefix: &str) -> usize {
+    let mut removed = 0;
+    walk_resources(
+        &mut |path, name| {
+            if name.starts_with(prefix) && std::fs::remove_file(path).is_ok() {
+                removed += 1;
+            }
+        },
+        // Per-node directories are named by node id; drop them once empty.
+        &mut |path, name| {
+            if name.chars().all(|c| c.is_ascii_digit()) {
+                let _ = std::fs::remove_dir(path);
+            }
+        },
+    );
     removed
 }
 
@@ -319,35 +353,17 @@ pub fn remove_run_files(prefix: &str) -> usize {
 /// `global_mgmt` file) to everyone. Returns the number of files changed.
 pub fn restrict_run_files(prefix: &str) -> usize {
     use std::os::unix::fs::PermissionsExt;
-    fn walk(dir: &std::path::Path, prefix: &str, changed: &mut usize) {
-        let Ok(entries) = std::fs::read_dir(dir) else {
-            return;
-        };
-        for e in entries.flatten() {
-            let name = e.file_name().to_string_lossy().to_string();
-            match e.file_type() {
-                Ok(t) if t.is_dir() => walk(&e.path(), prefix, changed),
-                Ok(_) if name.starts_with(prefix) => {
-                    if let Ok(m) = e.metadata() {
-                        let mode = m.permissions().mode() & 0o777;
-                        if mode & 0o077 != 0
-                            && std::fs::set_permissions(
-                                e.path(),
-                                std::fs::Permissions::from_mode(mode & 0o700),
-                            )
-                            .is_ok()
-                        {
-                            *changed += 1;
-                        }
-                    }
-                }
-                _ => {}
+    let mut changed = 0;
+    for path in run_files(prefix) {
+        if let Ok(m) = std::fs::symlink_metadata(&path) {
+            let mode = m.permissions().mode() & 0o777;
+            if mode & 0o077 != 0
+                && std::fs::set_permissions(&path, std::fs::Permissions::from_mode(mode & 0o700))
+                    .is_ok()
+            {
+                changed += 1;
             }
         }
-    }
-    let mut changed = 0;
-    for d in resource_dirs() {
-        walk(&d, prefix, &mut changed);
     }
     changed
 }
@@ -356,15 +372,9 @@ pub fn restrict_run_files(prefix: &str) -> usize {
 /// `kill -9`, or crashed), with files still on disk.
 pub fn stale_run_prefixes() -> Vec<String> {
     let mut found = std::collections::BTreeSet::new();
-    fn walk(dir: &std::path::Path, found: &mut std::collections::BTreeSet<String>) {
-        let Ok(entries) = std::fs::read_dir(dir) else {
-            return;
-        };
-        for e in entries.flatten() {
-            let name = e.file_name().to_string_lossy().to_string();
-            if e.file_type().map(|t| t.is_dir()).unwrap_or(false) {
-                walk(&e.path(), found);
-            } else if let Some(rest) = name.strip_prefix("lintel_") {
+    walk_resources(
+        &mut |_, name| {
+            if let Some(rest) = name.strip_prefix("lintel_") {
                 let mut parts = rest.splitn(3, '_');
                 if let (Some(pid), Some(tag), Some(_)) = (parts.next(), parts.next(), parts.next())
                 {
@@ -375,11 +385,9 @@ pub fn stale_run_prefixes() -> Vec<String> {
                     }
                 }
             }
-        }
-    }
-    for d in resource_dirs() {
-        walk(&d, &mut found);
-    }
+        },
+        &mut |_, _| {},
+    );
     found.into_iter().collect()
 }
 

@@ -18,6 +18,7 @@ use wire::{Labels, WireLabel};
 
 use crate::convert::label_from_wire;
 use crate::metrics::Confusion;
+use crate::outputs::write_whole;
 
 #[derive(clap::Parser, Debug, Clone)]
 #[command(
@@ -313,15 +314,15 @@ pub fn write_outputs(
         segments: &'a [LabelledSegment],
     }
     // Streamed to the file: a million segments never sit in memory as text.
-    write_atomic_with(&dir.join("labels.json"), |w| {
+    write_whole(&dir.join("labels.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &LabelsFile { segments })?;
         Ok(())
     })?;
-    write_atomic(
-        &dir.join("summary.json"),
-        &serde_json::to_vec_pretty(summary)?,
-    )?;
-    write_atomic_with(&dir.join("labels.csv"), |w| {
+    write_whole(&dir.join("summary.json"), |w| {
+        serde_json::to_writer_pretty(&mut *w, summary)?;
+        Ok(())
+    })?;
+    write_whole(&dir.join("labels.csv"), |w| {
         use std::io::Write;
         w.write_all(b"id,x1,y1,x2,y2,label,confidence,partition,truth\n")?;
         for s in segments {
@@ -342,37 +343,6 @@ pub fn write_outputs(
         Ok(())
     })?;
     Ok(())
-}
-
-/// Write a file through a buffered writer to `<path>.partial`, then rename
-/// it into place: a reader never sees half a file.
-pub fn write_atomic_with(
-    path: &std::path::Path,
-    fill: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<()>,
-) -> Result<()> {
-    let tmp = path.with_extension(format!(
-        "{}.partial",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
-    ));
-    let f = std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-    let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
-    fill(&mut w).with_context(|| format!("writing {}", tmp.display()))?;
-    let f = w
-        .into_inner()
-        .map_err(|e| anyhow::anyhow!("writing {}: {}", tmp.display(), e.error()))?;
-    f.sync_all().ok();
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("renaming {} into place", tmp.display()))?;
-    Ok(())
-}
-
-pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
-    let tmp = path.with_extension(format!(
-        "{}.partial",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
-    ));
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path)
 }
 
 #[cfg(test)]

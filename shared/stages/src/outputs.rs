@@ -10,6 +10,35 @@ use serde::Serialize;
 
 use crate::label_aggregator::{LabelledSegment, MapSummary};
 
+/// Write `path` through `write`, which fills a temporary file beside it
+/// (`<path>.partial`, given by path); renamed over `path` once complete and
+/// removed on error, so an existing file is never left half-written.
+pub fn write_whole_file(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".partial");
+    let tmp = std::path::PathBuf::from(tmp);
+    let result = write(&tmp).and_then(|()| Ok(std::fs::rename(&tmp, path)?));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.with_context(|| format!("writing {}", path.display()))
+}
+
+/// [`write_whole_file`] through a buffered writer.
+pub fn write_whole(
+    path: &Path,
+    fill: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<()>,
+) -> Result<()> {
+    write_whole_file(path, |tmp| {
+        let f =
+            std::fs::File::create(tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
+        fill(&mut w)?;
+        w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+        Ok(())
+    })
+}
+
 /// `map.svg` and `map.png` of the labelled map.
 pub fn write_pictures(
     dir: &Path,

@@ -88,7 +88,14 @@ pub fn compare_stitched_with_whole(
     let type_node = onto
         .node_by_name(abox::TYPE_PARTITION)
         .context("the model has no segment-type partition")?;
-    let values = &onto.nodes[type_node].values;
+    // The type variable's value of each label, looked up once.
+    let value_of = |label: Label| {
+        onto.nodes[type_node]
+            .values
+            .iter()
+            .position(|name| name.parse::<Label>().ok() == Some(label))
+    };
+    let values: Vec<Option<usize>> = Label::ALL.iter().map(|&l| value_of(l)).collect();
     let mut evidence = g.evidence.clone();
     for (i, s) in whole.segments.iter().enumerate() {
         let label = stitched.get(&s.id).copied();
@@ -96,10 +103,7 @@ pub fn compare_stitched_with_whole(
             agree += 1;
         }
         if let (Some(label), Some(var)) = (label, g.var(type_node, i)) {
-            if let Some(v) = values
-                .iter()
-                .position(|name| name.parse::<Label>().ok() == Some(label))
-            {
+            if let Some(v) = values[label.index()] {
                 evidence.push((var, v));
             }
         }
