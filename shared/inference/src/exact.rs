@@ -375,6 +375,71 @@ fn add_inputs(
     }
 }
 
+/// The table over `dims` (last dim fastest) holding the sum of `inputs`
+/// (each: strides along `dims`, values).
+///
+/// Built from the fastest dims outward: an input whose slowest dim is `j` is
+/// constant along dims `..j`, so it is added once into the table over dims
+/// `j..`, which is then repeated along the slower dims. In a clique's
+/// bucket every pairwise factor (u, v) reaches only from u's dim on, and the
+/// whole bucket costs a few passes over the table instead of one per factor.
+fn cluster_table(
+    dims: &[usize],
+    inputs: &[(Vec<usize>, &[f64])],
+    counter: &mut Vec<usize>,
+) -> Vec<f64> {
+    let m = dims.len();
+    let mut suffix = vec![1usize; m + 1];
+    for j in (0..m).rev() {
+        suffix[j] = suffix[j + 1] * dims[j];
+    }
+    let level = |st: &[usize]| st.iter().position(|&s| s != 0).unwrap_or(m);
+    // `table` holds the sum of the inputs of levels >= `built`, over dims
+    // `built..`; it grows by repeating itself, so only its first level is zeroed.
+    let mut table: Vec<f64> = Vec::new();
+    let mut built = m + 1;
+    let mut level_inputs: Vec<(Vec<usize>, &[f64])> = Vec::new();
+    for j in (0..=m).rev() {
+        level_inputs.clear();
+        level_inputs.extend(
+            inputs
+                .iter()
+                .filter(|(st, _)| level(st) == j)
+                .map(|(st, vals)| (st[j..].to_vec(), *vals)),
+        );
+        if level_inputs.is_empty() {
+            continue;
+        }
+        if built > m {
+            table.reserve_exact(suffix[0]);
+            table.resize(suffix[j], 0.0);
+        } else {
+            repeat_to(&mut table, suffix[j]);
+        }
+        built = j;
+        if j == m {
+            for (_, vals) in &level_inputs {
+                table[0] += vals[0];
+            }
+        } else {
+            add_inputs(&mut table, &dims[j..], &level_inputs, counter);
+        }
+    }
+    if built > m {
+        return vec![0.0; suffix[0]];
+    }
+    repeat_to(&mut table, suffix[0]);
+    table
+}
+
+/// Repeats `table` until it has `want` entries (its length divides `want`).
+fn repeat_to(table: &mut Vec<f64>, want: usize) {
+    while table.len() < want {
+        let n = table.len().min(want - table.len());
+        table.extend_from_within(..n);
+    }
+}
+
 /// Adds `vals` (over a scope whose strides along the cluster dims are `st`)
 /// into `out` (over dims `dims`, last dim contiguous), a row of the last dim
 /// at a time: for small tables, where [`add_inputs`]' block set-up would cost
@@ -417,11 +482,6 @@ fn add_rows(out: &mut [f64], dims: &[usize], st: &[usize], vals: &[f64], counter
             counter[j] = 0;
         }
     }
-}
-
-/// Adds one input into `out`; see [`add_inputs`].
-fn add_into(out: &mut [f64], dims: &[usize], st: &[usize], vals: &[f64], counter: &mut Vec<usize>) {
-    add_inputs(out, dims, &[(st.to_vec(), vals)], counter);
 }
 
 /// Strides of a sub-scope along the dims of `full` (0 where absent), using a
@@ -489,7 +549,6 @@ pub(crate) fn solve_exact(p: &Problem, ord: &Ordering, max_marginals: bool) -> O
         vars.push(v);
         let dims: Vec<usize> = vars.iter().map(|&u| cards[u]).collect();
         let size: usize = dims.iter().product();
-        let mut table = vec![0.0; size];
         let mut inputs: Vec<(Vec<usize>, &[f64])> = Vec::new();
         for &fi in &bucket_factors[i] {
             let f = &p.factors[fi];
@@ -501,7 +560,8 @@ pub(crate) fn solve_exact(p: &Problem, ord: &Ordering, max_marginals: bool) -> O
             let st = strides_along(&vars, &cv[..cv.len() - 1], cards, &mut slot);
             inputs.push((st, &buckets[c].message));
         }
-        add_inputs(&mut table, &dims, &inputs, &mut counter);
+        let table = cluster_table(&dims, &inputs, &mut counter);
+        debug_assert_eq!(table.len(), size);
         drop(inputs);
         let cv = cards[v];
         let message = row_maxima(&table, cv);
@@ -571,25 +631,41 @@ fn downward_pass(p: &Problem, buckets: &mut [Bucket], slot: &mut [usize]) -> Vec
         let b = &mut rest[0];
         let d = b.vars.len();
         let dims: Vec<usize> = b.vars.iter().map(|&u| cards[u]).collect();
-        // Belief of the cluster, in place (decoding is done): its table plus
-        // the message from the parent.
-        if b.parent.is_some() {
-            let st = strides_along(&b.vars, &b.vars[..d - 1], cards, slot);
-            add_into(&mut b.table, &dims, &st, &down[i], &mut counter);
-        }
-        let belief = &b.table;
+        // Belief of the cluster: its table plus the message from the parent.
+        // That message is over `vars[..d - 1]`, which index the table's rows
+        // in the same order, so row r gets `down[i][r]`. Decoding is done:
+        // the belief replaces the table in place, and a leaf (no child to
+        // send to) does not store it at all.
         let cv = dims[d - 1];
         let mut m = vec![f64::NEG_INFINITY; cv];
-        for row in belief.chunks_exact(cv) {
-            for (mk, &r) in m.iter_mut().zip(row) {
-                if r > *mk {
-                    *mk = r;
+        let leaf = children[i].is_empty();
+        if b.parent.is_some() {
+            let from_parent = std::mem::take(&mut down[i]);
+            debug_assert_eq!(from_parent.len() * cv, b.table.len());
+            for (row, &dr) in b.table.chunks_exact_mut(cv).zip(&from_parent) {
+                for (mk, x) in m.iter_mut().zip(row) {
+                    let t = *x + dr;
+                    if !leaf {
+                        *x = t;
+                    }
+                    if t > *mk {
+                        *mk = t;
+                    }
+                }
+            }
+        } else {
+            for row in b.table.chunks_exact(cv) {
+                for (mk, &r) in m.iter_mut().zip(row) {
+                    if r > *mk {
+                        *mk = r;
+                    }
                 }
             }
         }
         mm[b.vars[d - 1]] = m;
         // Messages to the children: belief minus the child's own message,
         // maximised onto the child's separator.
+        let belief = &b.table;
         for &c in &children[i] {
             let cb = &before[c];
             let sep = &cb.vars[..cb.vars.len() - 1];
@@ -598,6 +674,8 @@ fn downward_pass(p: &Problem, buckets: &mut [Bucket], slot: &mut [usize]) -> Vec
             max_minus_into(&mut out, &cb.message, belief, &dims, &st, &mut counter);
             down[c] = out;
         }
+        // Its children have their messages: the table is not needed again.
+        b.table = Vec::new();
     }
     // Each bucket's max-marginal must also include the other components' optima.
     let roots: Vec<usize> = (0..nb).filter(|&i| buckets[i].parent.is_none()).collect();
@@ -720,6 +798,10 @@ mod tests {
                 .collect();
             let mut got = vec![0.5; size];
             add_inputs(&mut got, &cards, &inputs, &mut counter);
+            let built = cluster_table(&cards, &inputs, &mut counter);
+            for (e, (b, g)) in built.iter().zip(&got).enumerate() {
+                assert!((b + 0.5 - g).abs() < 1e-12, "case {case}, entry {e}: cluster_table {b} vs {g}");
+            }
             for (e, g) in got.iter().enumerate() {
                 // Digits of entry e, last variable fastest.
                 let mut x = vec![0usize; d];
