@@ -57,7 +57,14 @@ enum G {
     Or(Vec<G>),
 }
 
-fn g_and(parts: Vec<G>) -> G {
+fn g_and(mut parts: Vec<G>) -> G {
+    // Most conjunctions are already flat (tests of variables): keep the Vec.
+    if parts.len() > 1 && parts.iter().all(|p| matches!(p, G::Test(..) | G::Or(_))) {
+        return G::And(parts);
+    }
+    if parts.len() == 1 && !matches!(parts[0], G::Const(true)) {
+        return parts.pop().unwrap();
+    }
     let mut out = Vec::new();
     for p in parts {
         match p {
@@ -74,7 +81,13 @@ fn g_and(parts: Vec<G>) -> G {
     }
 }
 
-fn g_or(parts: Vec<G>) -> G {
+fn g_or(mut parts: Vec<G>) -> G {
+    if parts.len() > 1 && parts.iter().all(|p| matches!(p, G::Test(..) | G::And(_))) {
+        return G::Or(parts);
+    }
+    if parts.len() == 1 && !matches!(parts[0], G::Const(false)) {
+        return parts.pop().unwrap();
+    }
     let mut out = Vec::new();
     for p in parts {
         match p {
@@ -134,6 +147,45 @@ struct Grounder<'a> {
     label_ids: IdMap<String, usize>,
     labels: Vec<String>,
     aux: usize,
+    /// CPT (lower, upper) by [`cpt_shape`].
+    cpt_cache: std::collections::HashMap<Vec<u64>, (Vec<f64>, Vec<f64>)>,
+}
+
+/// What a node's CPT at one individual depends on: the node, its parents'
+/// cardinalities, and its row conditions and inclusions with each variable
+/// replaced by its place among the (sorted) parents.
+fn cpt_shape(
+    id: NodeId,
+    parents: &[VarId],
+    cards: &[usize],
+    conds: &[Option<G>],
+    incl: &G,
+) -> Vec<u64> {
+    fn encode(g: &G, parents: &[VarId], out: &mut Vec<u64>) {
+        match g {
+            G::Const(b) => out.extend([0, *b as u64]),
+            G::Test(v, m) => {
+                let at = parents
+                    .binary_search(v)
+                    .expect("a test's variable is a parent");
+                out.extend([1, at as u64, *m]);
+            }
+            G::And(xs) | G::Or(xs) => {
+                out.extend([if matches!(g, G::And(_)) { 2 } else { 3 }, xs.len() as u64]);
+                xs.iter().for_each(|x| encode(x, parents, out));
+            }
+        }
+    }
+    let mut key = vec![id as u64, cards.len() as u64];
+    key.extend(cards.iter().map(|&c| c as u64));
+    for c in conds {
+        match c {
+            None => key.push(4),
+            Some(g) => encode(g, parents, &mut key),
+        }
+    }
+    encode(incl, parents, &mut key);
+    key
 }
 
 /// Enumerates configurations of `cards` with the last position fastest (UAI order).
@@ -373,6 +425,25 @@ impl Grounder<'_> {
         incl.vars(&mut parents);
         parents.sort_unstable();
         let cards: Vec<usize> = parents.iter().map(|&v| self.card(v)).collect();
+        // Individuals of one node whose conditions have the same shape over
+        // their parents (every pair's `Neighbour`, say) share one table.
+        let shape = cpt_shape(id, &parents, &cards, &conds, &incl);
+        if let Some((lower, upper)) = self.cpt_cache.get(&shape) {
+            let table = if lower == upper {
+                Table::Point(lower.clone())
+            } else {
+                Table::Interval {
+                    lower: lower.clone(),
+                    upper: upper.clone(),
+                }
+            };
+            let v = self.net.add_variable(name, k);
+            let mut scope = parents;
+            scope.push(v);
+            self.net.add_factor(scope, table);
+            self.node_vars.insert((id, x), v);
+            return Ok(());
+        }
         let default = node.rows.iter().position(|r| r.condition.is_none());
         let mut lower = Vec::new();
         let mut upper = Vec::new();
@@ -442,6 +513,7 @@ impl Grounder<'_> {
         if let Some(e) = failure {
             return Err(e);
         }
+        self.cpt_cache.insert(shape, (lower.clone(), upper.clone()));
         let v = self.net.add_variable(name, k);
         let mut scope = parents;
         scope.push(v);
@@ -471,6 +543,7 @@ pub fn ground_ontology(onto: &Ontology, abox: &ABox) -> Result<GroundNetwork, Gr
         label_ids: IdMap::default(),
         labels: Vec::new(),
         aux: 0,
+        cpt_cache: Default::default(),
     };
     let mut evidence = Evidence::new();
     for (r, role) in onto.roles.iter().enumerate() {
