@@ -52,6 +52,8 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(5);
+    // As the map worker does.
+    stages::map_worker::keep_freed_memory();
     let onto = cralc::load_ontology(&model).expect("loading the model");
     let file = recordings::segment_map::read_segment_map(std::path::Path::new(&map), 1.0)
         .expect("reading the campus map");
@@ -74,14 +76,31 @@ fn main() {
     if std::env::var("LINTEL_STATS").is_ok() {
         // Shape of the partitions' networks: variables, hidden, induced width.
         let mut widths = std::collections::BTreeMap::<usize, usize>::new();
+        let mut wtime = std::collections::BTreeMap::<usize, (f64, f64)>::new();
         let (mut vars, mut hidden, mut entries) = (0usize, 0usize, 0usize);
         for d in &parts {
             let g = stages::classify::ground_map(&onto, &d.geometry(), &d.features).unwrap();
+            let t = Instant::now();
             let sol = inference::solve_map(&g.network, &g.evidence, &opts).unwrap();
+            let el = t.elapsed().as_secs_f64();
+            let mut o2 = opts.clone();
+            o2.max_marginals = false;
+            let t = Instant::now();
+            let _ = inference::solve_map(&g.network, &g.evidence, &o2).unwrap();
+            let el2 = t.elapsed().as_secs_f64();
+            let e = wtime.entry(sol.stats.induced_width).or_insert((0.0, 0.0));
+            e.0 += el;
+            e.1 += el2;
             vars += g.network.variables.len();
             hidden += sol.stats.hidden_variables;
             entries = entries.max(sol.stats.max_cluster_entries);
             *widths.entry(sol.stats.induced_width).or_default() += 1;
+        }
+        for (w, (mm, plain)) in &wtime {
+            println!(
+                "induced width {w}: {} partitions, solve {:.3} s with max-marginals, {:.3} s without (dominance pruning)",
+                widths[w], mm, plain
+            );
         }
         println!("variables {vars}, hidden {hidden}, largest cluster {entries} entries, partitions by induced width {widths:?}");
     }

@@ -54,7 +54,22 @@ pub fn partition_labels(decoded: &Decoded, c: &Classification) -> Vec<WireLabel>
         .collect()
 }
 
+/// Exact MAP allocates and frees cluster tables of megabytes per partition;
+/// glibc would hand that memory back to the kernel after a partition and
+/// fault it in again, zeroed, for the next (a tenth of the worker's time on
+/// the campus). Keep it: the worker's memory stays at its largest partition's.
+pub fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator thresholds; called before the
+    // worker allocates its tables.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+    }
+}
+
 pub fn run(node: &Node, args: Args) -> Result<()> {
+    keep_freed_memory();
     let onto = cralc::load_ontology(&args.model)
         .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("loading model {}", args.model.display()))?;
