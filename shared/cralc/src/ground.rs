@@ -148,7 +148,7 @@ struct Grounder<'a> {
     labels: Vec<String>,
     aux: usize,
     /// CPT (lower, upper) by [`cpt_shape`].
-    cpt_cache: std::collections::HashMap<Vec<u64>, (Vec<f64>, Vec<f64>)>,
+    cpt_cache: IdMap<Vec<u64>, (Vec<f64>, Vec<f64>)>,
 }
 
 /// What a node's CPT at one individual depends on: the node, its parents'

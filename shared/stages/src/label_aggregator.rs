@@ -292,8 +292,6 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     let mut summary = summarise(&out, stitcher.partitions(), stitcher.workers());
     summary.interrupted = interrupted;
     if let Some(dir) = dir {
-        write_outputs(&dir, &out, &summary)
-            .with_context(|| format!("writing outputs to {}", dir.display()))?;
         let title = args
             .title
             .as_ref()
@@ -301,8 +299,22 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
             .and_then(|p| p.file_name())
             .map(|n| format!("lintel · {}", n.to_string_lossy()))
             .unwrap_or_else(|| "lintel labelled map".into());
-        crate::outputs::write_pictures(&dir, &title, &out, &summary)?;
-        crate::outputs::write_scene_mcap(&dir, &out)?;
+        // The workers are done: the three writers share the cores (a
+        // million-segment map takes seconds each).
+        std::thread::scope(|scope| -> Result<()> {
+            let pictures =
+                scope.spawn(|| crate::outputs::write_pictures(&dir, &title, &out, &summary));
+            let scene = scope.spawn(|| crate::outputs::write_scene_mcap(&dir, &out));
+            let tables = write_outputs(&dir, &out, &summary)
+                .with_context(|| format!("writing outputs to {}", dir.display()));
+            let pictures = pictures
+                .join()
+                .unwrap_or_else(|_| Err(anyhow::anyhow!("writing map.svg/map.png panicked")));
+            let scene = scene
+                .join()
+                .unwrap_or_else(|_| Err(anyhow::anyhow!("writing labels.mcap panicked")));
+            tables.and(pictures).and(scene)
+        })?;
     }
     node.count("segments", out.len() as u64);
     node.count("partitions", stitcher.partitions() as u64);
