@@ -800,7 +800,10 @@ mod tests {
             add_inputs(&mut got, &cards, &inputs, &mut counter);
             let built = cluster_table(&cards, &inputs, &mut counter);
             for (e, (b, g)) in built.iter().zip(&got).enumerate() {
-                assert!((b + 0.5 - g).abs() < 1e-12, "case {case}, entry {e}: cluster_table {b} vs {g}");
+                assert!(
+                    (b + 0.5 - g).abs() < 1e-12,
+                    "case {case}, entry {e}: cluster_table {b} vs {g}"
+                );
             }
             for (e, g) in got.iter().enumerate() {
                 // Digits of entry e, last variable fastest.
