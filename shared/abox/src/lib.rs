@@ -49,55 +49,149 @@ pub fn segment_individual(i: usize) -> String {
 /// `i`. It carries every fact lintel computes; ground a model over
 /// `abox.restricted_to(&model)` to keep only what that model reads.
 pub fn segment_map_abox(segments: &[Segment], features: &FeatureMap) -> ABox {
+    build_abox(segments, features, &Reads::All)
+}
+
+/// [`segment_map_abox`] restricted to what `onto` reads, built directly:
+/// equal to `segment_map_abox(..).restricted_to(onto)`, without making the
+/// facts the model ignores (a map worker grounds one per partition).
+pub fn segment_map_abox_for(onto: &Ontology, segments: &[Segment], features: &FeatureMap) -> ABox {
+    build_abox(
+        segments,
+        features,
+        &Reads::Model(cralc::ModelReads::of(onto)),
+    )
+}
+
+enum Reads<'a> {
+    All,
+    Model(cralc::ModelReads<'a>),
+}
+
+/// Each name's answer, asked once per ABox (the builder asks per fact).
+struct Keep<'a> {
+    reads: &'a Reads<'a>,
+    seen: std::cell::RefCell<Vec<(u8, &'static str, bool)>>,
+}
+
+impl Keep<'_> {
+    fn ask(&self, kind: u8, name: &'static str) -> bool {
+        let Reads::Model(m) = self.reads else {
+            return true;
+        };
+        if let Some(&(_, _, k)) = self
+            .seen
+            .borrow()
+            .iter()
+            .find(|(c, n, _)| *c == kind && *n == name)
+        {
+            return k;
+        }
+        let k = match kind {
+            0 => m.sort(name),
+            1 => m.concept(name),
+            2 => m.role(name),
+            _ => m.attribute(name),
+        };
+        self.seen.borrow_mut().push((kind, name, k));
+        k
+    }
+    fn sort(&self, n: &'static str) -> bool {
+        self.ask(0, n)
+    }
+    fn concept(&self, n: &'static str) -> bool {
+        self.ask(1, n)
+    }
+    fn role(&self, n: &'static str) -> bool {
+        self.ask(2, n)
+    }
+    fn attribute(&self, n: &'static str) -> bool {
+        self.ask(3, n)
+    }
+}
+
+fn build_abox(segments: &[Segment], features: &FeatureMap, reads: &Reads) -> ABox {
+    let keep = Keep {
+        reads,
+        seen: Default::default(),
+    };
     let mut abox = ABox::new();
-    // Unique generated names of fixed sorts: adding cannot fail.
     let add = |abox: &mut ABox, name: String, sort: &str| {
         abox.add_individual(name, sort)
             .expect("generated names are unique")
     };
-    for i in 0..segments.len() {
-        add(&mut abox, segment_individual(i), SEGMENT_SORT);
+    let attr = |abox: &mut ABox, name: &'static str, i: IndividualId, v: f64| {
+        if keep.attribute(name) {
+            abox.set_attribute(name, i, v);
+        }
+    };
+    let concept = |abox: &mut ABox, name: &'static str, i: IndividualId| {
+        if keep.concept(name) {
+            abox.assert_concept(name, i, true);
+        }
+    };
+    let role = |abox: &mut ABox, name: &'static str, s: IndividualId, o: IndividualId| {
+        if keep.role(name) {
+            abox.assert_role(name, s, o);
+        }
+    };
+    let segments_kept = keep.sort(SEGMENT_SORT);
+    if segments_kept {
+        for i in 0..segments.len() {
+            add(&mut abox, segment_individual(i), SEGMENT_SORT);
+        }
     }
-    let lines: Vec<IndividualId> = (0..features.lines.len())
-        .map(|j| add(&mut abox, format!("line{j}"), LINE_SORT))
-        .collect();
+    let lines: Vec<IndividualId> = if keep.sort(LINE_SORT) {
+        (0..features.lines.len())
+            .map(|j| add(&mut abox, format!("line{j}"), LINE_SORT))
+            .collect()
+    } else {
+        Vec::new()
+    };
     for (j, line) in features.lines.iter().enumerate() {
-        abox.set_attribute("length", lines[j], line.length);
-        abox.set_attribute("aligned_length", lines[j], line.aligned_length);
+        if let Some(&lj) = lines.get(j) {
+            attr(&mut abox, "length", lj, line.length);
+            attr(&mut abox, "aligned_length", lj, line.aligned_length);
+        }
     }
-    for (i, f) in features.segments.iter().enumerate().take(segments.len()) {
-        abox.set_attribute("length", i, f.length);
-        if let Some(d) = f.depth {
-            abox.set_attribute("depth", i, d);
-        }
-        if let Some(a) = f.angle_to_line {
-            abox.set_attribute("angle_to_line", i, a);
-        }
-        if let Some(a) = f.angle_to_corridor {
-            abox.set_attribute("angle_to_corridor", i, a);
-        }
-        abox.set_attribute("neighbours", i, f64::from(f.neighbours));
-        if f.single_aligned {
-            abox.assert_concept("SingleAligned", i, true);
-        }
-        if f.sharp_turn {
-            abox.assert_concept("SharpTurn", i, true);
-        }
-        if let Some(l) = f.line {
-            if let Some(&li) = lines.get(l) {
-                abox.assert_concept("InLine", i, true);
-                abox.assert_role("partOf", i, li);
-                abox.set_attribute("line_length", i, features.lines[l].length);
+    if segments_kept {
+        for (i, f) in features.segments.iter().enumerate().take(segments.len()) {
+            attr(&mut abox, "length", i, f.length);
+            if let Some(d) = f.depth {
+                attr(&mut abox, "depth", i, d);
+            }
+            if let Some(a) = f.angle_to_line {
+                attr(&mut abox, "angle_to_line", i, a);
+            }
+            if let Some(a) = f.angle_to_corridor {
+                attr(&mut abox, "angle_to_corridor", i, a);
+            }
+            attr(&mut abox, "neighbours", i, f64::from(f.neighbours));
+            if f.single_aligned {
+                concept(&mut abox, "SingleAligned", i);
+            }
+            if f.sharp_turn {
+                concept(&mut abox, "SharpTurn", i);
+            }
+            // A segment on a line (the line may be dropped, its facts here not).
+            if let Some(l) = f.line.filter(|&l| l < features.lines.len()) {
+                concept(&mut abox, "InLine", i);
+                if let Some(&li) = lines.get(l) {
+                    role(&mut abox, "partOf", i, li);
+                }
+                attr(&mut abox, "line_length", i, features.lines[l].length);
                 if features.lines[l].start == i {
-                    abox.assert_concept("StartLine", i, true);
+                    concept(&mut abox, "StartLine", i);
                 }
                 if features.lines[l].end == i {
-                    abox.assert_concept("EndLine", i, true);
+                    concept(&mut abox, "EndLine", i);
                 }
             }
         }
     }
-    // Pair individuals, in a deterministic order.
+    if !keep.sort(PAIR_SORT) {
+        return abox;
+    }
     let mut pairs: BTreeMap<(usize, usize), Vec<RelationKind>> = BTreeMap::new();
     for r in &features.relations {
         if r.a < segments.len() && r.b < segments.len() && r.a != r.b {
@@ -106,19 +200,20 @@ pub fn segment_map_abox(segments: &[Segment], features: &FeatureMap) -> ABox {
     }
     for ((a, b), kinds) in pairs {
         let p = add(&mut abox, format!("p{a}_{b}"), PAIR_SORT);
-        abox.assert_role("first", p, a);
-        abox.assert_role("second", p, b);
+        if segments_kept {
+            role(&mut abox, "first", p, a);
+            role(&mut abox, "second", p, b);
+        }
         for k in kinds {
-            abox.assert_concept(k.name(), p, true);
+            concept(&mut abox, k.name(), p);
             if k == RelationKind::Neighbours {
-                abox.assert_concept("Neighbour", p, true);
+                concept(&mut abox, "Neighbour", p);
             }
         }
     }
     abox
 }
 
-/// Asserts each known label on its segment (segment `i` = individual `i`).
 pub fn add_labels(abox: &mut ABox, labels: &[Option<Label>]) {
     for (i, l) in labels.iter().enumerate() {
         if let Some(l) = l {
@@ -166,6 +261,46 @@ mod tests {
             Segment::from_coords(3.1, -0.1, 4.0, -0.1),
             Segment::from_coords(4.1, 0.0, 8.0, 0.0),
         ]
+    }
+
+    /// Built for a model, the ABox equals the whole one restricted to that
+    /// model, for every shipped model and for models without lines or pairs.
+    #[test]
+    fn abox_for_a_model_equals_the_restricted_whole() {
+        // Two walls of a corridor with door gaps, and a stub between them.
+        let mut segs = Vec::new();
+        for y in [0.0, 2.0] {
+            for k in 0..8 {
+                let x = k as f64 * 2.0;
+                segs.push(Segment::from_coords(x, y, x + 1.0, y));
+            }
+        }
+        segs.push(Segment::from_coords(5.0, 0.1, 5.0, 0.6));
+        let fm = build_features(&segs, &FeatureParams::default());
+        let whole = segment_map_abox(&segs, &fm);
+        for name in ["InLine", "StartLine", "Neighbour"] {
+            assert!(
+                whole.concept_assertions.iter().any(|a| a.concept == name),
+                "the test map has {name} facts"
+            );
+        }
+        assert!(whole.role_assertions.iter().any(|r| r.role == "partOf"));
+        let models = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch/models");
+        let mut texts: Vec<String> = std::fs::read_dir(&models)
+            .unwrap()
+            .map(|e| std::fs::read_to_string(e.unwrap().path()).unwrap())
+            .collect();
+        texts.push("sort Segment\npartition SegType : Segment = {Door, Wall, Other}\nP(SegType) = (0.3, 0.4, 0.3)\n".into());
+        texts.push("sort Pair\nobserved concept Neighbour : Pair\n".into());
+        assert!(texts.len() >= 7);
+        for text in &texts {
+            let onto = cralc::parse_ontology(text, "test.cralc").unwrap();
+            assert_eq!(
+                segment_map_abox_for(&onto, &segs, &fm),
+                whole.restricted_to(&onto),
+                "model:\n{text}"
+            );
+        }
     }
 
     #[test]

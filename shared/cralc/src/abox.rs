@@ -141,42 +141,70 @@ impl ABox {
     /// read by its features. Individuals keep their relative order (so the
     /// ids of individuals added first, before any dropped one, do not change).
     pub fn restricted_to(&self, onto: &crate::Ontology) -> ABox {
-        use crate::{NameRef, NodeKind};
+        let reads = ModelReads::of(onto);
         let mut out = ABox::new();
         let mut map = vec![None; self.individuals.len()];
         for (i, ind) in self.individuals.iter().enumerate() {
-            if onto.sort_by_name(&ind.sort).is_some() {
+            if reads.sort(&ind.sort) {
                 map[i] = out.add_individual(ind.name.clone(), ind.sort.clone()).ok();
             }
         }
-        let attrs: std::collections::HashSet<&str> = onto
-            .nodes
-            .iter()
-            .filter_map(|n| match &n.kind {
-                NodeKind::Feature { attribute, .. } => Some(attribute.as_str()),
-                _ => None,
-            })
-            .collect();
         let m = |i: IndividualId| map.get(i).copied().flatten();
         for a in &self.concept_assertions {
-            let known = matches!(onto.lookup(&a.concept), Some(NameRef::Member(..)))
-                || matches!(onto.lookup(&a.concept), Some(NameRef::Node(n)) if onto.nodes[n].is_boolean());
-            if let (true, Some(i)) = (known, m(a.individual)) {
+            if let (true, Some(i)) = (reads.concept(&a.concept), m(a.individual)) {
                 out.assert_concept(a.concept.clone(), i, a.holds);
             }
         }
         for r in &self.role_assertions {
-            if let (Some(_), Some(s), Some(o)) =
-                (onto.role_by_name(&r.role), m(r.subject), m(r.object))
-            {
+            if let (true, Some(s), Some(o)) = (reads.role(&r.role), m(r.subject), m(r.object)) {
                 out.assert_role(r.role.clone(), s, o);
             }
         }
         for a in &self.attributes {
-            if let (true, Some(i)) = (attrs.contains(a.attribute.as_str()), m(a.individual)) {
+            if let (true, Some(i)) = (reads.attribute(&a.attribute), m(a.individual)) {
                 out.set_attribute(a.attribute.clone(), i, a.value);
             }
         }
         out
+    }
+}
+
+/// Which ABox names a model reads: sorts, concepts (a partition's member or
+/// a Boolean node), roles and feature attributes. An ABox builder asks it
+/// before asserting, so facts the model ignores are never made
+/// ([`ABox::restricted_to`] drops them afterwards, with the same result).
+pub struct ModelReads<'a> {
+    onto: &'a crate::Ontology,
+    attributes: Vec<&'a str>,
+}
+
+impl<'a> ModelReads<'a> {
+    pub fn of(onto: &'a crate::Ontology) -> Self {
+        let attributes = onto
+            .nodes
+            .iter()
+            .filter_map(|n| match &n.kind {
+                crate::NodeKind::Feature { attribute, .. } => Some(attribute.as_str()),
+                _ => None,
+            })
+            .collect();
+        ModelReads { onto, attributes }
+    }
+    pub fn sort(&self, name: &str) -> bool {
+        self.onto.sort_by_name(name).is_some()
+    }
+    pub fn concept(&self, name: &str) -> bool {
+        use crate::NameRef;
+        match self.onto.lookup(name) {
+            Some(NameRef::Member(..)) => true,
+            Some(NameRef::Node(n)) => self.onto.nodes[n].is_boolean(),
+            _ => false,
+        }
+    }
+    pub fn role(&self, name: &str) -> bool {
+        self.onto.role_by_name(name).is_some()
+    }
+    pub fn attribute(&self, name: &str) -> bool {
+        self.attributes.contains(&name)
     }
 }

@@ -24,7 +24,7 @@ mod ground;
 
 pub use abox::{
     ABox, AttributeValue, ConceptAssertion, DuplicateIndividual, Individual, IndividualId,
-    RoleAssertion,
+    ModelReads, RoleAssertion,
 };
 pub use facts::GroundError;
 pub use ground::{ground_ontology, GroundNetwork, MAX_CPT_PARENTS, MAX_DETERMINISTIC_PARENTS};

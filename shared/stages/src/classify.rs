@@ -30,7 +30,7 @@ pub fn ground_map(
     segments: &[Segment],
     fm: &FeatureMap,
 ) -> Result<cralc::GroundNetwork> {
-    let abox = abox::segment_map_abox(segments, fm).restricted_to(onto);
+    let abox = abox::segment_map_abox_for(onto, segments, fm);
     cralc::ground_ontology(onto, &abox).context("grounding the model over the map")
 }
 
