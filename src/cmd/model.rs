@@ -293,9 +293,8 @@ fn ground_partitions(
     let mut variables = 0;
     for p in &plan.partitions {
         let decoded = decode(&partition_records(&records, &index, &p.core, &p.halo));
-        let ab =
-            abox::segment_map_abox(&decoded.geometry(), &decoded.features).restricted_to(&onto);
-        let g = cralc::ground_ontology(&onto, &ab)
+        // Exactly as the map worker grounds it.
+        let g = stages::classify::ground_map(&onto, &decoded.geometry(), &decoded.features)
             .with_context(|| format!("grounding {} over partition {}", model.display(), p.id))?;
         let net = if g.network.is_credal() && !credal {
             g.precise_at_centre()

@@ -21,7 +21,7 @@
 
 use std::collections::BTreeMap;
 
-use cralc::{ABox, GroundNetwork, IndividualId, Ontology};
+use cralc::{ABox, GroundNetwork, IndividualId, ModelReads, Ontology};
 use features::{FeatureMap, RelationKind};
 use geometry::{Label, Segment};
 
@@ -47,101 +47,50 @@ pub fn segment_individual(i: usize) -> String {
 
 /// The ABox of a segment map (see the crate docs). Segment `i` is individual
 /// `i`. It carries every fact lintel computes; ground a model over
-/// `abox.restricted_to(&model)` to keep only what that model reads.
+/// `abox.restricted_to(&model)` to keep only what that model reads (or build
+/// that directly with [`segment_map_abox_for`]).
 pub fn segment_map_abox(segments: &[Segment], features: &FeatureMap) -> ABox {
-    build_abox(segments, features, &Reads::All)
+    build_abox(segments, features, None)
 }
 
 /// [`segment_map_abox`] restricted to what `onto` reads, built directly:
 /// equal to `segment_map_abox(..).restricted_to(onto)`, without making the
 /// facts the model ignores (a map worker grounds one per partition).
 pub fn segment_map_abox_for(onto: &Ontology, segments: &[Segment], features: &FeatureMap) -> ABox {
-    build_abox(
-        segments,
-        features,
-        &Reads::Model(cralc::ModelReads::of(onto)),
-    )
+    build_abox(segments, features, Some(&ModelReads::of(onto)))
 }
 
-enum Reads<'a> {
-    All,
-    Model(cralc::ModelReads<'a>),
-}
-
-/// Each name's answer, asked once per ABox (the builder asks per fact).
-struct Keep<'a> {
-    reads: &'a Reads<'a>,
-    seen: std::cell::RefCell<Vec<(u8, &'static str, bool)>>,
-}
-
-impl Keep<'_> {
-    fn ask(&self, kind: u8, name: &'static str) -> bool {
-        let Reads::Model(m) = self.reads else {
-            return true;
-        };
-        if let Some(&(_, _, k)) = self
-            .seen
-            .borrow()
-            .iter()
-            .find(|(c, n, _)| *c == kind && *n == name)
-        {
-            return k;
-        }
-        let k = match kind {
-            0 => m.sort(name),
-            1 => m.concept(name),
-            2 => m.role(name),
-            _ => m.attribute(name),
-        };
-        self.seen.borrow_mut().push((kind, name, k));
-        k
-    }
-    fn sort(&self, n: &'static str) -> bool {
-        self.ask(0, n)
-    }
-    fn concept(&self, n: &'static str) -> bool {
-        self.ask(1, n)
-    }
-    fn role(&self, n: &'static str) -> bool {
-        self.ask(2, n)
-    }
-    fn attribute(&self, n: &'static str) -> bool {
-        self.ask(3, n)
-    }
-}
-
-fn build_abox(segments: &[Segment], features: &FeatureMap, reads: &Reads) -> ABox {
-    let keep = Keep {
-        reads,
-        seen: Default::default(),
-    };
+/// The segment map's facts; with `reads`, only those the model reads.
+fn build_abox(segments: &[Segment], features: &FeatureMap, reads: Option<&ModelReads>) -> ABox {
     let mut abox = ABox::new();
+    // Unique generated names of fixed sorts: adding cannot fail.
     let add = |abox: &mut ABox, name: String, sort: &str| {
         abox.add_individual(name, sort)
             .expect("generated names are unique")
     };
     let attr = |abox: &mut ABox, name: &'static str, i: IndividualId, v: f64| {
-        if keep.attribute(name) {
+        if reads.is_none_or(|r| r.attribute(name)) {
             abox.set_attribute(name, i, v);
         }
     };
     let concept = |abox: &mut ABox, name: &'static str, i: IndividualId| {
-        if keep.concept(name) {
+        if reads.is_none_or(|r| r.concept(name)) {
             abox.assert_concept(name, i, true);
         }
     };
     let role = |abox: &mut ABox, name: &'static str, s: IndividualId, o: IndividualId| {
-        if keep.role(name) {
+        if reads.is_none_or(|r| r.role(name)) {
             abox.assert_role(name, s, o);
         }
     };
-    let segments_kept = keep.sort(SEGMENT_SORT);
+    let sort_kept = |name: &str| reads.is_none_or(|r| r.sort(name));
+    let segments_kept = sort_kept(SEGMENT_SORT);
     if segments_kept {
         for i in 0..segments.len() {
             add(&mut abox, segment_individual(i), SEGMENT_SORT);
         }
     }
-    let lines: Vec<IndividualId> = if keep.sort(LINE_SORT) {
+    let lines: Vec<IndividualId> = if sort_kept(LINE_SORT) {
         (0..features.lines.len())
             .map(|j| add(&mut abox, format!("line{j}"), LINE_SORT))
             .collect()
@@ -189,9 +138,10 @@ fn build_abox(segments: &[Segment], features: &FeatureMap, reads: &Reads) -> ABo
             }
         }
     }
-    if !keep.sort(PAIR_SORT) {
+    if !sort_kept(PAIR_SORT) {
         return abox;
     }
+    // Pair individuals, in a deterministic order.
     let mut pairs: BTreeMap<(usize, usize), Vec<RelationKind>> = BTreeMap::new();
     for r in &features.relations {
         if r.a < segments.len() && r.b < segments.len() && r.a != r.b {
@@ -214,6 +164,7 @@ fn build_abox(segments: &[Segment], features: &FeatureMap, reads: &Reads) -> ABo
     abox
 }
 
+/// Asserts each known label on its segment (segment `i` = individual `i`).
 pub fn add_labels(abox: &mut ABox, labels: &[Option<Label>]) {
     for (i, l) in labels.iter().enumerate() {
         if let Some(l) = l {

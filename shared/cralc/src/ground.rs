@@ -147,8 +147,8 @@ struct Grounder<'a> {
     label_ids: IdMap<String, usize>,
     labels: Vec<String>,
     aux: usize,
-    /// CPT (lower, upper) by [`cpt_shape`].
-    cpt_cache: IdMap<Vec<u64>, (Vec<f64>, Vec<f64>)>,
+    /// CPT by [`cpt_shape`].
+    cpt_cache: IdMap<Vec<u64>, Table>,
 }
 
 /// What a node's CPT at one individual depends on: the node, its parents'
@@ -428,100 +428,89 @@ impl Grounder<'_> {
         // Individuals of one node whose conditions have the same shape over
         // their parents (every pair's `Neighbour`, say) share one table.
         let shape = cpt_shape(id, &parents, &cards, &conds, &incl);
-        if let Some((lower, upper)) = self.cpt_cache.get(&shape) {
+        let table = if let Some(t) = self.cpt_cache.get(&shape) {
+            t.clone()
+        } else {
+            let default = node.rows.iter().position(|r| r.condition.is_none());
+            let mut lower = Vec::new();
+            let mut upper = Vec::new();
+            let mut failure = None;
+            for_each_config(&cards, |cfg| {
+                let val = |v: VarId| cfg[parents.iter().position(|&p| p == v).unwrap()];
+                // The first row whose condition holds, and whether another does too.
+                let mut first = None;
+                let mut several = false;
+                for (i, c) in conds.iter().enumerate() {
+                    if c.as_ref().is_some_and(|g| g.eval(&val)) {
+                        if first.is_some() {
+                            several = true;
+                            break;
+                        }
+                        first = Some(i);
+                    }
+                }
+                let row = match (first, several) {
+                    (None, _) => default,
+                    (Some(i), false) => Some(i),
+                    (Some(i), true) => {
+                        failure.get_or_insert(GroundError::Overlap {
+                            node: node.name.clone(),
+                            individual: self.ind(x).to_string(),
+                        });
+                        Some(i)
+                    }
+                };
+                let forced_false = node.is_boolean() && !incl.eval(&val);
+                match row {
+                    _ if forced_false => {
+                        lower.extend([1.0, 0.0]);
+                        upper.extend([1.0, 0.0]);
+                    }
+                    Some(r) => {
+                        for p in &node.rows[r].probs {
+                            let (lo, hi) = p.bounds();
+                            lower.push(lo);
+                            upper.push(hi);
+                        }
+                    }
+                    None if node.rows.is_empty() && !node.inclusions.is_empty() => {
+                        // `C ⊑ D` alone: C is possible where D holds, with unknown probability.
+                        lower.extend([0.0, 0.0]);
+                        upper.extend([1.0, 1.0]);
+                    }
+                    None if node.rows.is_empty() => {
+                        // Observed without a model: uniform (evidence fixes it).
+                        lower.extend(std::iter::repeat_n(1.0 / k as f64, k));
+                        upper.extend(std::iter::repeat_n(1.0 / k as f64, k));
+                    }
+                    None if node.is_boolean() => {
+                        lower.extend([1.0, 0.0]);
+                        upper.extend([1.0, 0.0]);
+                    }
+                    None => {
+                        failure.get_or_insert(GroundError::Uncovered {
+                            node: node.name.clone(),
+                            individual: self.ind(x).to_string(),
+                        });
+                        lower.extend(std::iter::repeat_n(1.0 / k as f64, k));
+                        upper.extend(std::iter::repeat_n(1.0 / k as f64, k));
+                    }
+                }
+            });
+            if let Some(e) = failure {
+                return Err(e);
+            }
             let table = if lower == upper {
-                Table::Point(lower.clone())
+                Table::Point(lower)
             } else {
-                Table::Interval {
-                    lower: lower.clone(),
-                    upper: upper.clone(),
-                }
+                Table::Interval { lower, upper }
             };
-            let v = self.net.add_variable(name, k);
-            let mut scope = parents;
-            scope.push(v);
-            self.net.add_factor(scope, table);
-            self.node_vars.insert((id, x), v);
-            return Ok(());
-        }
-        let default = node.rows.iter().position(|r| r.condition.is_none());
-        let mut lower = Vec::new();
-        let mut upper = Vec::new();
-        let mut failure = None;
-        for_each_config(&cards, |cfg| {
-            let val = |v: VarId| cfg[parents.iter().position(|&p| p == v).unwrap()];
-            // The first row whose condition holds, and whether another does too.
-            let mut first = None;
-            let mut several = false;
-            for (i, c) in conds.iter().enumerate() {
-                if c.as_ref().is_some_and(|g| g.eval(&val)) {
-                    if first.is_some() {
-                        several = true;
-                        break;
-                    }
-                    first = Some(i);
-                }
-            }
-            let row = match (first, several) {
-                (None, _) => default,
-                (Some(i), false) => Some(i),
-                (Some(i), true) => {
-                    failure.get_or_insert(GroundError::Overlap {
-                        node: node.name.clone(),
-                        individual: self.ind(x).to_string(),
-                    });
-                    Some(i)
-                }
-            };
-            let forced_false = node.is_boolean() && !incl.eval(&val);
-            match row {
-                _ if forced_false => {
-                    lower.extend([1.0, 0.0]);
-                    upper.extend([1.0, 0.0]);
-                }
-                Some(r) => {
-                    for p in &node.rows[r].probs {
-                        let (lo, hi) = p.bounds();
-                        lower.push(lo);
-                        upper.push(hi);
-                    }
-                }
-                None if node.rows.is_empty() && !node.inclusions.is_empty() => {
-                    // `C ⊑ D` alone: C is possible where D holds, with unknown probability.
-                    lower.extend([0.0, 0.0]);
-                    upper.extend([1.0, 1.0]);
-                }
-                None if node.rows.is_empty() => {
-                    // Observed without a model: uniform (evidence fixes it).
-                    lower.extend(std::iter::repeat_n(1.0 / k as f64, k));
-                    upper.extend(std::iter::repeat_n(1.0 / k as f64, k));
-                }
-                None if node.is_boolean() => {
-                    lower.extend([1.0, 0.0]);
-                    upper.extend([1.0, 0.0]);
-                }
-                None => {
-                    failure.get_or_insert(GroundError::Uncovered {
-                        node: node.name.clone(),
-                        individual: self.ind(x).to_string(),
-                    });
-                    lower.extend(std::iter::repeat_n(1.0 / k as f64, k));
-                    upper.extend(std::iter::repeat_n(1.0 / k as f64, k));
-                }
-            }
-        });
-        if let Some(e) = failure {
-            return Err(e);
-        }
-        self.cpt_cache.insert(shape, (lower.clone(), upper.clone()));
+            self.cpt_cache.insert(shape, table.clone());
+            table
+        };
         let v = self.net.add_variable(name, k);
         let mut scope = parents;
         scope.push(v);
-        let table = if lower == upper {
-            Table::Point(lower)
-        } else {
-            Table::Interval { lower, upper }
-        };
         self.net.add_factor(scope, table);
         self.node_vars.insert((id, x), v);
         Ok(())
