@@ -226,32 +226,64 @@ fn max_minus_into(
     }
 }
 
+/// `belief - up` over the child's separator when that separator holds every
+/// variable of the cluster (so the max of [`max_minus_into`] is over one
+/// entry): walked in the separator's order, with the strides `belief_st` of
+/// its dims `dims` in the belief. Where `up` is -inf the result is -inf.
+fn minus_permuted(
+    up: &[f64],
+    belief: &[f64],
+    dims: &[usize],
+    belief_st: &[usize],
+    counter: &mut Vec<usize>,
+) -> Vec<f64> {
+    let (outer, block) = block_layout(dims);
+    let off = block_offsets(dims, belief_st, outer);
+    let mut out = Vec::with_capacity(up.len());
+    counter.clear();
+    counter.resize(outer, 0);
+    let mut ix = 0usize;
+    for ups in up.chunks_exact(block) {
+        let src = &belief[ix..];
+        out.extend(ups.iter().zip(&off).map(|(&u, &o)| {
+            if u == f64::NEG_INFINITY {
+                f64::NEG_INFINITY
+            } else {
+                src[o] - u
+            }
+        }));
+        let mut j = outer;
+        while j > 0 {
+            j -= 1;
+            counter[j] += 1;
+            ix += belief_st[j];
+            if counter[j] < dims[j] {
+                break;
+            }
+            ix -= belief_st[j] * dims[j];
+            counter[j] = 0;
+        }
+    }
+    out
+}
+
 /// Maximum of each run of `c` entries (no NaN in the tables: plain compares).
 fn row_maxima(table: &[f64], c: usize) -> Vec<f64> {
+    let mut out = Vec::with_capacity(table.len() / c.max(1));
+    push_row_maxima(&mut out, table, c);
+    out
+}
+
+/// Appends the maximum of each run of `c` entries of `rows` to `out`.
+fn push_row_maxima(out: &mut Vec<f64>, rows: &[f64], c: usize) {
+    let max = |m: f64, x: f64| if x > m { x } else { m };
     match c {
-        2 => table
-            .chunks_exact(2)
-            .map(|r| if r[1] > r[0] { r[1] } else { r[0] })
-            .collect(),
-        3 => table
-            .chunks_exact(3)
-            .map(|r| {
-                let m = if r[1] > r[0] { r[1] } else { r[0] };
-                if r[2] > m {
-                    r[2]
-                } else {
-                    m
-                }
-            })
-            .collect(),
-        _ => table
-            .chunks_exact(c)
-            .map(|r| {
-                r.iter()
-                    .copied()
-                    .fold(f64::NEG_INFINITY, |m, x| if x > m { x } else { m })
-            })
-            .collect(),
+        2 => out.extend(rows.chunks_exact(2).map(|r| max(r[0], r[1]))),
+        3 => out.extend(rows.chunks_exact(3).map(|r| max(max(r[0], r[1]), r[2]))),
+        _ => out.extend(
+            rows.chunks_exact(c)
+                .map(|r| r.iter().copied().fold(f64::NEG_INFINITY, max)),
+        ),
     }
 }
 
@@ -282,24 +314,49 @@ const EXPANDED_ENTRIES: usize = 1 << 13;
 /// would cost more than the additions), and all inputs are added block by
 /// block, so the block stays in cache instead of the whole table being
 /// streamed once per input.
+#[cfg(test)]
 fn add_inputs(
-    out: &mut [f64],
+    out: &mut Vec<f64>,
     dims: &[usize],
     inputs: &[(Vec<usize>, &[f64])],
     counter: &mut Vec<usize>,
 ) {
-    if inputs.is_empty() {
-        return;
-    }
+    let len = out.len();
+    add_inputs_blocked(out, None, len, dims, inputs, counter, |_| {});
+}
+
+/// [`add_inputs`], and more:
+/// - with `src`, `out` starts empty and grows to `len` entries, entry `e`
+///   starting as `src[e % src.len()]` (a table repeated along its slower
+///   dims): each block is copied from `src` and gets its inputs while it is
+///   in cache, instead of the repeated table being written in one pass and
+///   read back in another. `src.len()` must be a multiple of the block
+///   ([`fills_by_blocks`]).
+/// - `on_block` sees each finished block, in order (the bucket's message is
+///   taken from it while it is in cache).
+fn add_inputs_blocked(
+    out: &mut Vec<f64>,
+    src: Option<&[f64]>,
+    len: usize,
+    dims: &[usize],
+    inputs: &[(Vec<usize>, &[f64])],
+    counter: &mut Vec<usize>,
+    mut on_block: impl FnMut(&[f64]),
+) {
     let (outer, block) = block_layout(dims);
-    if out.len() < SMALL_TABLE {
+    if len < SMALL_TABLE || inputs.is_empty() {
+        if let Some(src) = src {
+            out.extend_from_slice(src);
+            repeat_to(out, len);
+        }
         for (st, vals) in inputs {
             add_rows(out, dims, st, vals, counter);
         }
+        on_block(out);
         return;
     }
+    debug_assert!(src.is_none_or(|s| s.len() % block == 0));
     // Gathering ahead pays only when the expanded rows are reused.
-    let out_len = out.len();
     let reads: Vec<BlockRead> = inputs
         .iter()
         .map(|(st, vals)| {
@@ -309,7 +366,7 @@ fn add_inputs(
             let off = block_offsets(dims, st, outer);
             if off.iter().enumerate().all(|(i, &o)| o == i) {
                 BlockRead::Contiguous
-            } else if vals.len() * block <= EXPANDED_ENTRIES.min(out_len / 4) {
+            } else if vals.len() * block <= EXPANDED_ENTRIES.min(len / 4) {
                 let last = *off.iter().max().unwrap_or(&0);
                 let mut e = vec![0.0; vals.len() * block];
                 for ix in 0..vals.len().saturating_sub(last) {
@@ -327,8 +384,11 @@ fn add_inputs(
     counter.clear();
     counter.resize(outer, 0);
     let mut base = 0usize;
-    let len = out.len();
     while base < len {
+        if let Some(src) = src {
+            let from = base % src.len();
+            out.extend_from_slice(&src[from..from + block]);
+        }
         let row = &mut out[base..base + block];
         for ((read, (_, vals)), &ix) in reads.iter().zip(inputs).zip(&idx) {
             match read {
@@ -356,6 +416,7 @@ fn add_inputs(
                 }
             }
         }
+        on_block(row);
         base += block;
         let mut j = outer;
         while j > 0 {
@@ -375,28 +436,41 @@ fn add_inputs(
     }
 }
 
+/// Whether a table over `dims` can be grown block by block from a table
+/// over `dims[k..]` ([`add_inputs_blocked`] with a source): the inner block
+/// must lie within those dims.
+fn fills_by_blocks(dims: &[usize], k: usize) -> bool {
+    let len: usize = dims.iter().product();
+    len >= SMALL_TABLE && block_layout(dims).0 >= k
+}
+
 /// The table over `dims` (last dim fastest) holding the sum of `inputs`
-/// (each: strides along `dims`, values).
+/// (each: strides along `dims`, values), and the maximum of each of its
+/// rows (runs of the last dim): the bucket's message.
 ///
 /// Built from the fastest dims outward: an input whose slowest dim is `j` is
 /// constant along dims `..j`, so it is added once into the table over dims
 /// `j..`, which is then repeated along the slower dims. In a clique's
 /// bucket every pairwise factor (u, v) reaches only from u's dim on, and the
 /// whole bucket costs a few passes over the table instead of one per factor.
+/// Repeating and adding are one pass (the repeated block is copied and gets
+/// its inputs while in cache), and so is the message at the last level.
 fn cluster_table(
     dims: &[usize],
     inputs: &[(Vec<usize>, &[f64])],
     counter: &mut Vec<usize>,
-) -> Vec<f64> {
+) -> (Vec<f64>, Vec<f64>) {
     let m = dims.len();
+    let c = dims.last().copied().unwrap_or(1);
     let mut suffix = vec![1usize; m + 1];
     for j in (0..m).rev() {
         suffix[j] = suffix[j + 1] * dims[j];
     }
     let level = |st: &[usize]| st.iter().position(|&s| s != 0).unwrap_or(m);
     // `table` holds the sum of the inputs of levels >= `built`, over dims
-    // `built..`; it grows by repeating itself, so only its first level is zeroed.
+    // `built..`; each level with inputs grows it along its dims.
     let mut table: Vec<f64> = Vec::new();
+    let mut message: Option<Vec<f64>> = None;
     let mut built = m + 1;
     let mut level_inputs: Vec<(Vec<usize>, &[f64])> = Vec::new();
     for j in (0..=m).rev() {
@@ -410,26 +484,64 @@ fn cluster_table(
         if level_inputs.is_empty() {
             continue;
         }
+        if j == m {
+            table.push(level_inputs.iter().fold(0.0, |t, (_, vals)| t + vals[0]));
+            built = j;
+            continue;
+        }
+        // The last level takes the message from its blocks as they are done.
+        let mut maxima = Vec::new();
+        let on_block = |row: &[f64]| {
+            if j == 0 {
+                push_row_maxima(&mut maxima, row, c);
+            }
+        };
         if built > m {
-            table.reserve_exact(suffix[0]);
             table.resize(suffix[j], 0.0);
+            add_inputs_blocked(
+                &mut table,
+                None,
+                suffix[j],
+                &dims[j..],
+                &level_inputs,
+                counter,
+                on_block,
+            );
+        } else if fills_by_blocks(&dims[j..], built - j) {
+            let src = std::mem::take(&mut table);
+            table.reserve_exact(suffix[j]);
+            add_inputs_blocked(
+                &mut table,
+                Some(&src),
+                suffix[j],
+                &dims[j..],
+                &level_inputs,
+                counter,
+                on_block,
+            );
         } else {
             repeat_to(&mut table, suffix[j]);
+            add_inputs_blocked(
+                &mut table,
+                None,
+                suffix[j],
+                &dims[j..],
+                &level_inputs,
+                counter,
+                on_block,
+            );
         }
         built = j;
-        if j == m {
-            for (_, vals) in &level_inputs {
-                table[0] += vals[0];
-            }
-        } else {
-            add_inputs(&mut table, &dims[j..], &level_inputs, counter);
+        if j == 0 {
+            message = Some(maxima);
         }
     }
     if built > m {
-        return vec![0.0; suffix[0]];
+        table.push(0.0);
     }
     repeat_to(&mut table, suffix[0]);
-    table
+    let message = message.unwrap_or_else(|| row_maxima(&table, c));
+    (table, message)
 }
 
 /// Repeats `table` until it has `want` entries (its length divides `want`).
@@ -560,11 +672,9 @@ pub(crate) fn solve_exact(p: &Problem, ord: &Ordering, max_marginals: bool) -> O
             let st = strides_along(&vars, &cv[..cv.len() - 1], cards, &mut slot);
             inputs.push((st, &buckets[c].message));
         }
-        let table = cluster_table(&dims, &inputs, &mut counter);
+        let (table, message) = cluster_table(&dims, &inputs, &mut counter);
         debug_assert_eq!(table.len(), size);
         drop(inputs);
-        let cv = cards[v];
-        let message = row_maxima(&table, cv);
         let parent = vars[..vars.len() - 1].iter().map(|&u| pos[u]).min();
         match parent {
             Some(pb) => children[pb].push(i),
@@ -637,31 +747,16 @@ fn downward_pass(p: &Problem, buckets: &mut [Bucket], slot: &mut [usize]) -> Vec
         // the belief replaces the table in place, and a leaf (no child to
         // send to) does not store it at all.
         let cv = dims[d - 1];
-        let mut m = vec![f64::NEG_INFINITY; cv];
         let leaf = children[i].is_empty();
-        if b.parent.is_some() {
-            let from_parent = std::mem::take(&mut down[i]);
-            debug_assert_eq!(from_parent.len() * cv, b.table.len());
-            for (row, &dr) in b.table.chunks_exact_mut(cv).zip(&from_parent) {
-                for (mk, x) in m.iter_mut().zip(row) {
-                    let t = *x + dr;
-                    if !leaf {
-                        *x = t;
-                    }
-                    if t > *mk {
-                        *mk = t;
-                    }
-                }
-            }
-        } else {
-            for row in b.table.chunks_exact(cv) {
-                for (mk, &r) in m.iter_mut().zip(row) {
-                    if r > *mk {
-                        *mk = r;
-                    }
-                }
-            }
-        }
+        let from_parent = b.parent.map(|_| std::mem::take(&mut down[i]));
+        debug_assert!(from_parent
+            .as_ref()
+            .is_none_or(|f| f.len() * cv == b.table.len()));
+        let m = match cv {
+            2 => belief_column_maxima::<2>(&mut b.table, from_parent.as_deref(), !leaf).to_vec(),
+            3 => belief_column_maxima::<3>(&mut b.table, from_parent.as_deref(), !leaf).to_vec(),
+            _ => belief_column_maxima_any(&mut b.table, cv, from_parent.as_deref(), !leaf),
+        };
         mm[b.vars[d - 1]] = m;
         // Messages to the children: belief minus the child's own message,
         // maximised onto the child's separator.
@@ -669,10 +764,18 @@ fn downward_pass(p: &Problem, buckets: &mut [Bucket], slot: &mut [usize]) -> Vec
         for &c in &children[i] {
             let cb = &before[c];
             let sep = &cb.vars[..cb.vars.len() - 1];
-            let st = strides_along(&b.vars, sep, cards, slot);
-            let mut out = vec![f64::NEG_INFINITY; cb.message.len()];
-            max_minus_into(&mut out, &cb.message, belief, &dims, &st, &mut counter);
-            down[c] = out;
+            down[c] = if cb.message.len() == belief.len() {
+                // The separator is the whole cluster (a clique's chain of
+                // buckets): each entry of the message has one belief entry.
+                let sep_dims: Vec<usize> = sep.iter().map(|&u| cards[u]).collect();
+                let belief_st = strides_along(sep, &b.vars, cards, slot);
+                minus_permuted(&cb.message, belief, &sep_dims, &belief_st, &mut counter)
+            } else {
+                let st = strides_along(&b.vars, sep, cards, slot);
+                let mut out = vec![f64::NEG_INFINITY; cb.message.len()];
+                max_minus_into(&mut out, &cb.message, belief, &dims, &st, &mut counter);
+                out
+            };
         }
         // Its children have their messages: the table is not needed again.
         b.table = Vec::new();
@@ -696,6 +799,67 @@ fn downward_pass(p: &Problem, buckets: &mut [Bucket], slot: &mut [usize]) -> Vec
         }
     }
     mm
+}
+
+/// Column maxima of a cluster's belief: its table plus, on each row, the
+/// parent's message `down[row]` (no parent: the table itself). With `store`
+/// the table becomes the belief (its children's messages are taken from it).
+/// The cluster variable's `C` values stay in registers.
+fn belief_column_maxima<const C: usize>(
+    table: &mut [f64],
+    down: Option<&[f64]>,
+    store: bool,
+) -> [f64; C] {
+    let max = |m: f64, x: f64| if x > m { x } else { m };
+    let mut m = [f64::NEG_INFINITY; C];
+    match down {
+        Some(down) if store => {
+            for (row, &dr) in table.chunks_exact_mut(C).zip(down) {
+                for k in 0..C {
+                    row[k] += dr;
+                    m[k] = max(m[k], row[k]);
+                }
+            }
+        }
+        Some(down) => {
+            for (row, &dr) in table.chunks_exact(C).zip(down) {
+                for k in 0..C {
+                    m[k] = max(m[k], row[k] + dr);
+                }
+            }
+        }
+        None => {
+            for row in table.chunks_exact(C) {
+                for k in 0..C {
+                    m[k] = max(m[k], row[k]);
+                }
+            }
+        }
+    }
+    m
+}
+
+/// [`belief_column_maxima`] for any number of values.
+fn belief_column_maxima_any(
+    table: &mut [f64],
+    c: usize,
+    down: Option<&[f64]>,
+    store: bool,
+) -> Vec<f64> {
+    let mut m = vec![f64::NEG_INFINITY; c];
+    for (r, row) in table.chunks_exact_mut(c).enumerate() {
+        let dr = down.map_or(0.0, |d| d[r]);
+        for (mk, x) in m.iter_mut().zip(row) {
+            let t = if down.is_some() { *x + dr } else { *x };
+            if store {
+                *x = t;
+            }
+            if t > *mk {
+                *mk = t;
+            }
+        }
+    }
+    m
 }
 
 fn component_roots(buckets: &[Bucket]) -> Vec<usize> {
@@ -762,6 +926,42 @@ mod tests {
         }
     }
 
+    /// `minus_permuted` equals `max_minus_into` when the separator is the
+    /// whole cluster, in any order of its variables.
+    #[test]
+    fn permuted_child_message_equals_the_maximum_over_one_entry() {
+        let mut rng = SplitMix64::new(11);
+        let mut counter = Vec::new();
+        for case in 0..200 {
+            let d = 1 + rng.below(8);
+            let cards: Vec<usize> = (0..d).map(|_| 1 + rng.below(4)).collect();
+            let vars: Vec<usize> = (0..d).collect();
+            let size: usize = cards.iter().product();
+            let mut sep = vars.clone();
+            for k in (1..d).rev() {
+                sep.swap(k, rng.below(k + 1));
+            }
+            let up: Vec<f64> = (0..size)
+                .map(|_| {
+                    if rng.unit() < 0.1 {
+                        f64::NEG_INFINITY
+                    } else {
+                        rng.unit()
+                    }
+                })
+                .collect();
+            let belief: Vec<f64> = (0..size).map(|_| rng.unit()).collect();
+            let mut slot = vec![0usize; d];
+            let st = strides_along(&vars, &sep, &cards, &mut slot);
+            let mut want = vec![f64::NEG_INFINITY; size];
+            max_minus_into(&mut want, &up, &belief, &cards, &st, &mut counter);
+            let sep_dims: Vec<usize> = sep.iter().map(|&v| cards[v]).collect();
+            let belief_st = strides_along(&sep, &vars, &cards, &mut slot);
+            let got = minus_permuted(&up, &belief, &sep_dims, &belief_st, &mut counter);
+            assert_eq!(got, want, "case {case}");
+        }
+    }
+
     /// `add_inputs` against the entry-by-entry definition, on random cluster
     /// shapes and sub-scopes of every size (scalar, contiguous, expanded and
     /// gathered blocks all occur).
@@ -798,7 +998,8 @@ mod tests {
                 .collect();
             let mut got = vec![0.5; size];
             add_inputs(&mut got, &cards, &inputs, &mut counter);
-            let built = cluster_table(&cards, &inputs, &mut counter);
+            let (built, message) = cluster_table(&cards, &inputs, &mut counter);
+            assert_eq!(message, row_maxima(&built, cards[d - 1]), "case {case}");
             for (e, (b, g)) in built.iter().zip(&got).enumerate() {
                 assert!(
                     (b + 0.5 - g).abs() < 1e-12,
