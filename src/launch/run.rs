@@ -343,7 +343,7 @@ fn run_processes(
             .position(|l| l.starts_with("peak memory"))
         {
             report.lines[i] = format!(
-                "peak memory of the run: {:.0} MiB (PSS of all {} processes together, sampled every 0.1 s); {}",
+                "peak memory of the run: {:.0} MiB (PSS of all {} processes together, sampled); {}",
                 memory.peak_kib as f64 / 1024.0,
                 plan.instances.len() + 1,
                 report.lines[i].replace("peak memory: ", "peak RSS ")

@@ -331,28 +331,65 @@ pub fn pss_kib(pid: u32) -> Option<u64> {
         .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
 }
 
+/// Resident pages of a process (`/proc/PID/statm`: kept as counters by the
+/// kernel, so reading it costs the same for a 2 GiB process as for a small one).
+fn resident_pages(pid: u32) -> Option<u64> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/statm")).ok()?;
+    text.split_whitespace().nth(1)?.parse().ok()
+}
+
 /// Peak memory of the whole run: the sum of its processes' PSS, sampled.
+///
+/// PSS means walking every page table (`smaps_rollup`): at 1M segments one
+/// sample costs the launcher about 10 ms, so sampling it every 0.1 s took
+/// a tenth of a core from the workers. A sample is taken at most every
+/// 0.1 s and at least [`PSS_COST_FACTOR`] times its own cost apart, and
+/// sooner when the resident total (cheap to read) has grown by more than
+/// 1/16 since the last one, so a fast rise to the peak is still seen.
 #[derive(Default)]
 pub struct MemorySampler {
     last: Option<Instant>,
+    /// Time between samples that keeps the sampler's own cost small.
+    interval: Duration,
+    /// Resident pages of the run at the last PSS sample.
+    resident_at_last: u64,
     pub peak_kib: u64,
 }
 
+/// A PSS sample is taken no sooner than this many times its own cost after
+/// the last one (so it uses at most ~2 % of a core).
+const PSS_COST_FACTOR: u32 = 50;
+
 impl MemorySampler {
     pub fn sample(&mut self, pids: &[u32]) {
-        if self
-            .last
-            .is_some_and(|t| t.elapsed() < Duration::from_millis(100))
-        {
+        let min = Duration::from_millis(100);
+        let Some(last) = self.last else {
+            self.take(pids);
+            return;
+        };
+        let since = last.elapsed();
+        if since < min {
             return;
         }
-        self.last = Some(Instant::now());
-        let total: u64 = pids
-            .iter()
-            .copied()
-            .chain([std::process::id()])
-            .filter_map(pss_kib)
-            .sum();
+        if since < self.interval {
+            let resident: u64 = self.pids(pids).filter_map(resident_pages).sum();
+            if resident <= self.resident_at_last + self.resident_at_last / 16 {
+                return;
+            }
+        }
+        self.take(pids);
+    }
+
+    fn pids<'a>(&self, pids: &'a [u32]) -> impl Iterator<Item = u32> + 'a {
+        pids.iter().copied().chain([std::process::id()])
+    }
+
+    fn take(&mut self, pids: &[u32]) {
+        let t = Instant::now();
+        self.resident_at_last = self.pids(pids).filter_map(resident_pages).sum();
+        let total: u64 = self.pids(pids).filter_map(pss_kib).sum();
         self.peak_kib = self.peak_kib.max(total);
+        self.interval = t.elapsed() * PSS_COST_FACTOR;
+        self.last = Some(Instant::now());
     }
 }
