@@ -106,6 +106,62 @@ fn exact_map_and_max_marginals_equal_enumeration() {
     );
 }
 
+/// Dense pairwise cliques (the near clutter of a room), with a few variables
+/// hanging off them and tied values: the clique's chain of buckets, where
+/// each child's separator is its parent's whole cluster, must give the MAP
+/// and every max-marginal of enumeration.
+#[test]
+fn dense_cliques_equal_enumeration() {
+    use inference::NetworkKind;
+    let mut rng = SplitMix64::new(11);
+    for case in 0..400 {
+        let clique = 3 + rng.below(5);
+        let hanging = rng.below(3);
+        let mut net = Network::new(NetworkKind::Markov);
+        for v in 0..clique + hanging {
+            net.add_variable(format!("x{v}"), 2 + rng.below(2));
+        }
+        let mut table = |net: &Network, scope: &[usize], rng: &mut SplitMix64| -> Table {
+            let size = net.table_size(scope);
+            // Few distinct values, so ties occur as they do in grounded maps.
+            Table::Point((0..size).map(|_| 0.5 + rng.below(4) as f64).collect())
+        };
+        for a in 0..clique {
+            let t = table(&net, &[a], &mut rng);
+            net.add_factor(vec![a], t);
+            for b in a + 1..clique {
+                let t = table(&net, &[a, b], &mut rng);
+                net.add_factor(vec![a, b], t);
+            }
+        }
+        for h in clique..clique + hanging {
+            let scope = vec![rng.below(clique), h];
+            let t = table(&net, &scope, &mut rng);
+            net.add_factor(scope, t);
+        }
+        let ev = if case % 4 == 0 {
+            random_evidence(&mut rng, &net, 0.2)
+        } else {
+            Vec::new()
+        };
+        let b = brute_force_map(&net, &ev).expect("no zeros");
+        let s = solve_map(&net, &ev, &opts(Method::Exact)).expect("solvable");
+        assert!((b.log_prob - s.log_prob).abs() < 1e-9, "case {case}");
+        assert!(
+            (log_value(&net, &s.assignment) - s.log_prob).abs() < 1e-9,
+            "case {case}"
+        );
+        for (v, m) in b.log_max_marginals.iter().enumerate() {
+            for (k, (&a, &w)) in s.max_marginals[v].iter().zip(&normalise(m)).enumerate() {
+                assert!(
+                    (a - w).abs() < 1e-9,
+                    "case {case}: max-marginal of {v}={k}: {a} vs {w}"
+                );
+            }
+        }
+    }
+}
+
 /// Without max-marginals the solver first removes dominated values (dead-end
 /// elimination) and fixes variables left with one value: same optimum.
 #[test]
