@@ -180,12 +180,20 @@ struct EpochPlan {
 
 impl EpochPlan {
     fn new(epoch: u32, records: Vec<FeatureRecord>, params: &partition::PartitionParams) -> Self {
-        // The decoded map is only needed for the plan: dropped right after it.
-        let plan = {
-            let decoded = decode(&records);
-            partition::plan_partitions(&decoded.features, &decoded.geometry(), params)
-        };
-        let index = RecordIndex::new(&records);
+        // The index is built beside the plan, on the other core: the workers
+        // wait for both. The decoded map is only needed for the plan: dropped
+        // right after it.
+        let (plan, index) = std::thread::scope(|scope| {
+            let index = scope.spawn(|| RecordIndex::new(&records));
+            let plan = {
+                let decoded = decode(&records);
+                partition::plan_partitions(&decoded.features, &decoded.geometry(), params)
+            };
+            let index = index
+                .join()
+                .unwrap_or_else(|e| std::panic::resume_unwind(e));
+            (plan, index)
+        });
         EpochPlan {
             epoch,
             records,
