@@ -160,6 +160,19 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         true => Some(node.input::<Plans>("plans")?),
         false => None,
     };
+    // The segment ids are read while the workers run (a million-segment map
+    // takes a second to parse): at the end they are waited for, not read.
+    let ids_reader = args.segments.clone().map(|p| {
+        let scale = args.scale;
+        std::thread::spawn(move || -> Result<Vec<String>> {
+            Ok(recordings::segment_map::read_segment_map(&p, scale)
+                .with_context(|| format!("reading {}", p.display()))?
+                .segments
+                .into_iter()
+                .map(|s| s.id)
+                .collect())
+        })
+    });
     let mut stitcher = Stitcher::default();
     let mut solve_ns = 0u64;
     let mut interrupted = false;
@@ -230,14 +243,10 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         }
         stitcher = s;
     }
-    let ids: Option<Vec<String>> = match &args.segments {
-        Some(p) => Some(
-            recordings::segment_map::read_segment_map(p, args.scale)
-                .with_context(|| format!("reading {}", p.display()))?
-                .segments
-                .into_iter()
-                .map(|s| s.id)
-                .collect(),
+    let ids: Option<Vec<String>> = match ids_reader {
+        Some(h) => Some(
+            h.join()
+                .unwrap_or_else(|_| Err(anyhow::anyhow!("reading the segment ids panicked")))?,
         ),
         None => None,
     };
