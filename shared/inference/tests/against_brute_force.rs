@@ -106,10 +106,11 @@ fn exact_map_and_max_marginals_equal_enumeration() {
     );
 }
 
-/// Dense pairwise cliques (the near clutter of a room), with a few variables
-/// hanging off them and tied values: the clique's chain of buckets, where
-/// each child's separator is its parent's whole cluster, must give the MAP
-/// and every max-marginal of enumeration.
+/// Dense pairwise cliques (a simulated person's two legs are a 12-clique of
+/// near segments), with a few variables hanging off them and tied values:
+/// the clique's chain of buckets, where each child's separator is its
+/// parent's whole cluster, must give the MAP and every max-marginal of
+/// enumeration.
 #[test]
 fn dense_cliques_equal_enumeration() {
     use inference::NetworkKind;
