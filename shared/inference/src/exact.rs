@@ -212,17 +212,24 @@ fn max_minus_into(
                 out[ix + o] = t;
             }
         }
-        let mut j = outer;
-        while j > 0 {
-            j -= 1;
-            counter[j] += 1;
-            ix += st[j];
-            if counter[j] < dims[j] {
-                break;
-            }
-            ix -= st[j] * dims[j];
-            counter[j] = 0;
+        odometer_step(counter, dims, st, &mut ix);
+    }
+}
+
+/// Advances the odometer `counter` over the first `counter.len()` of `dims`
+/// by one entry (the last of them fastest), moving `ix` by the strides `st`.
+#[inline]
+fn odometer_step(counter: &mut [usize], dims: &[usize], st: &[usize], ix: &mut usize) {
+    let mut j = counter.len();
+    while j > 0 {
+        j -= 1;
+        counter[j] += 1;
+        *ix += st[j];
+        if counter[j] < dims[j] {
+            break;
         }
+        *ix -= st[j] * dims[j];
+        counter[j] = 0;
     }
 }
 
@@ -252,17 +259,7 @@ fn minus_permuted(
                 src[o] - u
             }
         }));
-        let mut j = outer;
-        while j > 0 {
-            j -= 1;
-            counter[j] += 1;
-            ix += belief_st[j];
-            if counter[j] < dims[j] {
-                break;
-            }
-            ix -= belief_st[j] * dims[j];
-            counter[j] = 0;
-        }
+        odometer_step(counter, dims, belief_st, &mut ix);
     }
     out
 }
@@ -496,41 +493,29 @@ fn cluster_table(
                 push_row_maxima(&mut maxima, row, c);
             }
         };
-        if built > m {
+        // The table so far is the source of this level's (repeated along
+        // its slower dims): copied block by block where blocks allow it,
+        // else repeated in place first.
+        let src = if built > m {
             table.resize(suffix[j], 0.0);
-            add_inputs_blocked(
-                &mut table,
-                None,
-                suffix[j],
-                &dims[j..],
-                &level_inputs,
-                counter,
-                on_block,
-            );
+            None
         } else if fills_by_blocks(&dims[j..], built - j) {
             let src = std::mem::take(&mut table);
             table.reserve_exact(suffix[j]);
-            add_inputs_blocked(
-                &mut table,
-                Some(&src),
-                suffix[j],
-                &dims[j..],
-                &level_inputs,
-                counter,
-                on_block,
-            );
+            Some(src)
         } else {
             repeat_to(&mut table, suffix[j]);
-            add_inputs_blocked(
-                &mut table,
-                None,
-                suffix[j],
-                &dims[j..],
-                &level_inputs,
-                counter,
-                on_block,
-            );
-        }
+            None
+        };
+        add_inputs_blocked(
+            &mut table,
+            src.as_deref(),
+            suffix[j],
+            &dims[j..],
+            &level_inputs,
+            counter,
+            on_block,
+        );
         built = j;
         if j == 0 {
             message = Some(maxima);
@@ -582,17 +567,7 @@ fn add_rows(out: &mut [f64], dims: &[usize], st: &[usize], vals: &[f64], counter
             }
         }
         base += c;
-        let mut j = d - 1;
-        while j > 0 {
-            j -= 1;
-            counter[j] += 1;
-            idx += st[j];
-            if counter[j] < dims[j] {
-                break;
-            }
-            idx -= st[j] * dims[j];
-            counter[j] = 0;
-        }
+        odometer_step(&mut counter[..d - 1], dims, st, &mut idx);
     }
 }
 
@@ -879,6 +854,27 @@ mod tests {
     use super::*;
     use crate::testnets::SplitMix64;
 
+    /// Up to 8 dims of 1 to 4 values: (dims, cards, vars 0..d, entries).
+    fn random_cluster(rng: &mut SplitMix64) -> (usize, Vec<usize>, Vec<usize>, usize) {
+        let d = 1 + rng.below(8);
+        let cards: Vec<usize> = (0..d).map(|_| 1 + rng.below(4)).collect();
+        let size = cards.iter().product();
+        (d, cards, (0..d).collect(), size)
+    }
+
+    /// A child's message of `n` entries, a tenth of them -inf (zero probability).
+    fn message_with_zeros(rng: &mut SplitMix64, n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|_| {
+                if rng.unit() < 0.1 {
+                    f64::NEG_INFINITY
+                } else {
+                    rng.unit()
+                }
+            })
+            .collect()
+    }
+
     /// `max_minus_into` against its entry-by-entry definition, small and
     /// blocked tables, with -inf in the child's message.
     #[test]
@@ -886,21 +882,10 @@ mod tests {
         let mut rng = SplitMix64::new(9);
         let mut counter = Vec::new();
         for case in 0..300 {
-            let d = 1 + rng.below(8);
-            let cards: Vec<usize> = (0..d).map(|_| 1 + rng.below(4)).collect();
-            let vars: Vec<usize> = (0..d).collect();
-            let size: usize = cards.iter().product();
+            let (d, cards, vars, size) = random_cluster(&mut rng);
             let sep: Vec<usize> = vars.iter().copied().filter(|_| rng.unit() < 0.6).collect();
             let n: usize = sep.iter().map(|&v| cards[v]).product();
-            let up: Vec<f64> = (0..n)
-                .map(|_| {
-                    if rng.unit() < 0.1 {
-                        f64::NEG_INFINITY
-                    } else {
-                        rng.unit()
-                    }
-                })
-                .collect();
+            let up = message_with_zeros(&mut rng, n);
             let belief: Vec<f64> = (0..size).map(|_| rng.unit()).collect();
             let mut slot = vec![0usize; d];
             let st = strides_along(&vars, &sep, &cards, &mut slot);
@@ -933,23 +918,12 @@ mod tests {
         let mut rng = SplitMix64::new(11);
         let mut counter = Vec::new();
         for case in 0..200 {
-            let d = 1 + rng.below(8);
-            let cards: Vec<usize> = (0..d).map(|_| 1 + rng.below(4)).collect();
-            let vars: Vec<usize> = (0..d).collect();
-            let size: usize = cards.iter().product();
+            let (d, cards, vars, size) = random_cluster(&mut rng);
             let mut sep = vars.clone();
             for k in (1..d).rev() {
                 sep.swap(k, rng.below(k + 1));
             }
-            let up: Vec<f64> = (0..size)
-                .map(|_| {
-                    if rng.unit() < 0.1 {
-                        f64::NEG_INFINITY
-                    } else {
-                        rng.unit()
-                    }
-                })
-                .collect();
+            let up = message_with_zeros(&mut rng, size);
             let belief: Vec<f64> = (0..size).map(|_| rng.unit()).collect();
             let mut slot = vec![0usize; d];
             let st = strides_along(&vars, &sep, &cards, &mut slot);

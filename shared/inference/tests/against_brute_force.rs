@@ -122,7 +122,7 @@ fn dense_cliques_equal_enumeration() {
         for v in 0..clique + hanging {
             net.add_variable(format!("x{v}"), 2 + rng.below(2));
         }
-        let mut table = |net: &Network, scope: &[usize], rng: &mut SplitMix64| -> Table {
+        let table = |net: &Network, scope: &[usize], rng: &mut SplitMix64| -> Table {
             let size = net.table_size(scope);
             // Few distinct values, so ties occur as they do in grounded maps.
             Table::Point((0..size).map(|_| 0.5 + rng.below(4) as f64).collect())
