@@ -30,15 +30,34 @@ pub struct Args {
 
 /// The records of one partition: its core (flagged) and halo segments, the
 /// relations among them, and the lines and corridors they refer to.
+///
+/// Built in the index's scratch space and copied out once at its exact size:
+/// the partitioner builds one per dispatch, and on a heap that has held a
+/// million-segment map, glibc's malloc took more time than the building
+/// (growing the output, a membership hash map and two lists per partition).
 pub fn partition_records(
     all: &[FeatureRecord],
     index: &RecordIndex,
     core: &[usize],
     halo: &[usize],
 ) -> Vec<FeatureRecord> {
-    let mut out = Vec::with_capacity(core.len() + halo.len());
-    let mut member: HashMap<u64, ()> = HashMap::with_capacity(core.len() + halo.len());
-    let mut lines: Vec<u64> = Vec::new();
+    let mut scratch = index.scratch.borrow_mut();
+    let PartitionScratch {
+        member,
+        round,
+        out,
+        lines,
+        corridors,
+    } = &mut *scratch;
+    // A new mark for this partition's members (all marks reset on wrapping).
+    *round = round.wrapping_add(1);
+    if *round == 0 {
+        member.iter_mut().for_each(|m| *m = 0);
+        *round = 1;
+    }
+    out.clear();
+    lines.clear();
+    corridors.clear();
     for (set, is_core) in [(core, true), (halo, false)] {
         for &i in set {
             let mut r = all[index.segments[i]];
@@ -47,7 +66,7 @@ pub fn partition_records(
             } else {
                 r.flags & !record_flag::CORE
             };
-            member.insert(r.a, ());
+            member[i] = *round;
             if r.b != u64::MAX {
                 lines.push(r.b);
             }
@@ -55,18 +74,18 @@ pub fn partition_records(
         }
     }
     for &i in core.iter().chain(halo) {
+        let id = all[index.segments[i]].a;
         for &ri in &index.relations_of[i] {
             let r = &all[ri];
             // Each relation once: from its first end.
-            if r.a == all[index.segments[i]].a && member.contains_key(&r.b) {
+            if r.a == id && index.by_id.get(&r.b).is_some_and(|&j| member[j] == *round) {
                 out.push(*r);
             }
         }
     }
     lines.sort_unstable();
     lines.dedup();
-    let mut corridors = Vec::new();
-    for l in &lines {
+    for l in lines.iter() {
         if let Some(&ri) = index.lines.get(l) {
             out.push(all[ri]);
             let c = all[ri].values[2];
@@ -77,12 +96,12 @@ pub fn partition_records(
     }
     corridors.sort_unstable();
     corridors.dedup();
-    for c in corridors {
-        if let Some(&ri) = index.corridors.get(&c) {
+    for c in corridors.iter() {
+        if let Some(&ri) = index.corridors.get(c) {
             out.push(all[ri]);
         }
     }
-    out
+    out.to_vec()
 }
 
 /// Where each segment's, relation's, line's and corridor's record is.
@@ -92,6 +111,20 @@ pub struct RecordIndex {
     pub relations_of: Vec<Vec<usize>>,
     pub lines: HashMap<u64, usize>,
     pub corridors: HashMap<u64, usize>,
+    /// Segment id → its position in `segments`.
+    by_id: HashMap<u64, usize>,
+    scratch: std::cell::RefCell<PartitionScratch>,
+}
+
+/// What [`partition_records`] reuses from one partition to the next.
+#[derive(Default)]
+struct PartitionScratch {
+    /// Per segment: the round of the partition it was last a member of.
+    member: Vec<u32>,
+    round: u32,
+    out: Vec<FeatureRecord>,
+    lines: Vec<u64>,
+    corridors: Vec<u64>,
 }
 
 impl RecordIndex {
@@ -124,11 +157,17 @@ impl RecordIndex {
                 }
             }
         }
+        let scratch = PartitionScratch {
+            member: vec![0; segments.len()],
+            ..Default::default()
+        };
         RecordIndex {
             segments,
             relations_of,
             lines,
             corridors,
+            by_id,
+            scratch: std::cell::RefCell::new(scratch),
         }
     }
 }
