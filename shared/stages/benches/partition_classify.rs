@@ -48,10 +48,16 @@ fn main() {
     let model = std::env::var("LINTEL_MODEL")
         .map(PathBuf::from)
         .unwrap_or_else(|_| root.join("launch/models/seed-table3.cralc"));
-    let rounds: usize = std::env::var("LINTEL_ROUNDS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(5);
+    let rounds: usize = match std::env::var("LINTEL_ROUNDS") {
+        Err(_) => 5,
+        Ok(s) => match s.parse() {
+            Ok(r) if r >= 1 => r,
+            _ => {
+                eprintln!("LINTEL_ROUNDS={s}: give a number of measured rounds, at least 1 (one warm-up round comes first)");
+                std::process::exit(2);
+            }
+        },
+    };
     // As the map worker does.
     stages::map_worker::keep_freed_memory();
     let onto = cralc::load_ontology(&model).expect("loading the model");
