@@ -363,33 +363,26 @@ const PSS_COST_FACTOR: u32 = 50;
 impl MemorySampler {
     pub fn sample(&mut self, pids: &[u32]) {
         let min = Duration::from_millis(100);
-        let Some(last) = self.last else {
-            self.take(pids);
-            return;
-        };
-        let since = last.elapsed();
-        if since < min {
+        let since = self.last.map(|t| t.elapsed());
+        if since.is_some_and(|s| s < min) {
             return;
         }
-        if since < self.interval {
-            let resident: u64 = self.pids(pids).filter_map(resident_pages).sum();
-            if resident <= self.resident_at_last + self.resident_at_last / 16 {
-                return;
-            }
-        }
-        self.take(pids);
-    }
-
-    fn pids<'a>(&self, pids: &'a [u32]) -> impl Iterator<Item = u32> + 'a {
-        pids.iter().copied().chain([std::process::id()])
-    }
-
-    fn take(&mut self, pids: &[u32]) {
         let t = Instant::now();
-        self.resident_at_last = self.pids(pids).filter_map(resident_pages).sum();
-        let total: u64 = self.pids(pids).filter_map(pss_kib).sum();
+        let resident: u64 = with_launcher(pids).filter_map(resident_pages).sum();
+        if since.is_some_and(|s| s < self.interval)
+            && resident <= self.resident_at_last + self.resident_at_last / 16
+        {
+            return;
+        }
+        self.resident_at_last = resident;
+        let total: u64 = with_launcher(pids).filter_map(pss_kib).sum();
         self.peak_kib = self.peak_kib.max(total);
         self.interval = t.elapsed() * PSS_COST_FACTOR;
         self.last = Some(Instant::now());
     }
+}
+
+/// The run's processes and the launcher itself.
+fn with_launcher(pids: &[u32]) -> impl Iterator<Item = u32> + '_ {
+    pids.iter().copied().chain([std::process::id()])
 }
