@@ -1793,3 +1793,9 @@ fn run_with_a_malformed_carmen_log() {
     ]);
     assert_fails(&o, 1, &["bad.log:3", "field `range[2]`"]);
 }
+
+#[test]
+fn bench_ipc_pinned_to_a_cpu_that_does_not_exist() {
+    let o = lintel(&["bench", "ipc", "--cpus", "0,4096", "--skip-replay"]);
+    assert_fails(&o, 1, &["--cpus", "CPU 4096 does not exist"]);
+}

@@ -127,6 +127,11 @@ pub struct IpcArgs {
     /// hop with equally cold caches (0 = off).
     #[arg(long, default_value_t = 0)]
     pub scrub_kib: usize,
+    /// Pin the benchmark and every process it starts to these CPUs, comma
+    /// separated (e.g. `0` puts publisher and subscriber on one core, so a
+    /// hop's wake-up is a context switch, not a wake-up of another CPU).
+    #[arg(long, value_delimiter = ',')]
+    pub cpus: Vec<usize>,
     /// Recording replayed through the graph (MCAP or CARMEN .log.gz).
     #[arg(long, default_value = "../shared/datasets/carmen/freiburg-079.log.gz")]
     pub replay_log: PathBuf,
@@ -701,8 +706,9 @@ fn run_ipc(a: IpcArgs) -> anyhow::Result<ExitCode> {
     if a.sizes.is_empty() || a.sizes.contains(&0) {
         bail!("--sizes needs batch sizes of at least one segment");
     }
+    let cpus = pin_to_cpus(&a.cpus)?;
     let mut report = String::new();
-    report.push_str(&format!("load before: {}\n\n", load_average()));
+    report.push_str(&format!("load before: {}; {cpus}\n\n", load_average()));
     eprintln!(
         "latency: {} batches per size after {} warm-up, processes...",
         a.batches, a.warmup
@@ -765,6 +771,37 @@ fn run_ipc(a: IpcArgs) -> anyhow::Result<ExitCode> {
         std::fs::write(path, &report).with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Restricts this thread (and so every thread and process started from it)
+/// to `cpus`; says where the benchmark runs.
+fn pin_to_cpus(cpus: &[usize]) -> anyhow::Result<String> {
+    // SAFETY: sysconf only reads a system constant.
+    let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize;
+    if cpus.is_empty() {
+        return Ok(format!("not pinned ({online} CPUs online)"));
+    }
+    // SAFETY: an all-zero cpu_set_t is the empty set.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    for &c in cpus {
+        if c >= online || c >= libc::CPU_SETSIZE as usize {
+            bail!(
+                "--cpus: CPU {c} does not exist ({online} CPUs online: 0 to {})",
+                online - 1
+            );
+        }
+        // SAFETY: `c` is below CPU_SETSIZE.
+        unsafe { libc::CPU_SET(c, &mut set) };
+    }
+    // SAFETY: `set` is a valid cpu_set_t of the size given; 0 = this thread.
+    if unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) } != 0 {
+        bail!(
+            "--cpus {cpus:?}: sched_setaffinity failed: {}",
+            std::io::Error::last_os_error()
+        );
+    }
+    let list: Vec<String> = cpus.iter().map(|c| c.to_string()).collect();
+    Ok(format!("pinned to CPU {} of {online}", list.join(",")))
 }
 
 fn run_stitch(a: StitchArgs) -> anyhow::Result<ExitCode> {
