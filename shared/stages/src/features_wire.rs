@@ -11,7 +11,7 @@
 //! - corridor: `a` corridor id, `values` = line 0, line 1, direction x, y,
 //!   width, overlap.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use features::{Corridor, FeatureMap, Line, Relation, RelationKind, SegmentFeatures};
 use geometry::{Point2, Segment, Vector2};
@@ -173,19 +173,56 @@ impl Decoded {
     }
 }
 
+/// Where each segment id is in a list of segments (the last place, if an
+/// id repeats). A whole map's ids are dense (0..n): a table indexed by id
+/// then answers the relations' millions of lookups from memory read in
+/// order; sparse ids (a partition's, or a map's own) use a hash map.
+pub(crate) enum SegmentIndex {
+    Dense { first: u64, at: Vec<u32> },
+    Sparse(HashMap<u64, usize>),
+}
+
+impl SegmentIndex {
+    pub(crate) fn new(ids: impl ExactSizeIterator<Item = u64> + Clone) -> Self {
+        let n = ids.len() as u64;
+        let (lo, hi) = ids
+            .clone()
+            .fold((u64::MAX, 0), |(lo, hi), id| (lo.min(id), hi.max(id)));
+        if n > 0 && hi - lo < 4 * n && n < u32::MAX as u64 {
+            let mut at = vec![u32::MAX; (hi - lo + 1) as usize];
+            for (i, id) in ids.enumerate() {
+                at[(id - lo) as usize] = i as u32;
+            }
+            SegmentIndex::Dense { first: lo, at }
+        } else {
+            SegmentIndex::Sparse(ids.enumerate().map(|(i, id)| (id, i)).collect())
+        }
+    }
+
+    #[inline]
+    pub(crate) fn get(&self, id: u64) -> Option<usize> {
+        match self {
+            SegmentIndex::Dense { first, at } => {
+                let k = usize::try_from(id.checked_sub(*first)?).ok()?;
+                let i = *at.get(k)?;
+                (i != u32::MAX).then_some(i as usize)
+            }
+            SegmentIndex::Sparse(m) => m.get(&id).copied(),
+        }
+    }
+}
+
 /// Decode records (a whole map, or one partition's core and halo). Relations
 /// whose ends are not both present, and lines/corridors nobody refers to, are
 /// left out; indices are renumbered densely in record order.
 pub fn decode(records: &[FeatureRecord]) -> Decoded {
     let mut segments = Vec::new();
     let mut feats = Vec::new();
-    let mut seg_index: HashMap<u64, usize> = HashMap::new();
-    let mut line_records: HashMap<u64, &FeatureRecord> = HashMap::new();
-    let mut corridor_records: HashMap<u64, &FeatureRecord> = HashMap::new();
+    let mut line_records: HashMap<u64, &FeatureRecord> = HashMap::default();
+    let mut corridor_records: HashMap<u64, &FeatureRecord> = HashMap::default();
     for r in records {
         match r.tag {
             record_tag::SEGMENT => {
-                seg_index.insert(r.a, segments.len());
                 segments.push(SegmentInfo {
                     id: r.a,
                     revision: r.revision,
@@ -223,18 +260,19 @@ pub fn decode(records: &[FeatureRecord]) -> Decoded {
             _ => {}
         }
     }
+    let seg_index = SegmentIndex::new(segments.iter().map(|s| s.id));
     let mut relations = Vec::new();
     for r in records.iter().filter(|r| r.tag == record_tag::RELATION) {
-        if let (Some(&a), Some(&b), Some(&kind)) = (
-            seg_index.get(&r.a),
-            seg_index.get(&r.b),
+        if let (Some(a), Some(b), Some(&kind)) = (
+            seg_index.get(r.a),
+            seg_index.get(r.b),
             RelationKind::ALL.get(r.kind as usize),
         ) {
             relations.push(Relation { a, b, kind });
         }
     }
     // Lines in first-use order, members ordered by their position along the line.
-    let mut line_local: HashMap<u64, usize> = HashMap::new();
+    let mut line_local: HashMap<u64, usize> = HashMap::default();
     let mut lines: Vec<Line> = Vec::new();
     let mut line_ids: Vec<u64> = Vec::new();
     let mut members: Vec<Vec<(usize, usize)>> = Vec::new();
@@ -277,7 +315,7 @@ pub fn decode(records: &[FeatureRecord]) -> Decoded {
     }
     // Corridors whose two lines are both present.
     let mut corridors = Vec::new();
-    let mut corridor_local: HashMap<u64, usize> = HashMap::new();
+    let mut corridor_local: HashMap<u64, usize> = HashMap::default();
     let mut ids: Vec<(&u64, &&FeatureRecord)> = corridor_records.iter().collect();
     ids.sort_by_key(|(id, _)| **id);
     for (id, rec) in ids {
@@ -346,5 +384,33 @@ mod tests {
         }
         assert_eq!(d.features.segments, fm.segments);
         assert_eq!(d.features.corridors.len(), fm.corridors.len());
+    }
+
+    /// Dense and sparse ids answer the same: the last place of a repeated
+    /// id, nothing for an id that is absent (below, inside or above the range).
+    #[test]
+    fn segment_index_finds_every_id_dense_or_sparse() {
+        let dense: Vec<u64> = vec![10, 11, 13, 12, 11, 14];
+        let sparse: Vec<u64> = vec![7, 1 << 40, 3, 1 << 40, u64::MAX - 1];
+        for ids in [dense, sparse] {
+            let index = SegmentIndex::new(ids.iter().copied());
+            let mut want: HashMap<u64, usize> = HashMap::default();
+            for (i, &id) in ids.iter().enumerate() {
+                want.insert(id, i);
+            }
+            let probes = ids.iter().copied().chain([0, 9, 15, 5, 1 << 39, u64::MAX]);
+            for id in probes {
+                assert_eq!(index.get(id), want.get(&id).copied(), "id {id} of {ids:?}");
+            }
+        }
+        assert!(matches!(
+            SegmentIndex::new([10u64, 11, 13].into_iter()),
+            SegmentIndex::Dense { .. }
+        ));
+        assert!(matches!(
+            SegmentIndex::new([3u64, 1 << 40].into_iter()),
+            SegmentIndex::Sparse(_)
+        ));
+        assert_eq!(SegmentIndex::new(std::iter::empty::<u64>()).get(0), None);
     }
 }

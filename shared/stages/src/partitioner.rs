@@ -2,7 +2,9 @@
 //! workers — each worker gets only its own partitions, the least-loaded worker
 //! first; unanswered partitions of a worker that died go out again.
 
-use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
+use std::collections::{BTreeMap, HashSet, VecDeque};
+
+use rustc_hash::FxHashMap as HashMap;
 
 use anyhow::Result;
 use bus::{Event, Node};
@@ -11,7 +13,7 @@ use wire::{
     PlanHeader, PlannedPartition, Plans,
 };
 
-use crate::features_wire::decode;
+use crate::features_wire::{decode, SegmentIndex};
 use crate::map_worker::READY;
 
 #[derive(clap::Parser, Debug, Clone)]
@@ -78,7 +80,7 @@ pub fn partition_records(
         for &ri in &index.relations_of[i] {
             let r = &all[ri];
             // Each relation once: from its first end.
-            if r.a == id && index.by_id.get(&r.b).is_some_and(|&j| member[j] == *round) {
+            if r.a == id && index.by_id.get(r.b).is_some_and(|j| member[j] == *round) {
                 out.push(*r);
             }
         }
@@ -112,7 +114,7 @@ pub struct RecordIndex {
     pub lines: HashMap<u64, usize>,
     pub corridors: HashMap<u64, usize>,
     /// Segment id → its position in `segments`.
-    by_id: HashMap<u64, usize>,
+    by_id: SegmentIndex,
     scratch: std::cell::RefCell<PartitionScratch>,
 }
 
@@ -130,13 +132,11 @@ struct PartitionScratch {
 impl RecordIndex {
     pub fn new(all: &[FeatureRecord]) -> RecordIndex {
         let mut segments = Vec::new();
-        let mut by_id = HashMap::new();
-        let mut lines = HashMap::new();
-        let mut corridors = HashMap::new();
+        let mut lines = HashMap::default();
+        let mut corridors = HashMap::default();
         for (i, r) in all.iter().enumerate() {
             match r.tag {
                 record_tag::SEGMENT => {
-                    by_id.insert(r.a, segments.len());
                     segments.push(i);
                 }
                 record_tag::LINE => {
@@ -148,10 +148,11 @@ impl RecordIndex {
                 _ => {}
             }
         }
+        let by_id = SegmentIndex::new(segments.iter().map(|&i| all[i].a));
         let mut relations_of = vec![Vec::new(); segments.len()];
         for (i, r) in all.iter().enumerate() {
             if r.tag == record_tag::RELATION {
-                if let (Some(&a), Some(&b)) = (by_id.get(&r.a), by_id.get(&r.b)) {
+                if let (Some(a), Some(b)) = (by_id.get(r.a), by_id.get(r.b)) {
                     relations_of[a].push(i);
                     relations_of[b].push(i);
                 }
