@@ -1799,3 +1799,32 @@ fn bench_ipc_pinned_to_a_cpu_that_does_not_exist() {
     let o = lintel(&["bench", "ipc", "--cpus", "0,4096", "--skip-replay"]);
     assert_fails(&o, 1, &["--cpus", "CPU 4096 does not exist"]);
 }
+
+#[test]
+fn run_pinned_to_a_cpu_this_machine_lacks() {
+    let d = Dir::new();
+    let m = d.file(
+        "pinned.toml",
+        GOOD_MANIFEST.replace(
+            "service = \"segmenter\"",
+            "service = \"segmenter\"\ncpus = [1023]",
+        ),
+    );
+    let o = lintel(&[
+        "run",
+        "-q",
+        "--manifest",
+        s(&m),
+        "--out",
+        s(&d.path("runs")),
+    ]);
+    assert_fails(
+        &o,
+        1,
+        &[
+            "pinned.toml:12:8",
+            "node 'segmenter', field 'cpus'",
+            "CPU 1023 is not available here",
+        ],
+    );
+}

@@ -188,3 +188,35 @@ fn an_undeclared_external_binary_is_refused() {
     assert!(text(&o).contains("sh.toml"), "{}", text(&o));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_node_runs_on_the_cpus_its_manifest_gives() {
+    let dir = tmp("cpus");
+    std::fs::write(
+        dir.join("pinned.toml"),
+        r#"[graph]
+name = "pinned"
+allow_external_binaries = true
+
+[[node]]
+id = "where"
+path = "/bin/grep"
+args = ["Cpus_allowed_list", "/proc/self/status"]
+cpus = [0]
+"#,
+    )
+    .unwrap();
+    let o = lintel()
+        .current_dir(&dir)
+        .args(["run", "--manifest", "pinned.toml", "-q", "--out", "out"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let log = std::fs::read_to_string(dir.join("out/latest/where.log")).unwrap();
+    assert_eq!(
+        log.trim(),
+        "Cpus_allowed_list:\t0",
+        "the kernel's own account of the node's CPUs"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -144,6 +144,13 @@ pub fn run_graph(manifest: &Manifest, opts: &RunOptions) -> Result<RunResult> {
         run_dir.display()
     );
     if opts.in_process {
+        // Threads of one process: a node's CPUs are the process's own.
+        for n in manifest.nodes.iter().filter(|n| !n.cpus.is_empty()) {
+            eprintln!(
+                "lintel: node '{}': its cpus apply to processes; an in-process run ignores them",
+                n.id
+            );
+        }
         run_in_process(&plan, opts, &run_dir)
     } else {
         clean_stale_runs(false);
@@ -186,6 +193,25 @@ fn read_stats(plan: &RunPlan, run_dir: &Path) -> BTreeMap<String, NodeStats> {
     out
 }
 
+/// `0-3,6` style.
+fn cpu_list(cpus: &[usize]) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < cpus.len() {
+        let mut j = i;
+        while j + 1 < cpus.len() && cpus[j + 1] == cpus[j] + 1 {
+            j += 1;
+        }
+        parts.push(if j > i {
+            format!("{}-{}", cpus[i], cpus[j])
+        } else {
+            cpus[i].to_string()
+        });
+        i = j + 1;
+    }
+    parts.join(",")
+}
+
 fn run_processes(
     manifest: &Manifest,
     plan: &RunPlan,
@@ -199,9 +225,25 @@ fn run_processes(
         .map(Path::to_path_buf)
         .ok_or_else(|| anyhow!("the lintel executable has no directory"))?;
     // Resolve every binary before starting anything: a missing one is an error, not a half-started graph.
+    let allowed = super::supervisor::allowed_cpus();
     let mut specs = Vec::new();
     for inst in &plan.instances {
         let node = manifest.node(&inst.node_id).expect("planned node exists");
+        // A CPU this machine (or this launcher's own CPU set) lacks: refused
+        // before anything starts, with where the manifest says it.
+        if let Some(&c) = node.cpus.iter().find(|c| !allowed.contains(c)) {
+            let at = node
+                .locations
+                .of("cpus")
+                .map(|l| format!(":{}:{}", l.line, l.column))
+                .unwrap_or_default();
+            bail!(
+                "{}{at}: node '{}', field 'cpus': CPU {c} is not available here (lintel may run on CPUs {})",
+                manifest.file.display(),
+                node.id,
+                cpu_list(&allowed)
+            );
+        }
         let program = manifest
             .resolve_binary(node, &exe_dir)
             .map_err(|e| anyhow!("{}: {e}", manifest.file.display()))?;
@@ -229,6 +271,7 @@ fn run_processes(
             env,
             restart: inst.restart.clone(),
             critical: inst.critical,
+            cpus: node.cpus.clone(),
         });
     }
     let services = create_services(plan, prefix)?;

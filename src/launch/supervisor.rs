@@ -32,6 +32,8 @@ pub struct ChildSpec {
     pub restart: Restart,
     /// This node's exit shuts the whole graph down.
     pub critical: bool,
+    /// CPUs the node may run on (empty: any).
+    pub cpus: Vec<usize>,
 }
 
 /// How a child ended.
@@ -107,6 +109,35 @@ pub fn progress_bar() -> indicatif::ProgressBar {
     pb
 }
 
+/// The kernel CPU set of `cpus` (`None`: no restriction). Numbers must be
+/// below `CPU_SETSIZE` (the manifest checks it).
+fn cpu_set(cpus: &[usize]) -> Option<libc::cpu_set_t> {
+    if cpus.is_empty() {
+        return None;
+    }
+    // SAFETY: an all-zero cpu_set_t is the empty set.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    for &c in cpus.iter().filter(|&&c| c < libc::CPU_SETSIZE as usize) {
+        // SAFETY: `c` is below CPU_SETSIZE.
+        unsafe { libc::CPU_SET(c, &mut set) };
+    }
+    Some(set)
+}
+
+/// The CPUs this process may run on (its children inherit them).
+pub fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: an all-zero cpu_set_t is valid; sched_getaffinity fills it.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    if unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) } != 0
+    {
+        return Vec::new();
+    }
+    (0..libc::CPU_SETSIZE as usize)
+        // SAFETY: `c` is below CPU_SETSIZE.
+        .filter(|&c| unsafe { libc::CPU_ISSET(c, &set) })
+        .collect()
+}
+
 impl Supervisor {
     pub fn new(log_dir: &Path, quiet: bool) -> Supervisor {
         let (exits_tx, exits_rx) = crossbeam_channel::unbounded();
@@ -142,6 +173,8 @@ impl Supervisor {
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
+        // The CPU set is made before the fork: the child only hands it to the kernel.
+        let cpus = cpu_set(&spec.cpus);
         // SAFETY: only async-signal-safe calls between fork and exec.
         unsafe {
             cmd.pre_exec(move || {
@@ -151,6 +184,12 @@ impl Supervisor {
                 libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
                 if libc::getppid() as u32 != launcher {
                     libc::_exit(1);
+                }
+                if let Some(set) = &cpus {
+                    if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), set) != 0
+                    {
+                        return Err(std::io::Error::last_os_error());
+                    }
                 }
                 Ok(())
             });

@@ -99,6 +99,8 @@ pub struct NodeSpec {
     pub restart_delay: Duration,
     /// This node's exit (success or failure) shuts the graph down.
     pub critical: bool,
+    /// CPUs its processes (every replica) may run on; empty: any.
+    pub cpus: Vec<usize>,
     pub locations: Locations,
 }
 
@@ -126,6 +128,7 @@ impl NodeSpec {
             max_restarts: DEFAULT_MAX_RESTARTS,
             restart_delay: DEFAULT_RESTART_DELAY,
             critical: false,
+            cpus: Vec::new(),
             locations: Locations::default(),
         }
     }

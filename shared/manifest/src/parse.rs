@@ -29,6 +29,7 @@ pub(crate) const NODE_FIELDS: &[&str] = &[
     "max_restarts",
     "restart_delay",
     "critical",
+    "cpus",
 ];
 
 /// What a lenient parse produced: the nodes that have an id, every problem,
@@ -434,6 +435,10 @@ fn parse_node(
                 Ok(b) => node.critical = b,
                 Err(e) => ctx.problem(span, Some(name), f, ProblemKind::InvalidValue, e),
             },
+            "cpus" => match de::<Vec<i64>>(item).and_then(|v| parse_cpus(&v)) {
+                Ok(c) => node.cpus = c,
+                Err(e) => ctx.problem(span, Some(name), f, ProblemKind::InvalidValue, e),
+            },
             other => {
                 let msg = unknown_field_message(other, NODE_FIELDS);
                 ctx.problem(key_span(table, other), Some(name), f, ProblemKind::UnknownField, msg);
@@ -536,6 +541,28 @@ fn parse_input_ref(s: &str) -> Option<InputRef> {
         node: node.to_string(),
         output: output.to_string(),
     })
+}
+
+/// Largest CPU number a Linux CPU set holds (`CPU_SETSIZE`).
+pub const MAX_CPU: usize = 1023;
+
+/// A node's `cpus`: at least one, each once, each a CPU number a CPU set can hold.
+fn parse_cpus(v: &[i64]) -> Result<Vec<usize>, String> {
+    if v.is_empty() {
+        return Err("cpus must list at least one CPU (leave it out to run anywhere)".into());
+    }
+    let mut out: Vec<usize> = Vec::with_capacity(v.len());
+    for &c in v {
+        let cpu = usize::try_from(c)
+            .ok()
+            .filter(|&c| c <= MAX_CPU)
+            .ok_or_else(|| format!("CPU {c} is not a CPU number (0 to {MAX_CPU})"))?;
+        if out.contains(&cpu) {
+            return Err(format!("CPU {cpu} is listed twice"));
+        }
+        out.push(cpu);
+    }
+    Ok(out)
 }
 
 fn parse_replicas(item: &Item) -> Result<Replicas, String> {

@@ -411,3 +411,34 @@ fn missing_binaries_are_named_with_their_field() {
     std::fs::write(exe_dir.join("segment-source"), "").unwrap();
     assert!(manifest::check_binaries(&m, &exe_dir).is_empty());
 }
+
+#[test]
+fn bad_cpu_lists() {
+    for (value, message) in [
+        (
+            "[]",
+            "cpus must list at least one CPU (leave it out to run anywhere)",
+        ),
+        ("[0, 1, 0]", "CPU 0 is listed twice"),
+        ("[-1]", "CPU -1 is not a CPU number (0 to 1023)"),
+        ("[1024]", "CPU 1024 is not a CPU number (0 to 1023)"),
+        (
+            "\"0-3\"",
+            "invalid type: string \"0-3\", expected a sequence",
+        ),
+    ] {
+        let text = format!("{SOURCE}cpus = {value}\n");
+        assert_eq!(
+            problems(&text),
+            vec![format!(
+                "launch/x.toml:4:8: node 'segment-source', field 'cpus': {message}"
+            )],
+            "cpus = {value}"
+        );
+        assert_eq!(kinds(&text), vec![ProblemKind::InvalidValue]);
+    }
+    let text = format!("{SOURCE}cpus = [0, 1023]\n");
+    assert_eq!(problems(&text), Vec::<String>::new());
+    let m = parse_manifest(&text, Path::new(FILE)).expect("loads");
+    assert_eq!(m.nodes[0].cpus, vec![0, 1023]);
+}
