@@ -110,6 +110,11 @@ fn lintel(args: &[&str]) -> Out {
     lintel_with(args, None)
 }
 
+/// `lintel run` of manifest `m`, its runs under `d`.
+fn run_manifest(d: &Dir, m: &Path) -> Out {
+    lintel(&["run", "-q", "--manifest", s(m), "--out", s(&d.path("runs"))])
+}
+
 fn no_panic(o: &Out) {
     assert!(
         !o.stderr.contains("panicked at")
@@ -1450,14 +1455,7 @@ fn manifest_not_toml() {
     let m = d.file("syntax.toml", "[graph\nname = \"x\"\n");
     let o = lintel(&["validate", s(&m)]);
     assert_fails(&o, 1, &["syntax.toml:1"]);
-    let o = lintel(&[
-        "run",
-        "-q",
-        "--manifest",
-        s(&m),
-        "--out",
-        s(&d.path("runs")),
-    ]);
+    let o = run_manifest(&d, &m);
     assert_fails(&o, 1, &["syntax.toml:1"]);
     assert!(
         !d.path("runs").exists(),
@@ -1810,14 +1808,7 @@ fn run_pinned_to_a_cpu_this_machine_lacks() {
             "service = \"segmenter\"\ncpus = [1023]",
         ),
     );
-    let o = lintel(&[
-        "run",
-        "-q",
-        "--manifest",
-        s(&m),
-        "--out",
-        s(&d.path("runs")),
-    ]);
+    let o = run_manifest(&d, &m);
     assert_fails(
         &o,
         1,
