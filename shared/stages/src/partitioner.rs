@@ -468,5 +468,15 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     // us on the acks: answer it while its end of stream is delivered.
     out.close_pumping(&mut || acks.pump())?;
     plans.close_pumping(&mut || acks.pump())?;
+    // Then read the acks to their end (each worker closes them once it has
+    // our end of stream): a late worker's greeting is read, not left behind
+    // in the channel, where the run's accounting rightly counts it as lost.
+    loop {
+        match acks.recv()? {
+            Event::Input(_) => {}
+            Event::InputClosed => break,
+            Event::Stop => return Err(bus::BusError::Stopped.into()),
+        }
+    }
     Ok(())
 }
