@@ -232,9 +232,10 @@ pub fn parse_segment_map(
         SegmentMapFormat::Csv => parse_csv_text(text).map_err(|(p, q)| invalid(p, q))?,
         SegmentMapFormat::Json => parse_json_text(text, path)?,
     };
-    let mut seen: HashMap<String, Place> = HashMap::with_capacity(raw.len());
-    let mut out = Vec::with_capacity(raw.len());
-    for r in raw {
+    // Every record checked first (in file order, so the first problem is
+    // the one reported), ids borrowed: no copy of a million ids.
+    let mut seen: HashMap<&str, usize> = HashMap::with_capacity(raw.len());
+    for (i, r) in raw.iter().enumerate() {
         let c = [r.x1 * scale, r.y1 * scale, r.x2 * scale, r.y2 * scale];
         for (name, v) in ["x1", "y1", "x2", "y2"].iter().zip(c) {
             if !v.is_finite() {
@@ -249,24 +250,27 @@ pub fn parse_segment_map(
         if c[0] == c[2] && c[1] == c[3] {
             return Err(invalid(r.place.clone(), Problem::ZeroLength));
         }
-        if let Some(first) = seen.get(&r.id) {
+        if let Some(&first) = seen.get(r.id.as_str()) {
             return Err(invalid(
                 r.place.clone(),
                 Problem::DuplicateId {
                     id: r.id.clone(),
-                    first: first.clone(),
+                    first: raw[first].place.clone(),
                 },
             ));
         }
-        seen.insert(r.id.clone(), r.place.clone());
-        out.push(SegmentRecord {
+        seen.insert(&r.id, i);
+    }
+    drop(seen);
+    Ok(raw
+        .into_iter()
+        .map(|r| SegmentRecord {
+            segment: Segment::from_coords(r.x1 * scale, r.y1 * scale, r.x2 * scale, r.y2 * scale),
             id: r.id,
-            segment: Segment::from_coords(c[0], c[1], c[2], c[3]),
             label: r.label,
             group: r.group,
-        });
-    }
-    Ok(out)
+        })
+        .collect())
 }
 
 /// A record as parsed, before the checks common to all formats.
@@ -478,21 +482,24 @@ fn parse_map_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
 fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
     let mut out = Vec::new();
     let mut header: Option<HashMap<String, usize>> = None;
+    // Field index of id, x1, y1, x2, y2, label, group, found once in the header.
+    let mut at: [Option<usize>; 7] = [None; 7];
     let mut width = 0;
+    // Each field and its column (in characters, from 1), reused line after line.
+    let mut fields: Vec<(&str, usize)> = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let line_no = i + 1;
         let trimmed = line.trim();
         if trimmed.is_empty() || trimmed.starts_with('#') {
             continue;
         }
-        // Byte offsets of each field start, for columns.
-        let mut fields: Vec<(&str, usize)> = Vec::new();
-        let mut start = 0;
+        fields.clear();
+        let mut column = 1;
         for part in line.split(',') {
-            fields.push((part, line[..start].chars().count() + 1));
-            start += part.len() + 1;
+            fields.push((part, column));
+            column += part.chars().count() + 1;
         }
-        let Some(cols) = &header else {
+        let Some(_) = &header else {
             let mut map = HashMap::new();
             for (name, col) in &fields {
                 let name = name
@@ -523,6 +530,12 @@ fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
                 }
             }
             width = fields.len();
+            for (slot, name) in at
+                .iter_mut()
+                .zip(["id", "x1", "y1", "x2", "y2", "label", "group"])
+            {
+                *slot = map.get(name).copied();
+            }
             header = Some(map);
             continue;
         };
@@ -535,8 +548,8 @@ fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
                 Problem::Malformed(format!("{} fields, the header has {width}", fields.len())),
             ));
         }
-        let get = |name: &str| cols.get(name).map(|&k| fields[k]);
-        let (id, id_col) = get("id").unwrap_or(("", 1));
+        let field = |k: usize| at[k].map(|j| fields[j]);
+        let (id, id_col) = field(0).unwrap_or(("", 1));
         let id = id.trim();
         if id.is_empty() {
             return Err((
@@ -550,7 +563,7 @@ fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
         let mut coords = [0.0; 4];
         let mut columns = [0usize; 4];
         for (k, name) in ["x1", "y1", "x2", "y2"].iter().enumerate() {
-            let (t, col) = get(name).unwrap_or(("", 1));
+            let (t, col) = field(1 + k).unwrap_or(("", 1));
             columns[k] = col;
             coords[k] = parse_number(
                 name,
@@ -561,7 +574,7 @@ fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
                 },
             )?;
         }
-        let label = match get("label") {
+        let label = match field(5) {
             Some((t, col)) => parse_label(
                 t,
                 Place::Line {
@@ -571,7 +584,7 @@ fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
             )?,
             None => None,
         };
-        let group = get("group")
+        let group = field(6)
             .map(|(t, _)| t.trim().to_string())
             .filter(|g| !g.is_empty());
         out.push(RawRecord {
