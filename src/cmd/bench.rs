@@ -776,22 +776,16 @@ fn run_ipc(a: IpcArgs) -> anyhow::Result<ExitCode> {
 /// Restricts this thread (and so every thread and process started from it)
 /// to `cpus`; says where the benchmark runs.
 fn pin_to_cpus(cpus: &[usize]) -> anyhow::Result<String> {
-    // SAFETY: sysconf only reads a system constant.
-    let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize;
-    if cpus.is_empty() {
-        return Ok(format!("not pinned ({online} CPUs online)"));
-    }
-    // SAFETY: an all-zero cpu_set_t is the empty set.
-    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-    for &c in cpus {
-        if c >= online || c >= libc::CPU_SETSIZE as usize {
-            bail!(
-                "--cpus: CPU {c} does not exist ({online} CPUs online: 0 to {})",
-                online - 1
-            );
-        }
-        // SAFETY: `c` is below CPU_SETSIZE.
-        unsafe { libc::CPU_SET(c, &mut set) };
+    use crate::launch::supervisor::{allowed_cpus, cpu_set};
+    let allowed = allowed_cpus();
+    let Some(set) = cpu_set(cpus) else {
+        return Ok(format!("not pinned ({} CPUs allowed)", allowed.len()));
+    };
+    if let Some(c) = cpus.iter().find(|c| !allowed.contains(c)) {
+        bail!(
+            "--cpus: CPU {c} does not exist here (this process may run on {} CPUs: {allowed:?})",
+            allowed.len()
+        );
     }
     // SAFETY: `set` is a valid cpu_set_t of the size given; 0 = this thread.
     if unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) } != 0 {
@@ -801,7 +795,11 @@ fn pin_to_cpus(cpus: &[usize]) -> anyhow::Result<String> {
         );
     }
     let list: Vec<String> = cpus.iter().map(|c| c.to_string()).collect();
-    Ok(format!("pinned to CPU {} of {online}", list.join(",")))
+    Ok(format!(
+        "pinned to CPU {} of {}",
+        list.join(","),
+        allowed.len()
+    ))
 }
 
 fn run_stitch(a: StitchArgs) -> anyhow::Result<ExitCode> {

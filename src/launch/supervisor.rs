@@ -111,7 +111,7 @@ pub fn progress_bar() -> indicatif::ProgressBar {
 
 /// The kernel CPU set of `cpus` (`None`: no restriction). Numbers must be
 /// below `CPU_SETSIZE` (the manifest checks it).
-fn cpu_set(cpus: &[usize]) -> Option<libc::cpu_set_t> {
+pub fn cpu_set(cpus: &[usize]) -> Option<libc::cpu_set_t> {
     if cpus.is_empty() {
         return None;
     }
