@@ -544,7 +544,7 @@ fn parse_input_ref(s: &str) -> Option<InputRef> {
 }
 
 /// Largest CPU number a Linux CPU set holds (`CPU_SETSIZE`).
-pub const MAX_CPU: usize = 1023;
+const MAX_CPU: usize = 1023;
 
 /// A node's `cpus`: at least one, each once, each a CPU number a CPU set can hold.
 fn parse_cpus(v: &[i64]) -> Result<Vec<usize>, String> {

@@ -499,7 +499,7 @@ fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
             fields.push((part, column));
             column += part.chars().count() + 1;
         }
-        let Some(_) = &header else {
+        if header.is_none() {
             let mut map = HashMap::new();
             for (name, col) in &fields {
                 let name = name
@@ -538,7 +538,7 @@ fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
             }
             header = Some(map);
             continue;
-        };
+        }
         if fields.len() != width {
             return Err((
                 Place::Line {
