@@ -131,10 +131,22 @@ pub fn summary(path: &Path, o: &Ontology) -> String {
             NodeKind::Partition => {
                 partitions.push(format!("{}: {sort} = {{{}}}", n.name, n.values.join(", ")))
             }
-            NodeKind::Feature { attribute, bins } => features.push(format!(
-                "{}: {sort} <- \"{attribute}\", {} bins",
+            NodeKind::Feature {
+                attribute,
+                bins,
+                smooth,
+            } => features.push(format!(
+                "{}: {sort} <- \"{attribute}\", {} bins{}",
                 n.name,
-                bins.count()
+                bins.count(),
+                match smooth {
+                    Some(k) => format!(
+                        ", learned with a {}kernel of width {}",
+                        if k.log { "log-scale " } else { "" },
+                        k.width
+                    ),
+                    None => String::new(),
+                }
             )),
         }
     }

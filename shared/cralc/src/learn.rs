@@ -7,7 +7,7 @@ use std::collections::HashMap;
 
 use crate::abox::{ABox, IndividualId};
 use crate::facts::{resolve_facts, Facts, GroundError};
-use crate::model::{Bins, Concept, NameRef, NodeId, NodeKind, Ontology, Prob};
+use crate::model::{Bins, Concept, NameRef, NodeId, NodeKind, Ontology, Prob, Smoothing};
 use crate::print::concept_to_string;
 
 /// Evaluates concepts in the interpretation an ABox describes, with every
@@ -160,6 +160,12 @@ pub enum LearnError {
     NotAPartition(String),
     #[error("bad learning option: {0}")]
     Options(String),
+    #[error("training map {map}: feature '{feature}' is smoothed on a log scale, but it has the value {value}, which is not positive")]
+    LogOfNonPositive {
+        feature: String,
+        map: usize,
+        value: f64,
+    },
 }
 
 /// Counts behind one learned row.
@@ -167,7 +173,8 @@ pub enum LearnError {
 pub struct LearnedRow {
     pub node: String,
     pub condition: Option<String>,
-    pub counts: Vec<usize>,
+    /// Samples per value; fractional where a feature's kernel spread them.
+    pub counts: Vec<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -192,6 +199,60 @@ fn entropy(counts: &[usize]) -> f64 {
             -p * p.ln()
         })
         .sum()
+}
+
+/// Each individual's value of `attribute` in `abox`.
+fn raw_values(abox: &ABox, attribute: &str) -> HashMap<IndividualId, f64> {
+    abox.attributes
+        .iter()
+        .filter(|a| a.attribute == attribute)
+        .map(|a| (a.individual, a.value))
+        .collect()
+}
+
+/// The standard normal distribution function, from the complementary error
+/// function by the Chebyshev fit of Numerical Recipes' `erfcc` (fractional
+/// error below 1.2e-7 everywhere, tails included).
+pub fn normal_cdf(z: f64) -> f64 {
+    let x = -z / std::f64::consts::SQRT_2;
+    // erfc(x) by Numerical Recipes' Chebyshev fit.
+    let t = 1.0 / (1.0 + 0.5 * x.abs());
+    let y = t
+        * (-x * x - 1.265_512_23
+            + t * (1.000_023_68
+                + t * (0.374_091_96
+                    + t * (0.096_784_18
+                        + t * (-0.186_288_06
+                            + t * (0.278_868_07
+                                + t * (-1.135_203_98
+                                    + t * (1.488_515_87
+                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
+            .exp();
+    let erfc = if x >= 0.0 { y } else { 2.0 - y };
+    0.5 * erfc
+}
+
+/// Adds one sample of `value` to `row`, spread over the bins `cuts` make by
+/// a Gaussian kernel (the masses sum to 1). `Err(value)`: a log-scale
+/// kernel met a value that is not positive.
+fn spread(k: Smoothing, cuts: &[f64], value: f64, row: &mut [f64]) -> Result<(), f64> {
+    let t = |x: f64| if k.log { x.ln() } else { x };
+    if k.log && !(value > 0.0) {
+        return Err(value);
+    }
+    let centre = t(value);
+    let mut below = 0.0; // mass below the current bin's lower edge
+    for (j, slot) in row.iter_mut().enumerate() {
+        let upper = match cuts.get(j) {
+            // A cut at or below 0 holds nothing on a log scale.
+            Some(&c) if k.log && c <= 0.0 => 0.0,
+            Some(&c) => normal_cdf((t(c) - centre) / k.width),
+            None => 1.0,
+        };
+        *slot += (upper - below).max(0.0);
+        below = upper.max(below);
+    }
+    Ok(())
 }
 
 /// `k - 1` cut points for `k` bins: class-aware when `classes` are given,
@@ -325,6 +386,7 @@ pub fn learn_parameters(
         let NodeKind::Feature {
             attribute,
             bins: Bins::Auto(k),
+            smooth,
         } = o.nodes[id].kind.clone()
         else {
             continue;
@@ -366,10 +428,11 @@ pub fn learn_parameters(
         o.nodes[id].kind = NodeKind::Feature {
             attribute,
             bins: Bins::Cuts(cuts),
+            smooth,
         };
     }
     // 2. Counts.
-    let mut counts: HashMap<(NodeId, usize), Vec<usize>> = HashMap::new();
+    let mut counts: HashMap<(NodeId, usize), Vec<f64>> = HashMap::new();
     let mut role_counts: HashMap<usize, (usize, usize)> = HashMap::new();
     for (m, abox) in data.iter().enumerate() {
         let facts =
@@ -380,6 +443,15 @@ pub fn learn_parameters(
             if !node.rows.iter().any(|r| r.probs.contains(&Prob::Learn)) {
                 continue;
             }
+            // A smoothed feature counts each sample by its raw value.
+            let kernel = match &node.kind {
+                NodeKind::Feature {
+                    attribute,
+                    bins: Bins::Cuts(cuts),
+                    smooth: Some(k),
+                } => Some((*k, cuts, raw_values(abox, attribute))),
+                _ => None,
+            };
             for &x in &facts.by_sort[node.sort] {
                 let Some(v) = w.value(id, x) else {
                     report.skipped += 1;
@@ -400,9 +472,23 @@ pub fn learn_parameters(
                 }
                 match w.row_at(id, x) {
                     Ok(Some(r)) if !unknown => {
-                        counts
+                        let row = counts
                             .entry((id, r))
-                            .or_insert_with(|| vec![0; node.cardinality()])[v] += 1;
+                            .or_insert_with(|| vec![0.0; node.cardinality()]);
+                        match &kernel {
+                            Some((k, cuts, raw)) => match raw.get(&x) {
+                                Some(&value) => spread(*k, cuts, value, row).map_err(|value| {
+                                    LearnError::LogOfNonPositive {
+                                        feature: node.name.clone(),
+                                        map: m,
+                                        value,
+                                    }
+                                })?,
+                                // Facts given as a bin, not a value: its own bin.
+                                None => row[v] += 1.0,
+                            },
+                            None => row[v] += 1.0,
+                        }
                     }
                     Ok(None) if !unknown => {}
                     _ => report.skipped += 1,
@@ -418,24 +504,24 @@ pub fn learn_parameters(
         }
     }
     // 3. Estimates.
-    let estimate = |c: &[usize]| -> Vec<Prob> {
-        let n: usize = c.iter().sum();
+    let estimate = |c: &[f64]| -> Vec<Prob> {
+        let n: f64 = c.iter().sum();
         let k = c.len() as f64;
         match opts.imprecise_s {
             Some(s) => c
                 .iter()
                 .map(|&x| Prob::Interval {
-                    lo: x as f64 / (n as f64 + s),
-                    hi: (x as f64 + s) / (n as f64 + s),
+                    lo: x / (n + s),
+                    hi: (x + s) / (n + s),
                 })
                 .collect(),
             None => {
                 let a = opts.dirichlet_alpha;
-                let denom = n as f64 + k * a;
+                let denom = n + k * a;
                 c.iter()
                     .map(|&x| {
                         Prob::point(if denom > 0.0 {
-                            (x as f64 + a) / denom
+                            (x + a) / denom
                         } else {
                             1.0 / k
                         })
@@ -450,7 +536,10 @@ pub fn learn_parameters(
             if !o.nodes[id].rows[r].probs.contains(&Prob::Learn) {
                 continue;
             }
-            let c = counts.get(&(id, r)).cloned().unwrap_or_else(|| vec![0; k]);
+            let c = counts
+                .get(&(id, r))
+                .cloned()
+                .unwrap_or_else(|| vec![0.0; k]);
             let cond = o.nodes[id].rows[r]
                 .condition
                 .as_ref()
@@ -467,7 +556,7 @@ pub fn learn_parameters(
         if let Some((p, _)) = &mut role.prior {
             if *p == Prob::Learn {
                 let (yes, total) = role_counts.get(&r).copied().unwrap_or((0, 0));
-                *p = estimate(&[total - yes, yes])[1];
+                *p = estimate(&[(total - yes) as f64, yes as f64])[1];
             }
         }
     }

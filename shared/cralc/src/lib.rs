@@ -14,7 +14,7 @@ mod print;
 pub use error::{ErrorKind, ModelError, ModelErrors, Span};
 pub use model::{
     load_ontology, parse_ontology, Bins, Concept, NameRef, Node, NodeId, NodeKind, Ontology, Prob,
-    Role, RoleId, Row, SortId,
+    Role, RoleId, Row, Smoothing, SortId,
 };
 pub use print::{concept_to_string, concept_to_unicode};
 

@@ -101,7 +101,26 @@ pub enum NodeKind {
     /// A disjoint, exhaustive partition of member concepts.
     Partition,
     /// A discretised numeric attribute: a partition `Name_0 .. Name_k` observed from the ABox.
-    Feature { attribute: String, bins: Bins },
+    Feature {
+        attribute: String,
+        bins: Bins,
+        /// How learning spreads each sample over the bins (`smooth ...`);
+        /// `None` counts it in its own bin only.
+        smooth: Option<Smoothing>,
+    },
+}
+
+/// A Gaussian kernel that learning spreads each training value over the
+/// bins with, so that a value just outside the range a class was seen in
+/// keeps some probability for that class (a door 20 % wider than any door
+/// of the training maps is still a door). `log`: the kernel is on the
+/// natural logarithm of the value (for lengths: the same relative spread at
+/// every size, and the same model in any unit).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Smoothing {
+    pub log: bool,
+    /// Standard deviation of the kernel (in log units with `log`).
+    pub width: f64,
 }
 
 /// A named random quantity per individual of a sort: a concept, a partition or a feature.
@@ -576,18 +595,21 @@ impl Resolver<'_> {
                 sort,
                 attribute,
                 bins,
+                smooth,
             } => {
                 let Some(sort) = self.sort(sort) else { return };
                 let bins = match bins {
                     SynBins::Cuts(c) => Bins::Cuts(c.clone()),
                     SynBins::Auto(k) => Bins::Auto(*k),
                 };
+                let smooth = smooth.map(|(log, width)| Smoothing { log, width });
                 let values: Vec<String> = (0..bins.count())
                     .map(|i| format!("{}_{i}", name.0))
                     .collect();
                 let kind = NodeKind::Feature {
                     attribute: attribute.clone().unwrap_or_else(|| name.0.clone()),
                     bins,
+                    smooth,
                 };
                 if let Some(id) = self.new_node(&name.0, &name.1, sort, kind, values.clone(), true)
                 {

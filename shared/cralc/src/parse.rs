@@ -57,6 +57,8 @@ pub enum Stmt {
         sort: (String, Span),
         attribute: Option<String>,
         bins: SynBins,
+        /// `smooth [log] WIDTH`: (log scale, kernel width).
+        smooth: Option<(bool, f64)>,
     },
     Definition {
         name: (String, Span),
@@ -334,11 +336,32 @@ impl Parser {
                     }
                     SynBins::Cuts(cuts)
                 };
+                let smooth = if is_kw(self.peek(), "smooth") {
+                    self.bump();
+                    let log = is_kw(self.peek(), "log");
+                    if log {
+                        self.bump();
+                    }
+                    let sp = self.span();
+                    let width = self.number()?;
+                    if !(width > 0.0 && width.is_finite()) {
+                        return Err(ModelError::new(
+                            sp,
+                            ErrorKind::Syntax(format!(
+                                "smooth {width}: the kernel width must be a positive number"
+                            )),
+                        ));
+                    }
+                    Some((log, width))
+                } else {
+                    None
+                };
                 Stmt::Feature {
                     name,
                     sort,
                     attribute,
                     bins,
+                    smooth,
                 }
             }
             Tok::Ident(ref k) if k == "P" && *self.peek_at(1) == Tok::LParen => {

@@ -154,7 +154,11 @@ impl Ontology {
                         n.values.join(", ")
                     );
                 }
-                NodeKind::Feature { attribute, bins } => {
+                NodeKind::Feature {
+                    attribute,
+                    bins,
+                    smooth,
+                } => {
                     let from = if *attribute != n.name {
                         format!(" from \"{attribute}\"")
                     } else {
@@ -167,7 +171,15 @@ impl Ontology {
                             c.iter().map(|x| number(*x)).collect::<Vec<_>>().join(", ")
                         ),
                     };
-                    let _ = writeln!(s, "feature {} : {sort}{from} bins {b}", n.name);
+                    let sm = match smooth {
+                        Some(k) => format!(
+                            " smooth {}{}",
+                            if k.log { "log " } else { "" },
+                            number(k.width)
+                        ),
+                        None => String::new(),
+                    };
+                    let _ = writeln!(s, "feature {} : {sort}{from} bins {b}{sm}", n.name);
                 }
             }
         }

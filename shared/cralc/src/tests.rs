@@ -762,12 +762,12 @@ fn imprecise_dirichlet_model_gives_intervals_of_width_s_over_n_plus_s() {
     let (learned, report) = learn_parameters(&t, &data, &opts).unwrap();
     assert!(learned.is_credal());
     let row = &report.rows[0];
-    let n: usize = row.counts.iter().sum();
-    assert_eq!(n, 50);
+    let n: f64 = row.counts.iter().sum();
+    assert_eq!(n, 50.0);
     let tn = learned.node_by_name("T").unwrap();
     for (v, p) in learned.nodes[tn].rows[0].probs.iter().enumerate() {
         let (lo, hi) = p.bounds();
-        assert!((lo - row.counts[v] as f64 / 52.0).abs() < 1e-12);
+        assert!((lo - row.counts[v] / 52.0).abs() < 1e-12);
         assert!((hi - lo - 2.0 / 52.0).abs() < 1e-12);
     }
     let again = onto(&learned.to_cralc());
@@ -784,4 +784,109 @@ fn quantile_bins_split_evenly() {
     let c = choose_bins(&v, 3, 0, 0.05);
     assert_eq!(c.len(), 2);
     assert!(c[0] < c[1]);
+}
+
+#[test]
+fn normal_cdf_matches_the_table() {
+    use crate::learn::normal_cdf;
+    for (z, p) in [
+        (0.0, 0.5),
+        (1.0, 0.841_344_746),
+        (-1.959_963_985, 0.025),
+        (-3.0, 0.001_349_898),
+        (-6.0, 9.865_876e-10),
+    ] {
+        let got = normal_cdf(z);
+        assert!(
+            (got - p).abs() <= 2e-7 * p.max(1e-3),
+            "Φ({z}) = {got}, want {p}"
+        );
+    }
+}
+
+/// Doors of the training maps are 0.8–0.9 m; with hard counts a 1.1 m
+/// segment lies in a bin no door was seen in, and the door class keeps only
+/// its Dirichlet prior there. A log-scale kernel gives it real mass, and the
+/// masses of each sample still sum to one (the rows' totals are unchanged).
+#[test]
+fn a_smoothed_feature_keeps_a_class_possible_just_outside_its_range() {
+    let template = |smooth: &str| {
+        format!(
+            "sort Seg\npartition T : Seg = {{Door, Wall}}\n\
+             feature Len : Seg from \"length\" bins [0.7, 1.0, 1.3, 2.0]{smooth}\n\
+             P(T) = ?\nP(Len | Door) = ?\nP(Len | Wall) = ?\n"
+        )
+    };
+    let mut abox = ABox::new();
+    for i in 0..40 {
+        let s = abox.add_individual(format!("s{i}"), "Seg").unwrap();
+        let door = i % 2 == 0;
+        let len = if door {
+            0.8 + 0.1 * (i as f64 / 40.0)
+        } else {
+            2.5 + i as f64 * 0.1
+        };
+        abox.assert_concept(if door { "Door" } else { "Wall" }, s, true);
+        abox.set_attribute("length", s, len);
+    }
+    let data = [abox];
+    let door_row = |text: &str| {
+        let (learned, report) =
+            learn_parameters(&onto(text), &data, &LearnOptions::default()).unwrap();
+        let len = learned.node_by_name("Len").unwrap();
+        let probs: Vec<f64> = learned.nodes[len].rows[0]
+            .probs
+            .iter()
+            .map(|p| p.bounds().0)
+            .collect();
+        let total: f64 = report
+            .rows
+            .iter()
+            .find(|r| r.node == "Len")
+            .unwrap()
+            .counts
+            .iter()
+            .sum();
+        (probs, total)
+    };
+    let (hard, hard_total) = door_row(&template(""));
+    let (soft, soft_total) = door_row(&template(" smooth log 0.2"));
+    assert!((hard_total - 20.0).abs() < 1e-9);
+    assert!((soft_total - 20.0).abs() < 1e-6, "{soft_total}");
+    // Bin 2 is [1.0, 1.3): no training door, but a door 20 % wider is likely.
+    assert!((hard[2] - 1.0 / 25.0).abs() < 1e-12, "{hard:?}");
+    assert!(soft[2] > 0.15, "{soft:?}");
+    // The doors' own bin stays the most likely.
+    assert!(soft[1] > soft[2] && soft[1] > 0.5, "{soft:?}");
+    // The kernel is written back with the learned model, and read again.
+    let (learned, _) = learn_parameters(
+        &onto(&template(" smooth log 0.2")),
+        &data,
+        &LearnOptions::default(),
+    )
+    .unwrap();
+    let text = learned.to_cralc();
+    assert!(text.contains("smooth log 0.2"), "{text}");
+    assert_eq!(onto(&text).to_cralc(), text);
+}
+
+#[test]
+fn a_bad_kernel_is_a_clear_error() {
+    let bad = "sort Seg\nfeature Len : Seg from \"length\" bins [1.0] smooth 0\n";
+    let e = parse_ontology(bad, "bad.cralc").unwrap_err().to_string();
+    assert!(
+        e.contains("bad.cralc:2") && e.contains("kernel width"),
+        "{e}"
+    );
+    // A log-scale kernel over a value that is not positive.
+    let text = "sort Seg\npartition T : Seg = {Door, Wall}\nfeature D : Seg from \"depth\" bins [0.0] smooth log 0.3\nP(T) = ?\nP(D | Door) = ?\nP(D | Wall) = ?\n";
+    let mut abox = ABox::new();
+    let s = abox.add_individual("s0", "Seg").unwrap();
+    abox.assert_concept("Door", s, true);
+    abox.set_attribute("depth", s, -0.2);
+    let e = learn_parameters(&onto(text), &[abox], &LearnOptions::default()).unwrap_err();
+    assert!(
+        matches!(e, LearnError::LogOfNonPositive { ref feature, .. } if feature == "D"),
+        "{e}"
+    );
 }
