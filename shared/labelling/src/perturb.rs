@@ -1,0 +1,315 @@
+//! The changes a new building or another segmenter brings, applied to a
+//! labelled map: other units (coordinates scaled), segments split in two,
+//! neighbouring collinear segments merged, and noise on the end points.
+//! Every change keeps each segment's label (a merged segment takes the
+//! label that covers most of its length) and its group.
+
+use std::fmt;
+use std::str::FromStr;
+
+use geometry::{Label, Point2, Segment};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// One change, as written on the command line (`scale:0.8`, `split`,
+/// `merge`, `noise:0.03`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Perturbation {
+    /// Every coordinate multiplied by this.
+    Scale(f64),
+    /// Every segment split in two at a uniform random point of its middle
+    /// 80 % (both pieces keep the label).
+    Split,
+    /// Neighbouring collinear segments of a group merged, greedily, while
+    /// their nearest ends are at most [`MERGE_MAX_GAP`] apart, their
+    /// directions within [`MERGE_MAX_ANGLE`] and each one's far end within
+    /// [`MERGE_MAX_OFFSET`] of the other's line.
+    Merge,
+    /// Every end point moved by a Gaussian of this standard deviation (m)
+    /// in x and in y.
+    Noise(f64),
+}
+
+/// Merge limits, fixed in advance (a line extractor with a 5 cm tolerance).
+pub const MERGE_MAX_GAP: f64 = 0.2;
+pub const MERGE_MAX_ANGLE: f64 = 5.0 * std::f64::consts::PI / 180.0;
+pub const MERGE_MAX_OFFSET: f64 = 0.05;
+
+impl fmt::Display for Perturbation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Perturbation::Scale(s) => write!(f, "scale:{s}"),
+            Perturbation::Split => write!(f, "split"),
+            Perturbation::Merge => write!(f, "merge"),
+            Perturbation::Noise(s) => write!(f, "noise:{s}"),
+        }
+    }
+}
+
+impl FromStr for Perturbation {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (name, arg) = match s.split_once(':') {
+            Some((n, a)) => (n, Some(a)),
+            None => (s, None),
+        };
+        let number = |what: &str| -> Result<f64, String> {
+            let a = arg.ok_or_else(|| format!("`{name}` needs a value: `{name}:{what}`"))?;
+            let v: f64 = a
+                .parse()
+                .map_err(|_| format!("`{s}`: `{a}` is not a number"))?;
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(format!("`{s}`: the value must be a positive number"))
+            }
+        };
+        let bare = |p: Perturbation| match arg {
+            Some(_) => Err(format!("`{name}` takes no value")),
+            None => Ok(p),
+        };
+        match name {
+            "scale" => Ok(Perturbation::Scale(number("FACTOR")?)),
+            "noise" => Ok(Perturbation::Noise(number("METRES")?)),
+            "split" => bare(Perturbation::Split),
+            "merge" => bare(Perturbation::Merge),
+            _ => Err(format!(
+                "`{s}` is not a change: use scale:FACTOR, split, merge or noise:METRES"
+            )),
+        }
+    }
+}
+
+/// A labelled map after a change.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PerturbedMap {
+    pub segments: Vec<Segment>,
+    pub labels: Vec<Option<Label>>,
+    pub groups: Option<Vec<u32>>,
+}
+
+impl Perturbation {
+    /// The map after this change; `seed` drives the random ones.
+    pub fn apply(
+        &self,
+        segments: &[Segment],
+        labels: &[Option<Label>],
+        groups: Option<&[u32]>,
+        seed: u64,
+    ) -> PerturbedMap {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let group = |i: usize| groups.map(|g| g[i]);
+        match *self {
+            Perturbation::Scale(f) => PerturbedMap {
+                segments: segments
+                    .iter()
+                    .map(|s| Segment::from_coords(s.a.x * f, s.a.y * f, s.b.x * f, s.b.y * f))
+                    .collect(),
+                labels: labels.to_vec(),
+                groups: groups.map(<[u32]>::to_vec),
+            },
+            Perturbation::Noise(sd) => {
+                let mut gauss = || {
+                    // Box–Muller: two uniforms, one normal.
+                    let u: f64 = rng.random_range(f64::EPSILON..1.0);
+                    let v: f64 = rng.random_range(0.0..1.0);
+                    sd * (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+                };
+                PerturbedMap {
+                    segments: segments
+                        .iter()
+                        .map(|s| {
+                            Segment::from_coords(
+                                s.a.x + gauss(),
+                                s.a.y + gauss(),
+                                s.b.x + gauss(),
+                                s.b.y + gauss(),
+                            )
+                        })
+                        .collect(),
+                    labels: labels.to_vec(),
+                    groups: groups.map(<[u32]>::to_vec),
+                }
+            }
+            Perturbation::Split => {
+                let mut out = PerturbedMap {
+                    segments: Vec::with_capacity(2 * segments.len()),
+                    labels: Vec::with_capacity(2 * segments.len()),
+                    groups: groups.map(|_| Vec::with_capacity(2 * segments.len())),
+                };
+                for (i, s) in segments.iter().enumerate() {
+                    let t: f64 = rng.random_range(0.1..0.9);
+                    let m: Point2<f64> = s.a + (s.b - s.a) * t;
+                    for piece in [Segment::new(s.a, m), Segment::new(m, s.b)] {
+                        out.segments.push(piece);
+                        out.labels.push(labels.get(i).copied().flatten());
+                        if let (Some(g), Some(v)) = (out.groups.as_mut(), group(i)) {
+                            g.push(v);
+                        }
+                    }
+                }
+                out
+            }
+            Perturbation::Merge => merge_collinear(segments, labels, groups),
+        }
+    }
+}
+
+/// Whether `s` and `t` are neighbouring and collinear within the merge limits.
+fn mergeable(s: &Segment, t: &Segment) -> bool {
+    s.endpoint_distance(t) <= MERGE_MAX_GAP
+        && s.angle_to(t) <= MERGE_MAX_ANGLE
+        && [t.a, t.b]
+            .iter()
+            .all(|p| s.signed_line_distance(p).abs() <= MERGE_MAX_OFFSET)
+        && [s.a, s.b]
+            .iter()
+            .all(|p| t.signed_line_distance(p).abs() <= MERGE_MAX_OFFSET)
+}
+
+/// The segment spanning both: the two farthest apart of the four ends.
+fn span(s: &Segment, t: &Segment) -> Segment {
+    let ends = [s.a, s.b, t.a, t.b];
+    let mut best = (0.0, s.a, s.b);
+    for i in 0..4 {
+        for j in i + 1..4 {
+            let d = (ends[i] - ends[j]).norm();
+            if d > best.0 {
+                best = (d, ends[i], ends[j]);
+            }
+        }
+    }
+    Segment::new(best.1, best.2)
+}
+
+fn merge_collinear(
+    segments: &[Segment],
+    labels: &[Option<Label>],
+    groups: Option<&[u32]>,
+) -> PerturbedMap {
+    // Each merged piece: its segment, the length per label it covers, its group.
+    let mut pieces: Vec<(Segment, [f64; 4], Option<u32>)> = segments
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let mut cover = [0.0; 4];
+            let slot = labels.get(i).copied().flatten().map_or(3, Label::index);
+            cover[slot] = s.length();
+            (*s, cover, groups.map(|g| g[i]))
+        })
+        .collect();
+    // Greedy: merge the first mergeable pair until none is left (maps are
+    // small; a pass is quadratic).
+    loop {
+        let mut found = None;
+        'outer: for i in 0..pieces.len() {
+            for j in i + 1..pieces.len() {
+                if pieces[i].2 == pieces[j].2 && mergeable(&pieces[i].0, &pieces[j].0) {
+                    found = Some((i, j));
+                    break 'outer;
+                }
+            }
+        }
+        let Some((i, j)) = found else { break };
+        let (t, cover_t, _) = pieces.remove(j);
+        let p = &mut pieces[i];
+        p.0 = span(&p.0, &t);
+        for k in 0..4 {
+            p.1[k] += cover_t[k];
+        }
+    }
+    let label_of = |cover: &[f64; 4]| {
+        let best = (0..4).fold(0, |b, k| if cover[k] > cover[b] { k } else { b });
+        Label::from_index(best) // index 3 (unlabelled) gives None
+    };
+    PerturbedMap {
+        segments: pieces.iter().map(|p| p.0).collect(),
+        labels: pieces.iter().map(|p| label_of(&p.1)).collect(),
+        groups: groups.map(|_| pieces.iter().map(|p| p.2.unwrap_or(0)).collect()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wall_door_wall() -> (Vec<Segment>, Vec<Option<Label>>) {
+        (
+            vec![
+                Segment::from_coords(0.0, 0.0, 3.0, 0.0),
+                Segment::from_coords(3.1, 0.01, 4.0, 0.01),
+                Segment::from_coords(4.1, 0.0, 8.0, 0.0),
+                Segment::from_coords(4.0, 2.0, 4.0, 2.5),
+            ],
+            vec![
+                Some(Label::Wall),
+                Some(Label::Door),
+                Some(Label::Wall),
+                Some(Label::Other),
+            ],
+        )
+    }
+
+    #[test]
+    fn changes_parse_and_print() {
+        for s in ["scale:0.8", "split", "merge", "noise:0.03"] {
+            assert_eq!(s.parse::<Perturbation>().unwrap().to_string(), s);
+        }
+        for bad in [
+            "scale", "scale:0", "scale:x", "split:2", "rotate:1", "noise:-1",
+        ] {
+            assert!(bad.parse::<Perturbation>().is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn scale_and_noise_keep_labels() {
+        let (s, l) = wall_door_wall();
+        let m = Perturbation::Scale(1.25).apply(&s, &l, None, 0);
+        assert!((m.segments[1].length() - 0.9 * 1.25).abs() < 1e-9);
+        assert_eq!(m.labels, l);
+        let n = Perturbation::Noise(0.03).apply(&s, &l, None, 5);
+        let moved: f64 = s
+            .iter()
+            .zip(&n.segments)
+            .map(|(a, b)| (a.a - b.a).norm() + (a.b - b.b).norm())
+            .sum::<f64>()
+            / 8.0;
+        // Mean distance of a 2-D Gaussian of sd 3 cm: 3.76 cm; loose bounds.
+        assert!((0.01..0.08).contains(&moved), "{moved}");
+        assert_eq!(n, Perturbation::Noise(0.03).apply(&s, &l, None, 5));
+    }
+
+    #[test]
+    fn split_doubles_and_keeps_length() {
+        let (s, l) = wall_door_wall();
+        let g = vec![0, 0, 0, 1];
+        let m = Perturbation::Split.apply(&s, &l, Some(&g), 1);
+        assert_eq!(m.segments.len(), 8);
+        assert_eq!(m.groups.as_deref(), Some(&[0, 0, 0, 0, 0, 0, 1, 1][..]));
+        for i in 0..4 {
+            let (a, b) = (m.segments[2 * i], m.segments[2 * i + 1]);
+            assert!((a.length() + b.length() - s[i].length()).abs() < 1e-9);
+            assert!(a.length() >= 0.1 * s[i].length() - 1e-12);
+            assert_eq!(m.labels[2 * i], l[i]);
+        }
+    }
+
+    #[test]
+    fn merge_joins_collinear_neighbours_by_the_longest_label() {
+        let (s, l) = wall_door_wall();
+        let m = Perturbation::Merge.apply(&s, &l, None, 0);
+        // The three collinear pieces become one 8 m wall; the stub stays.
+        assert_eq!(m.segments.len(), 2);
+        assert!((m.segments[0].length() - 8.0).abs() < 1e-3);
+        assert_eq!(m.labels, vec![Some(Label::Wall), Some(Label::Other)]);
+        // Another group is never merged into it.
+        let m = Perturbation::Merge.apply(&s, &l, Some(&[0, 1, 0, 2]), 0);
+        assert_eq!(m.segments.len(), 4, "the door's group keeps it apart");
+        // A recessed door (10 cm behind the wall line) is not collinear.
+        let mut r = s.clone();
+        r[1] = Segment::from_coords(3.1, -0.1, 4.0, -0.1);
+        let m = Perturbation::Merge.apply(&r, &l, None, 0);
+        assert_eq!(m.segments.len(), 4);
+    }
+}
