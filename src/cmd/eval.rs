@@ -56,6 +56,29 @@ pub struct Args {
     /// the held-out map is never looked at).
     #[arg(long)]
     select: bool,
+    /// Simulated recordings (`lintel simulate`) whose segment maps, labelled
+    /// by their ground truth, join the training data of every fold (and of
+    /// every inner fold of `--select`); they are never scored.
+    #[arg(long, num_args = 1..)]
+    train_recordings: Vec<PathBuf>,
+    /// Also score each fold's model on its held-out map after each of these
+    /// changes (transfer tests): `scale:F` (coordinates times F), `split`
+    /// (every segment in two), `merge` (neighbouring collinear segments
+    /// joined), `noise:SD` (end points moved by a Gaussian of SD metres).
+    #[arg(long, num_args = 1..)]
+    transfer: Vec<labelling::Perturbation>,
+    /// Also score a per-segment multinomial logistic regression on
+    /// standardised continuous features (no collective step), learned on
+    /// the same training maps, with regularisation `--lr-c`.
+    #[arg(long)]
+    lr_baseline: bool,
+    /// Inverse regularisation strength of `--lr-baseline` (fixed in
+    /// advance: scikit-learn's default).
+    #[arg(long, default_value_t = 1.0)]
+    lr_c: f64,
+    /// Bootstrap resamples for the 95 % intervals.
+    #[arg(long, default_value_t = 2000)]
+    bootstrap: usize,
     /// Write the figures as JSON to this file.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -78,6 +101,10 @@ struct MapScore {
     variables: usize,
     /// Blocks the inner cross-validation dropped (`--select`).
     dropped: Vec<String>,
+    /// Per labelled segment, in map order: labelled right.
+    right: Vec<bool>,
+    /// Per `--transfer` change: the confusion on the changed map.
+    transfer: Vec<Confusion>,
 }
 
 impl MapScore {
@@ -127,6 +154,7 @@ fn load_model(path: &Path) -> anyhow::Result<cralc::Ontology> {
 fn learn_without(
     template: &cralc::Ontology,
     maps: &[EvalMap],
+    extra: &[EvalMap],
     held_out: usize,
     select: bool,
     args: &Args,
@@ -137,14 +165,17 @@ fn learn_without(
         .filter(|(i, _)| *i != held_out)
         .map(|(_, m)| m)
         .collect();
+    let always: Vec<&EvalMap> = extra.iter().collect();
     let opts = stages::selection::learn_options(template, args.imprecise_s, args.alpha, true);
     let (template, dropped) = if select && train.len() >= 2 {
-        let sel = stages::selection::select_blocks(template, &train, &opts).with_context(|| {
-            format!(
-                "choosing the model's assessments without map {}",
-                maps[held_out].name
-            )
-        })?;
+        let sel = stages::selection::select_blocks(template, &train, &always, &opts).with_context(
+            || {
+                format!(
+                    "choosing the model's assessments without map {}",
+                    maps[held_out].name
+                )
+            },
+        )?;
         (
             stages::selection::without_blocks(template, &sel.dropped),
             sel.dropped,
@@ -152,7 +183,8 @@ fn learn_without(
     } else {
         (template.clone(), Vec::new())
     };
-    let learned = stages::selection::learn_on(&template, &train, &opts)
+    let all: Vec<&EvalMap> = train.iter().chain(&always).copied().collect();
+    let learned = stages::selection::learn_on(&template, &all, &opts)
         .with_context(|| format!("learning the model without map {}", maps[held_out].name))?;
     Ok((learned, dropped))
 }
@@ -162,6 +194,7 @@ fn evaluate(
     model_path: &Path,
     fixed: bool,
     maps: &[EvalMap],
+    extra: &[EvalMap],
     args: &Args,
     pictures: Option<&Path>,
     pipeline: Option<&Pipeline>,
@@ -179,7 +212,7 @@ fn evaluate(
         let (model, dropped) = if fixed {
             (onto.clone(), Vec::new())
         } else {
-            learn_without(&onto, maps, t, select, args)?
+            learn_without(&onto, maps, extra, t, select, args)?
         };
         let (confusion, c) = match pipeline {
             Some(p) => p.score(&model, t, m)?,
@@ -187,13 +220,22 @@ fn evaluate(
         };
         let mut determinate = Confusion::default();
         let mut indeterminate = 0;
+        let mut right = Vec::new();
         for (i, truth) in m.labels.iter().enumerate() {
             let Some(truth) = truth else { continue };
+            right.push(*truth == c.labels[i]);
             if c.indeterminate[i] {
                 indeterminate += 1;
             } else {
                 determinate.add(*truth, c.labels[i]);
             }
+        }
+        let mut transfer = Vec::new();
+        for (k, change) in args.transfer.iter().enumerate() {
+            let changed = perturbed(m, change, k)?;
+            let (tc, _) = stages::selection::score_on(&model, &changed, false)
+                .with_context(|| format!("map {} after {change}", m.name))?;
+            transfer.push(tc);
         }
         if let Some(dir) = pictures {
             write_picture(dir, title, m, &c)?;
@@ -229,10 +271,105 @@ fn evaluate(
             method: c.method,
             variables: c.variables,
             dropped,
+            right,
+            transfer,
         });
     }
     Ok(Row {
         title: title.to_string(),
+        maps: scores,
+    })
+}
+
+/// `m` after a transfer change (features computed anew on the changed map;
+/// the seed differs per map and change, and is fixed).
+fn perturbed(m: &EvalMap, change: &labelling::Perturbation, k: usize) -> anyhow::Result<EvalMap> {
+    let seed = 0x5eed ^ (k as u64) << 32 ^ m.name.bytes().fold(0u64, |h, b| h * 31 + u64::from(b));
+    let p = change.apply(&m.segments, &m.labels, m.groups.as_deref(), seed);
+    Ok(EvalMap::new(
+        format!("{}+{change}", m.name),
+        p.segments,
+        p.labels,
+        p.groups,
+    ))
+}
+
+/// The labelled segments of `maps` as logistic-regression rows.
+fn lr_rows(maps: &[&EvalMap]) -> (Vec<Vec<f64>>, Vec<Label>) {
+    let (mut rows, mut labels) = (Vec::new(), Vec::new());
+    for m in maps {
+        let x = labelling::SegmentFeatureVector::of_map(&m.features);
+        for (row, l) in x.into_iter().zip(&m.labels) {
+            if let Some(l) = l {
+                rows.push(row);
+                labels.push(*l);
+            }
+        }
+    }
+    (rows, labels)
+}
+
+/// The confusion of `lr` on `m`, and per labelled segment whether it is right.
+fn lr_score(lr: &labelling::LogisticRegression, m: &EvalMap) -> (Confusion, Vec<bool>) {
+    let x = labelling::SegmentFeatureVector::of_map(&m.features);
+    let mut c = Confusion::default();
+    let mut right = Vec::new();
+    for (row, truth) in x.iter().zip(&m.labels) {
+        if let Some(t) = truth {
+            let p = lr.predict(row);
+            c.add(*t, p);
+            right.push(p == *t);
+        }
+    }
+    (c, right)
+}
+
+/// `--lr-baseline`: leave-one-map-out with the per-segment logistic
+/// regression, on the same folds and training data as the model.
+fn evaluate_logistic(maps: &[EvalMap], extra: &[EvalMap], args: &Args) -> anyhow::Result<Row> {
+    let title = format!(
+        "baseline: per-segment logistic regression (C = {}, {} standardised features)",
+        args.lr_c,
+        labelling::SegmentFeatureVector::NAMES.len()
+    );
+    let mut scores = Vec::new();
+    for (t, m) in maps.iter().enumerate() {
+        let train: Vec<&EvalMap> = maps
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| *i != t)
+            .map(|(_, m)| m)
+            .chain(extra)
+            .collect();
+        let (rows, labels) = lr_rows(&train);
+        let lr = labelling::LogisticRegression::fit(&rows, &labels, args.lr_c)
+            .with_context(|| format!("fitting the logistic regression without map {}", m.name))?;
+        let (confusion, right) = lr_score(&lr, m);
+        let mut transfer = Vec::new();
+        for (k, change) in args.transfer.iter().enumerate() {
+            transfer.push(lr_score(&lr, &perturbed(m, change, k)?).0);
+        }
+        eprintln!(
+            "{title}: map {}: {}/{} = {:.3}",
+            m.name,
+            confusion.correct(),
+            confusion.total(),
+            confusion.accuracy()
+        );
+        scores.push(MapScore {
+            name: m.name.clone(),
+            determinate: confusion.clone(),
+            confusion,
+            indeterminate: 0,
+            method: 0,
+            variables: 0,
+            dropped: Vec::new(),
+            right,
+            transfer,
+        });
+    }
+    Ok(Row {
+        title,
         maps: scores,
     })
 }
@@ -388,8 +525,41 @@ fn print_row(row: &Row) {
     println!();
 }
 
+/// The segment maps of simulated recordings, labelled by their ground
+/// truth, from one run each of the real process graph under `work` (a
+/// temporary directory when `None`).
+pub fn simulated_maps(recordings: &[PathBuf], work: Option<&Path>) -> anyhow::Result<Vec<EvalMap>> {
+    if recordings.is_empty() {
+        return Ok(Vec::new());
+    }
+    let tmp;
+    let dir = match work {
+        Some(d) => d.to_path_buf(),
+        None => {
+            tmp = tempfile::tempdir().context("creating a work directory")?;
+            tmp.path().to_path_buf()
+        }
+    };
+    for r in recordings {
+        anyhow::ensure!(r.is_file(), "recording {} does not exist", r.display());
+    }
+    Pipeline {
+        recordings: recordings.to_vec(),
+        work: dir,
+        kept: work.is_some(),
+    }
+    .segment_maps()
+}
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let tmp;
+    let work = match &args.work_dir {
+        Some(d) => d.clone(),
+        None => {
+            tmp = tempfile::tempdir().context("creating a work directory")?;
+            tmp.path().to_path_buf()
+        }
+    };
     let pipeline = if args.recordings.is_empty() {
         None
     } else {
@@ -397,22 +567,20 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             args.fixed || args.recordings.len() >= 2,
             "learning leave-one-recording-out needs at least two recordings (or --fixed)"
         );
-        let work = match &args.work_dir {
-            Some(d) => d.clone(),
-            None => {
-                tmp = tempfile::tempdir().context("creating a work directory")?;
-                tmp.path().to_path_buf()
-            }
-        };
         for r in &args.recordings {
             anyhow::ensure!(r.is_file(), "recording {} does not exist", r.display());
         }
         Some(Pipeline {
             recordings: args.recordings.clone(),
-            work,
+            work: work.clone(),
             kept: args.work_dir.is_some(),
         })
     };
+    anyhow::ensure!(
+        args.transfer.is_empty() || pipeline.is_none(),
+        "--transfer changes segment maps: use it with --maps"
+    );
+    let extra = simulated_maps(&args.train_recordings, Some(&work.join("train")))?;
     let maps: Vec<EvalMap> = match &pipeline {
         Some(p) => p.segment_maps()?,
         None => args
@@ -434,6 +602,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         &args.model,
         args.fixed,
         &maps,
+        &extra,
         &args,
         args.pictures.as_deref(),
         pipeline.as_ref(),
@@ -447,16 +616,54 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             &args.baseline_model,
             false,
             &maps,
+            &extra,
             &args,
             None,
             pipeline.as_ref(),
         )?);
     }
+    if args.lr_baseline {
+        anyhow::ensure!(
+            pipeline.is_none(),
+            "--lr-baseline scores segment maps: use it with --maps"
+        );
+        rows.push(evaluate_logistic(&maps, &extra, &args)?);
+    }
     for r in &rows {
         print_row(r);
     }
+    let summaries: Vec<labelling::bootstrap::Summary> = rows
+        .iter()
+        .map(|r| {
+            let right: Vec<Vec<bool>> = r.maps.iter().map(|m| m.right.clone()).collect();
+            labelling::bootstrap::summarise(&right, args.bootstrap, 1)
+        })
+        .collect();
+    print_intervals(&rows, &summaries, &args);
     if let Some(path) = &args.report {
         let mut report = row_json(&rows[0]);
+        report["intervals"] = summary_json(&summaries[0]);
+        report["transfer"] = transfer_json(&rows[0], &args);
+        report["others"] = Value::Array(
+            rows.iter()
+                .zip(&summaries)
+                .skip(1)
+                .map(|(r, s)| {
+                    let mut j = row_json(r);
+                    j["title"] = json!(r.title);
+                    j["intervals"] = summary_json(s);
+                    j["transfer"] = transfer_json(r, &args);
+                    j["pooled_difference_of_the_model"] =
+                        interval_json(&paired(&rows[0], r).pooled_difference(args.bootstrap, 2));
+                    j
+                })
+                .collect(),
+        );
+        report["train_recordings"] = json!(args
+            .train_recordings
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>());
         report["model"] = json!(args.model.display().to_string());
         report["fixed"] = json!(args.fixed);
         report["imprecise_s"] = json!(args.imprecise_s);
@@ -469,6 +676,136 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+fn interval_json(i: &labelling::Interval) -> Value {
+    json!({"estimate": i.estimate, "lo95": i.lo, "hi95": i.hi})
+}
+
+fn summary_json(s: &labelling::bootstrap::Summary) -> Value {
+    json!({
+        "per_map": s.per_map.iter().map(interval_json).collect::<Vec<_>>(),
+        "pooled": interval_json(&s.pooled),
+        "mean": interval_json(&s.mean),
+        "worst_map": interval_json(&s.worst),
+    })
+}
+
+fn transfer_json(row: &Row, args: &Args) -> Value {
+    Value::Array(
+        args.transfer
+            .iter()
+            .enumerate()
+            .map(|(k, change)| {
+                let per: Vec<f64> = row.maps.iter().map(|m| m.transfer[k].accuracy()).collect();
+                json!({
+                    "change": change.to_string(),
+                    "per_map": per,
+                    "mean": per.iter().sum::<f64>() / per.len().max(1) as f64,
+                })
+            })
+            .collect(),
+    )
+}
+
+/// Per segment, right under `a` and under `b` (rows over the same maps).
+fn paired(a: &Row, b: &Row) -> labelling::PairedScores {
+    labelling::PairedScores {
+        maps: a
+            .maps
+            .iter()
+            .zip(&b.maps)
+            .map(|(x, y)| {
+                x.right
+                    .iter()
+                    .copied()
+                    .zip(y.right.iter().copied())
+                    .collect()
+            })
+            .collect(),
+    }
+}
+
+/// The intervals, the transfer rows and the differences to the baselines.
+fn print_intervals(rows: &[Row], summaries: &[labelling::bootstrap::Summary], args: &Args) {
+    println!(
+        "95 % bootstrap intervals over segments ({} resamples; each map's segments resampled):",
+        args.bootstrap
+    );
+    let names: Vec<&str> = rows[0].maps.iter().map(|m| m.name.as_str()).collect();
+    for (r, s) in rows.iter().zip(summaries) {
+        println!("  {}", r.title);
+        for (name, i) in names.iter().zip(&s.per_map) {
+            println!("    {name:<10} {}", i.percent());
+        }
+        println!("    {:<10} {}", "pooled", s.pooled.percent());
+        println!("    {:<10} {}", "mean", s.mean.percent());
+        let worst = r
+            .maps
+            .iter()
+            .min_by(|a, b| a.confusion.accuracy().total_cmp(&b.confusion.accuracy()))
+            .map_or("-", |m| m.name.as_str());
+        println!(
+            "    {:<10} {} (map {worst})",
+            "worst map",
+            s.worst.percent()
+        );
+    }
+    for b in rows.iter().skip(1) {
+        let d = paired(&rows[0], b).pooled_difference(args.bootstrap, 2);
+        println!(
+            "  pooled accuracy, model minus {}: {:+.1} points [{:+.1}, {:+.1}]{}",
+            b.title,
+            100.0 * d.estimate,
+            100.0 * d.lo,
+            100.0 * d.hi,
+            if d.lo > 0.0 {
+                " — ahead, beyond the interval"
+            } else {
+                " — not ahead beyond the interval"
+            }
+        );
+    }
+    if args.transfer.is_empty() {
+        return;
+    }
+    println!("transfer: accuracy after each change of the held-out map (learned on the unchanged training maps):");
+    for r in rows {
+        println!("  {}", r.title);
+        print!("    {:<14}", "change");
+        for n in &names {
+            print!(" {n:>8}");
+        }
+        println!("     mean   vs unchanged");
+        let mean_of = |f: &dyn Fn(&MapScore) -> f64| {
+            r.maps.iter().map(f).sum::<f64>() / r.maps.len().max(1) as f64
+        };
+        let base = mean_of(&|m| m.confusion.accuracy());
+        print!("    {:<14}", "unchanged");
+        for m in &r.maps {
+            print!(" {:>7.1}%", 100.0 * m.confusion.accuracy());
+        }
+        println!(" {:>7.1}%", 100.0 * base);
+        for (k, change) in args.transfer.iter().enumerate() {
+            print!("    {:<14}", change.to_string());
+            for m in &r.maps {
+                print!(" {:>7.1}%", 100.0 * m.transfer[k].accuracy());
+            }
+            let mean = mean_of(&|m| m.transfer[k].accuracy());
+            let worst_drop = r
+                .maps
+                .iter()
+                .map(|m| m.confusion.accuracy() - m.transfer[k].accuracy())
+                .fold(f64::NEG_INFINITY, f64::max);
+            println!(
+                " {:>7.1}%   {:+.1} (worst map {:+.1}){}",
+                100.0 * mean,
+                100.0 * (mean - base),
+                -100.0 * worst_drop,
+                if worst_drop > 0.05 { "  not met" } else { "" }
+            );
+        }
+    }
 }
 
 /// `--recordings`: every figure comes from the real process graph, run as
@@ -589,6 +926,7 @@ impl Pipeline {
                 name: Self::name(r),
                 segments: run.segments,
                 labels: run.truth,
+                groups: None,
                 features,
             });
         }

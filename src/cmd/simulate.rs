@@ -60,6 +60,31 @@ pub struct Args {
     /// Also write the ground-truth JSON document (as on `/ground_truth`) to this file.
     #[arg(long, value_name = "FILE.json")]
     ground_truth_out: Option<PathBuf>,
+    /// Door widths, metres: `MIN:MAX` (default 0.7:1.2).
+    #[arg(long, value_name = "MIN:MAX", value_parser = parse_range)]
+    door_width: Option<(f64, f64)>,
+    /// Corridor widths, metres: `MIN:MAX` (default 1.5:3).
+    #[arg(long, value_name = "MIN:MAX", value_parser = parse_range)]
+    corridor_width: Option<(f64, f64)>,
+    /// Clutter objects per 10 m of corridor (default 1.5).
+    #[arg(long)]
+    clutter: Option<f64>,
+}
+
+fn parse_range(s: &str) -> Result<(f64, f64), String> {
+    let (a, b) = s
+        .split_once(':')
+        .ok_or_else(|| format!("`{s}`: write a range as MIN:MAX"))?;
+    let num = |x: &str| {
+        x.trim()
+            .parse::<f64>()
+            .map_err(|_| format!("`{s}`: `{x}` is not a number"))
+    };
+    let (lo, hi) = (num(a)?, num(b)?);
+    if !(lo.is_finite() && hi.is_finite() && 0.0 < lo && lo <= hi) {
+        return Err(format!("`{s}`: need 0 < MIN <= MAX"));
+    }
+    Ok((lo, hi))
 }
 
 fn parse_layout(s: &str) -> Result<Layout, String> {
@@ -101,6 +126,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     params.trajectory.speed = args.speed;
     params.trajectory.scan_rate = args.scan_rate;
     params.trajectory.max_scans = args.max_scans;
+    if let Some((lo, hi)) = args.door_width {
+        params.building.door_width_min = lo;
+        params.building.door_width_max = hi;
+    }
+    if let Some((lo, hi)) = args.corridor_width {
+        params.building.corridor_width_min = lo;
+        params.building.corridor_width_max = hi;
+    }
+    if let Some(c) = args.clutter {
+        params.building.clutter_per_10m = c;
+    }
     if let Err(e) = params.validate() {
         eprintln!("error: {e}");
         return Ok(ExitCode::from(2));

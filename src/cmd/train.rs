@@ -66,7 +66,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             args.maps.len() >= 2,
             "--select chooses assessments by leave-one-map-out: give at least two maps"
         );
-        let sel = stages::selection::select_blocks(&template, &refs, &opts)
+        let sel = stages::selection::select_blocks(&template, &refs, &[], &opts)
             .context("choosing the assessments")?;
         eprintln!(
             "leave-one-map-out accuracy {:.1}% with every assessment, {:.1}% after dropping: {}",

@@ -13,9 +13,15 @@ use nalgebra::{DMatrix, DVector};
 pub struct SegmentFeatureVector;
 
 impl SegmentFeatureVector {
-    pub const NAMES: [&'static str; 18] = [
+    /// Length enters as its log and as itself, and depth signed and as its
+    /// size, as in the reference baseline of `../shared/tools/lr_baseline.py`:
+    /// `a ln x + b x` can peak at a middle length (doors), which a linear
+    /// term alone cannot.
+    pub const NAMES: [&'static str; 20] = [
         "log_length",
+        "length",
         "depth",
+        "abs_depth",
         "has_depth",
         "angle_to_line",
         "angle_to_corridor",
@@ -61,7 +67,9 @@ impl SegmentFeatureVector {
                 let line = f.line.and_then(|l| features.lines.get(l));
                 let mut v = vec![
                     f.length.max(1e-3).ln(),
+                    f.length,
                     f.depth.unwrap_or(0.0),
+                    f.depth.unwrap_or(0.0).abs(),
                     flag(f.depth.is_some()),
                     f.angle_to_line.unwrap_or(0.0),
                     f.angle_to_corridor.unwrap_or(0.0),

@@ -27,6 +27,9 @@ pub struct LabelledMap {
     pub name: String,
     pub segments: Vec<Segment>,
     pub labels: Vec<Option<Label>>,
+    /// Groups of segments that may be related (radish-rm's corridor sides
+    /// `Lk` of `Lk_n`); `None`: any two may be.
+    pub groups: Option<Vec<u32>>,
     pub features: FeatureMap,
 }
 
@@ -58,8 +61,30 @@ impl LabelledMap {
             name,
             segments,
             labels,
+            groups: Some(groups),
             features,
         })
+    }
+
+    /// A map of `segments` (features computed here, within `groups`).
+    pub fn new(
+        name: String,
+        segments: Vec<Segment>,
+        labels: Vec<Option<Label>>,
+        groups: Option<Vec<u32>>,
+    ) -> Self {
+        let features = features::build_features_grouped(
+            &segments,
+            groups.as_deref(),
+            &features::FeatureParams::default(),
+        );
+        LabelledMap {
+            name,
+            segments,
+            labels,
+            groups,
+            features,
+        }
     }
 }
 
@@ -216,10 +241,12 @@ pub fn without_blocks(template: &Ontology, blocks: &[String]) -> Ontology {
 }
 
 /// Mean accuracy of leave-one-map-out over `maps` (each map scored by the
-/// template learned on the others, classified as the pipeline does).
+/// template learned on the others and on `always`, classified as the
+/// pipeline does; the maps of `always` are never held out).
 pub fn inner_accuracy(
     template: &Ontology,
     maps: &[&LabelledMap],
+    always: &[&LabelledMap],
     opts: &LearnOptions,
 ) -> anyhow::Result<f64> {
     let mut sum = 0.0;
@@ -227,6 +254,7 @@ pub fn inner_accuracy(
         let train: Vec<&LabelledMap> = (0..maps.len())
             .filter(|&i| i != t)
             .map(|i| maps[i])
+            .chain(always.iter().copied())
             .collect();
         let model = learn_on(template, &train, opts)?;
         sum += accuracy_of(maps[t], &classify_partitioned(&model, maps[t])?);
@@ -257,10 +285,13 @@ impl Selection {
 /// template, repeatedly drop the block whose removal gives the best inner
 /// leave-one-map-out accuracy on `train`, as long as that accuracy does not
 /// fall (a tie drops the block: the smaller model is preferred). Needs at
-/// least two training maps; uses nothing of any other map.
+/// least two training maps; uses nothing of any other map. The maps of
+/// `always` (e.g. simulated buildings) are in every inner training set and
+/// never scored: the choice is judged on real maps only.
 pub fn select_blocks(
     template: &Ontology,
     train: &[&LabelledMap],
+    always: &[&LabelledMap],
     opts: &LearnOptions,
 ) -> anyhow::Result<Selection> {
     anyhow::ensure!(
@@ -268,7 +299,7 @@ pub fn select_blocks(
         "choosing a model by inner cross-validation needs at least two training maps"
     );
     let mut dropped: Vec<String> = Vec::new();
-    let mut current = inner_accuracy(template, train, opts)?;
+    let mut current = inner_accuracy(template, train, always, opts)?;
     let mut trace = vec![current];
     let blocks = assessment_blocks(template);
     loop {
@@ -276,7 +307,7 @@ pub fn select_blocks(
         for b in blocks.iter().filter(|b| !dropped.contains(b)) {
             let mut trial = dropped.clone();
             trial.push(b.clone());
-            let acc = inner_accuracy(&without_blocks(template, &trial), train, opts)?;
+            let acc = inner_accuracy(&without_blocks(template, &trial), train, always, opts)?;
             // Strictly better than the best so far, so ties keep model order
             // (deterministic whatever the hardware).
             if best.is_none_or(|(a, _)| acc > a + 1e-12) {
