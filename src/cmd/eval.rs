@@ -56,6 +56,21 @@ pub struct Args {
     /// the held-out map is never looked at).
     #[arg(long)]
     select: bool,
+    /// With `--select`: more candidate templates; on each fold the one whose
+    /// selection scores best in the inner cross-validation (on the training
+    /// maps only) is learned (ties go to the one given first, `--model`).
+    #[arg(long, num_args = 1.., requires = "select")]
+    also_model: Vec<PathBuf>,
+    /// With `--select` and `--train-recordings`: on each fold, also try
+    /// every candidate without the simulated maps, and keep what the inner
+    /// cross-validation prefers.
+    #[arg(long, requires = "select")]
+    choose_extra: bool,
+    /// With `--select`: the inner folds also score each held-out training
+    /// map after these changes (as `--transfer`), so that the choice favours
+    /// a model that keeps its accuracy when units or noise change.
+    #[arg(long, num_args = 1..)]
+    select_under: Vec<labelling::Perturbation>,
     /// Simulated recordings (`lintel simulate`) whose segment maps, labelled
     /// by their ground truth, join the training data of every fold (and of
     /// every inner fold of `--select`); they are never scored.
@@ -101,8 +116,14 @@ struct MapScore {
     variables: usize,
     /// Blocks the inner cross-validation dropped (`--select`).
     dropped: Vec<String>,
+    /// The template chosen (with `--also-model`; else the model).
+    chosen: String,
     /// Per labelled segment, in map order: labelled right.
     right: Vec<bool>,
+    /// Lengths (m): of the segments labelled right, of the scored ones, of all.
+    length_right: f64,
+    length_scored: f64,
+    length_total: f64,
     /// Per `--transfer` change: the confusion on the changed map.
     transfer: Vec<Confusion>,
 }
@@ -150,15 +171,17 @@ fn load_model(path: &Path) -> anyhow::Result<cralc::Ontology> {
 }
 
 /// The template learned on every map but `held_out` (after choosing its
-/// assessments on those maps with `--select`), and the blocks dropped.
+/// assessments on those maps with `--select`, and, with candidates, the
+/// template whose choice scored best on those maps), the blocks dropped and
+/// the name of the template chosen.
 fn learn_without(
-    template: &cralc::Ontology,
+    templates: &[(String, cralc::Ontology)],
     maps: &[EvalMap],
     extra: &[EvalMap],
     held_out: usize,
     select: bool,
     args: &Args,
-) -> anyhow::Result<(cralc::Ontology, Vec<String>)> {
+) -> anyhow::Result<(cralc::Ontology, Vec<String>, String)> {
     let train: Vec<&EvalMap> = maps
         .iter()
         .enumerate()
@@ -166,32 +189,74 @@ fn learn_without(
         .map(|(_, m)| m)
         .collect();
     let always: Vec<&EvalMap> = extra.iter().collect();
-    let opts = stages::selection::learn_options(template, args.imprecise_s, args.alpha, true);
-    let (template, dropped) = if select && train.len() >= 2 {
-        let sel = stages::selection::select_blocks(template, &train, &always, &opts).with_context(
-            || {
-                format!(
-                    "choosing the model's assessments without map {}",
-                    maps[held_out].name
-                )
-            },
-        )?;
-        (
-            stages::selection::without_blocks(template, &sel.dropped),
-            sel.dropped,
-        )
+    let without = || format!("without map {}", maps[held_out].name);
+    // Candidates: each template, trained with the extra maps or, with
+    // --choose-extra, also without them.
+    let extra_choices: &[bool] = if args.choose_extra && !extra.is_empty() {
+        &[true, false]
     } else {
-        (template.clone(), Vec::new())
+        &[true]
     };
+    // (inner accuracy, template, dropped, name, with extra maps) of the best so far.
+    let mut best: Option<(f64, cralc::Ontology, Vec<String>, String, bool)> = None;
+    if select && train.len() >= 2 {
+        for &with_extra in extra_choices {
+            let always: &[&EvalMap] = if with_extra { &always } else { &[] };
+            let folds = stages::selection::InnerFolds::new(&train, always, &args.select_under);
+            for (name, template) in templates {
+                let opts =
+                    stages::selection::learn_options(template, args.imprecise_s, args.alpha, true);
+                let sel = stages::selection::select_blocks(template, &folds, &opts)
+                    .with_context(|| format!("choosing the assessments of {name} {}", without()))?;
+                let acc = sel.inner_accuracy();
+                let label = if extra.is_empty() {
+                    name.clone()
+                } else if with_extra {
+                    format!("{name} + simulated")
+                } else {
+                    format!("{name} alone")
+                };
+                if templates.len() * extra_choices.len() > 1 {
+                    eprintln!(
+                        "  {}: {label}: inner accuracy {:.1}%",
+                        without(),
+                        100.0 * acc
+                    );
+                }
+                // Strictly better: ties keep the order the candidates were given in.
+                if best.as_ref().is_none_or(|b| acc > b.0 + 1e-12) {
+                    best = Some((
+                        acc,
+                        stages::selection::without_blocks(template, &sel.dropped),
+                        sel.dropped,
+                        label,
+                        with_extra,
+                    ));
+                }
+            }
+        }
+    }
+    let (template, dropped, name, with_extra) = match best {
+        Some((_, t, d, n, w)) => (t, d, n, w),
+        None => (
+            templates[0].1.clone(),
+            Vec::new(),
+            templates[0].0.clone(),
+            true,
+        ),
+    };
+    let always: Vec<&EvalMap> = if with_extra { always } else { Vec::new() };
+    let opts = stages::selection::learn_options(&template, args.imprecise_s, args.alpha, true);
     let all: Vec<&EvalMap> = train.iter().chain(&always).copied().collect();
     let learned = stages::selection::learn_on(&template, &all, &opts)
-        .with_context(|| format!("learning the model without map {}", maps[held_out].name))?;
-    Ok((learned, dropped))
+        .with_context(|| format!("learning the model {}", without()))?;
+    Ok((learned, dropped, name))
 }
 
 fn evaluate(
     title: &str,
     model_path: &Path,
+    candidates: &[PathBuf],
     fixed: bool,
     maps: &[EvalMap],
     extra: &[EvalMap],
@@ -200,6 +265,10 @@ fn evaluate(
     pipeline: Option<&Pipeline>,
 ) -> anyhow::Result<Row> {
     let onto = load_model(model_path)?;
+    let mut templates = vec![(model_path.display().to_string(), onto.clone())];
+    for c in candidates {
+        templates.push((c.display().to_string(), load_model(c)?));
+    }
     let select = args.select && !fixed;
     if fixed && onto.has_unlearned() {
         anyhow::bail!(
@@ -209,10 +278,10 @@ fn evaluate(
     }
     let mut scores = Vec::new();
     for (t, m) in maps.iter().enumerate() {
-        let (model, dropped) = if fixed {
-            (onto.clone(), Vec::new())
+        let (model, dropped, chosen) = if fixed {
+            (onto.clone(), Vec::new(), templates[0].0.clone())
         } else {
-            learn_without(&onto, maps, extra, t, select, args)?
+            learn_without(&templates, maps, extra, t, select, args)?
         };
         let (confusion, c) = match pipeline {
             Some(p) => p.score(&model, t, m)?,
@@ -221,8 +290,15 @@ fn evaluate(
         let mut determinate = Confusion::default();
         let mut indeterminate = 0;
         let mut right = Vec::new();
+        let (mut length_right, mut length_scored, mut length_total) = (0.0, 0.0, 0.0);
         for (i, truth) in m.labels.iter().enumerate() {
+            let len = m.segments[i].length();
+            length_total += len;
             let Some(truth) = truth else { continue };
+            length_scored += len;
+            if *truth == c.labels[i] {
+                length_right += len;
+            }
             right.push(*truth == c.labels[i]);
             if c.indeterminate[i] {
                 indeterminate += 1;
@@ -232,7 +308,7 @@ fn evaluate(
         }
         let mut transfer = Vec::new();
         for (k, change) in args.transfer.iter().enumerate() {
-            let changed = perturbed(m, change, k)?;
+            let changed = m.perturbed(change, k);
             let (tc, _) = stages::selection::score_on(&model, &changed, false)
                 .with_context(|| format!("map {} after {change}", m.name))?;
             transfer.push(tc);
@@ -252,7 +328,12 @@ fn evaluate(
             },
             if select {
                 format!(
-                    "; dropped by inner cross-validation: {}",
+                    "; {}dropped by inner cross-validation: {}",
+                    if templates.len() > 1 {
+                        format!("chose {chosen}, ")
+                    } else {
+                        String::new()
+                    },
                     if dropped.is_empty() {
                         "none".to_string()
                     } else {
@@ -271,7 +352,11 @@ fn evaluate(
             method: c.method,
             variables: c.variables,
             dropped,
+            chosen,
             right,
+            length_right,
+            length_scored,
+            length_total,
             transfer,
         });
     }
@@ -279,19 +364,6 @@ fn evaluate(
         title: title.to_string(),
         maps: scores,
     })
-}
-
-/// `m` after a transfer change (features computed anew on the changed map;
-/// the seed differs per map and change, and is fixed).
-fn perturbed(m: &EvalMap, change: &labelling::Perturbation, k: usize) -> anyhow::Result<EvalMap> {
-    let seed = 0x5eed ^ (k as u64) << 32 ^ m.name.bytes().fold(0u64, |h, b| h * 31 + u64::from(b));
-    let p = change.apply(&m.segments, &m.labels, m.groups.as_deref(), seed);
-    Ok(EvalMap::new(
-        format!("{}+{change}", m.name),
-        p.segments,
-        p.labels,
-        p.groups,
-    ))
 }
 
 /// The labelled segments of `maps` as logistic-regression rows.
@@ -347,7 +419,7 @@ fn evaluate_logistic(maps: &[EvalMap], extra: &[EvalMap], args: &Args) -> anyhow
         let (confusion, right) = lr_score(&lr, m);
         let mut transfer = Vec::new();
         for (k, change) in args.transfer.iter().enumerate() {
-            transfer.push(lr_score(&lr, &perturbed(m, change, k)?).0);
+            transfer.push(lr_score(&lr, &m.perturbed(change, k)).0);
         }
         eprintln!(
             "{title}: map {}: {}/{} = {:.3}",
@@ -364,7 +436,11 @@ fn evaluate_logistic(maps: &[EvalMap], extra: &[EvalMap], args: &Args) -> anyhow
             method: 0,
             variables: 0,
             dropped: Vec::new(),
+            chosen: String::new(),
             right,
+            length_right: f64::NAN,
+            length_scored: f64::NAN,
+            length_total: f64::NAN,
             transfer,
         });
     }
@@ -438,6 +514,9 @@ fn row_json(row: &Row) -> Value {
                 "determinate_accuracy": determinate_accuracy(&m.determinate),
                 "variables": m.variables,
                 "dropped": m.dropped,
+                "template": m.chosen,
+                "accuracy_by_length": m.length_right / m.length_scored,
+                "unscored_length_share": 1.0 - m.length_scored / m.length_total,
             })
         })
         .collect();
@@ -520,6 +599,21 @@ fn print_row(row: &Row) {
         "  (mean = mean of per-map accuracies; P/R/F1 of the mean row pooled over all maps: {:.1}% pooled accuracy)",
         100.0 * pooled.accuracy()
     );
+    if row.maps.iter().all(|m| m.length_scored > 0.0) {
+        let by_length: Vec<String> = row
+            .maps
+            .iter()
+            .map(|m| {
+                format!(
+                    "{} {:.1}% (unscored {:.1}% of its length)",
+                    m.name,
+                    100.0 * m.length_right / m.length_scored,
+                    100.0 * (1.0 - m.length_scored / m.length_total)
+                )
+            })
+            .collect();
+        println!("  by length: {}", by_length.join(", "));
+    }
     println!("  confusion of all maps together:");
     print!("{}", pooled.render());
     println!();
@@ -600,6 +694,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             }
         ),
         &args.model,
+        &args.also_model,
         args.fixed,
         &maps,
         &extra,
@@ -614,6 +709,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 args.baseline_model.display()
             ),
             &args.baseline_model,
+            &[],
             false,
             &maps,
             &extra,

@@ -9,8 +9,19 @@ use anyhow::Context;
 #[derive(clap::Args)]
 pub struct Args {
     /// Labelled segment maps (`.map`, `.csv` or `.json`).
-    #[arg(long, num_args = 1.., required = true)]
+    #[arg(long, num_args = 1.., required_unless_present = "recordings")]
     maps: Vec<PathBuf>,
+    /// Simulated recordings (`lintel simulate`): each is replayed once
+    /// through the process graph and its segment map, labelled by its
+    /// ground truth, is learned on like a map of `--maps` (coordinates in
+    /// metres: `--scale` does not apply to them).
+    #[arg(long, num_args = 1..)]
+    recordings: Vec<PathBuf>,
+    /// With `--select`: more candidate templates; the one whose selection
+    /// scores best in the leave-one-map-out cross-validation is learned
+    /// (ties go to the one given first, `--model`).
+    #[arg(long, num_args = 1.., requires = "select")]
+    also_model: Vec<PathBuf>,
     /// The model template (`?` parameters, `bins auto(k)` features).
     #[arg(long)]
     model: PathBuf,
@@ -35,18 +46,25 @@ pub struct Args {
     /// elimination; needs two maps or more), then learn on all of them.
     #[arg(long)]
     select: bool,
+    /// With `--select`: each held-out map of the selection is also scored
+    /// after these changes (`scale:F`, `split`, `merge`, `noise:SD`), so the
+    /// choice favours a model that transfers.
+    #[arg(long, num_args = 1..)]
+    select_under: Vec<labelling::Perturbation>,
+}
+
+fn load(path: &std::path::Path) -> anyhow::Result<cralc::Ontology> {
+    cralc::load_ontology(path)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .with_context(|| format!("checking template {}", path.display()))
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let mut template = cralc::load_ontology(&args.model)
-        .map_err(|e| anyhow::anyhow!("{e}"))
-        .with_context(|| format!("checking template {}", args.model.display()))?;
-    let opts = stages::selection::learn_options(
-        &template,
-        args.imprecise_s,
-        args.alpha,
-        !args.quantile_bins,
-    );
+    let mut template = load(&args.model)?;
+    let mut candidates = vec![(args.model.clone(), template.clone())];
+    for c in &args.also_model {
+        candidates.push((c.clone(), load(c)?));
+    }
     // Each map read once: for the selection and for the learning.
     let mut maps = Vec::new();
     for m in &args.maps {
@@ -59,42 +77,76 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         );
         maps.push(map);
     }
+    maps.extend(crate::cmd::eval::simulated_maps(&args.recordings, None)?);
     let refs: Vec<&stages::selection::LabelledMap> = maps.iter().collect();
     let mut dropped = Vec::new();
+    let mut chosen = args.model.clone();
     if args.select {
         anyhow::ensure!(
-            args.maps.len() >= 2,
+            refs.len() >= 2,
             "--select chooses assessments by leave-one-map-out: give at least two maps"
         );
-        let sel = stages::selection::select_blocks(&template, &refs, &[], &opts)
-            .context("choosing the assessments")?;
-        eprintln!(
-            "leave-one-map-out accuracy {:.1}% with every assessment, {:.1}% after dropping: {}",
-            100.0 * sel.trace[0],
-            100.0 * sel.inner_accuracy(),
-            if sel.dropped.is_empty() {
-                "none".to_string()
-            } else {
-                sel.dropped.join(", ")
+        let folds = stages::selection::InnerFolds::new(&refs, &[], &args.select_under);
+        let mut best: Option<(f64, cralc::Ontology, Vec<String>, PathBuf)> = None;
+        for (path, t) in &candidates {
+            let opts = stages::selection::learn_options(
+                t,
+                args.imprecise_s,
+                args.alpha,
+                !args.quantile_bins,
+            );
+            let sel = stages::selection::select_blocks(t, &folds, &opts)
+                .with_context(|| format!("choosing the assessments of {}", path.display()))?;
+            eprintln!(
+                "{}: leave-one-map-out accuracy {:.1}% with every assessment, {:.1}% after dropping: {}",
+                path.display(),
+                100.0 * sel.trace[0],
+                100.0 * sel.inner_accuracy(),
+                if sel.dropped.is_empty() {
+                    "none".to_string()
+                } else {
+                    sel.dropped.join(", ")
+                }
+            );
+            if best
+                .as_ref()
+                .is_none_or(|b| sel.inner_accuracy() > b.0 + 1e-12)
+            {
+                best = Some((
+                    sel.inner_accuracy(),
+                    stages::selection::without_blocks(t, &sel.dropped),
+                    sel.dropped,
+                    path.clone(),
+                ));
             }
-        );
-        template = stages::selection::without_blocks(&template, &sel.dropped);
-        dropped = sel.dropped;
+        }
+        if let Some((_, t, d, p)) = best {
+            template = t;
+            dropped = d;
+            chosen = p;
+        }
     }
+    let opts = stages::selection::learn_options(
+        &template,
+        args.imprecise_s,
+        args.alpha,
+        !args.quantile_bins,
+    );
     let (learned, report) =
         stages::selection::learn_on_with_report(&template, &refs, &opts).context("learning")?;
     let mut text = format!(
         "# Learned by `lintel train` from {} map(s): {}\n# template: {}; {}\n",
-        args.maps.len(),
+        args.maps.len() + args.recordings.len(),
         args.maps
             .iter()
+            .chain(&args.recordings)
             .map(|m| m
                 .file_name()
                 .map(|f| f.to_string_lossy().into_owned())
                 .unwrap_or_default())
             .collect::<Vec<_>>()
             .join(", "),
-        args.model
+        chosen
             .file_name()
             .map(|f| f.to_string_lossy().into_owned())
             .unwrap_or_default(),

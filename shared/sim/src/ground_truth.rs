@@ -13,6 +13,13 @@
 //!
 //! Ties go to the primitive closer to `s`. Candidates come from an R-tree of
 //! primitive bounding boxes, so labelling is logarithmic in the map size.
+//!
+//! # Scoring every segment ([`label_by_length`])
+//! A segment that spans several primitives (a corner, a door and the wall
+//! beside it, clutter) takes the label that covers most of its length:
+//! each collinear primitive within `tolerance` covers the part of `s` that
+//! projects on it, and the lengths add up per label. Only a segment that no
+//! primitive covers at all stays unscored.
 
 use std::sync::OnceLock;
 
@@ -188,13 +195,28 @@ impl GroundTruth {
     }
 }
 
-/// The label of an extracted segment by the rule in the module docs:
-/// `(label, index into gt.primitives, overlap share in [0, 1])`, or `None`
-/// when no primitive overlaps enough.
-pub fn label_segment(gt: &GroundTruth, s: &Segment, tolerance: f64) -> Option<(Label, usize, f64)> {
+/// The label covering most of `s`'s length, and the share of its length
+/// that label covers (module docs); `None` when no primitive covers any of it.
+pub fn label_by_length(gt: &GroundTruth, s: &Segment, tolerance: f64) -> Option<(Label, f64)> {
+    let mut cover = [0.0f64; 3];
+    for_each_overlap(gt, s, tolerance, |i, share, _| {
+        cover[gt.primitives[i].label.index()] += share;
+    });
+    let best = (0..3).fold(0, |b, k| if cover[k] > cover[b] { k } else { b });
+    (cover[best] > 0.0).then(|| (Label::ALL[best], cover[best].min(1.0)))
+}
+
+/// Calls `f(primitive, share of s it covers, distance)` for every primitive
+/// collinear with `s` within `tolerance` that overlaps it.
+fn for_each_overlap(
+    gt: &GroundTruth,
+    s: &Segment,
+    tolerance: f64,
+    mut f: impl FnMut(usize, f64, f64),
+) {
     let len = s.length();
     if len.is_nan() || len <= 0.0 || !s.is_finite() {
-        return None;
+        return;
     }
     let tol = tolerance.max(0.0);
     let env = AABB::from_corners(
@@ -202,7 +224,6 @@ pub fn label_segment(gt: &GroundTruth, s: &Segment, tolerance: f64) -> Option<(L
         [s.a.x.max(s.b.x) + tol, s.a.y.max(s.b.y) + tol],
     );
     let max_angle = MAX_ANGLE_DEG.to_radians();
-    let mut best: Option<(usize, f64, f64)> = None; // (index, share, distance)
     for e in gt.index().locate_in_envelope_intersecting(&env) {
         let i = e.data;
         let p = &gt.primitives[i].segment;
@@ -232,7 +253,16 @@ pub fn label_segment(gt: &GroundTruth, s: &Segment, tolerance: f64) -> Option<(L
             continue;
         }
         // share of s whose projection falls on p
-        let share = ((hi - lo) / (tb - ta).abs().max(1e-12)).min(1.0);
+        f(i, ((hi - lo) / (tb - ta).abs().max(1e-12)).min(1.0), d);
+    }
+}
+
+/// The label of an extracted segment by the rule in the module docs:
+/// `(label, index into gt.primitives, overlap share in [0, 1])`, or `None`
+/// when no primitive overlaps enough.
+pub fn label_segment(gt: &GroundTruth, s: &Segment, tolerance: f64) -> Option<(Label, usize, f64)> {
+    let mut best: Option<(usize, f64, f64)> = None; // (index, share, distance)
+    for_each_overlap(gt, s, tolerance, |i, share, d| {
         let better = match best {
             None => true,
             Some((_, bs, bd)) => share > bs + 1e-12 || ((share - bs).abs() <= 1e-12 && d < bd),
@@ -240,7 +270,7 @@ pub fn label_segment(gt: &GroundTruth, s: &Segment, tolerance: f64) -> Option<(L
         if better {
             best = Some((i, share, d));
         }
-    }
+    });
     best.filter(|&(_, share, _)| share >= MIN_OVERLAP_SHARE)
         .map(|(i, share, _)| (gt.primitives[i].label, i, share))
 }

@@ -20,7 +20,7 @@ pub mod segment_csv;
 pub mod trajectory;
 
 pub use building::{generate_building, Building, Corridor, Primitive, PrimitiveKind};
-pub use ground_truth::{label_segment, GroundTruth, GroundTruthError};
+pub use ground_truth::{label_by_length, label_segment, GroundTruth, GroundTruthError};
 pub use laser::{Laser, SimScan};
 pub use params::{BuildingParams, LaserParams, Layout, ParamError, TrajectoryParams};
 pub use raycast::{Hit, RayCaster};

@@ -497,3 +497,44 @@ fn segment_csv_has_the_segment_map_header_and_no_glass() {
         assert!(["door", "wall", "other"].contains(&f[5]));
     }
 }
+
+/// A segment spanning a wall and a door beside it takes the label covering
+/// most of its length; `label_segment` (one primitive, half of the length)
+/// leaves such a segment out, `label_by_length` scores it.
+#[test]
+fn a_segment_over_several_primitives_takes_the_label_of_most_of_its_length() {
+    use sim::building::{Primitive, PrimitiveKind};
+    use sim::label_by_length;
+    let prim = |id, label, kind, x1, x2| Primitive {
+        id,
+        label,
+        kind,
+        segment: Segment::from_coords(x1, 0.0, x2, 0.0),
+    };
+    let gt = GroundTruth::new(
+        1,
+        serde_json::json!({}),
+        vec![
+            prim(0, Label::Wall, PrimitiveKind::Wall, 0.0, 1.0),
+            prim(1, Label::Door, PrimitiveKind::ClosedDoor, 1.0, 1.9),
+            prim(2, Label::Wall, PrimitiveKind::Wall, 1.9, 2.6),
+        ],
+    );
+    // 0.6 m of wall, 0.9 m of door, 0.7 m of wall: wall covers 1.3 of 2.2 m.
+    let s = Segment::from_coords(0.4, 0.01, 2.6, 0.01);
+    assert!(label_segment(&gt, &s, DEFAULT_TOLERANCE).is_none());
+    let (l, share) = label_by_length(&gt, &s, DEFAULT_TOLERANCE).unwrap();
+    assert_eq!(l, Label::Wall);
+    assert!((share - 1.3 / 2.2).abs() < 1e-9, "{share}");
+    // Mostly over the door: a door.
+    let s = Segment::from_coords(0.8, 0.0, 2.0, 0.0);
+    assert_eq!(
+        label_by_length(&gt, &s, DEFAULT_TOLERANCE).unwrap().0,
+        Label::Door
+    );
+    // Off every primitive's line, or across it: unscored.
+    let off = Segment::from_coords(0.0, 0.5, 2.0, 0.5);
+    assert!(label_by_length(&gt, &off, DEFAULT_TOLERANCE).is_none());
+    let across = Segment::from_coords(1.5, -1.0, 1.5, 1.0);
+    assert!(label_by_length(&gt, &across, DEFAULT_TOLERANCE).is_none());
+}

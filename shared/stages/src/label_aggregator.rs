@@ -282,12 +282,14 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                 let mut matched = 0u64;
                 for s in &mut out {
                     if s.truth.is_none() {
-                        s.truth = sim::ground_truth::label_segment(
+                        // Every segment a primitive covers is scored, by
+                        // the label of most of its length.
+                        s.truth = sim::ground_truth::label_by_length(
                             &gt,
                             &s.segment(),
                             sim::ground_truth::DEFAULT_TOLERANCE,
                         )
-                        .map(|(l, _, _)| l);
+                        .map(|(l, _)| l);
                         matched += s.truth.is_some() as u64;
                     }
                 }
@@ -343,8 +345,15 @@ pub struct MapSummary {
     /// The run was stopped before its input ended: the outputs hold the
     /// partitions that had arrived.
     pub interrupted: bool,
+    /// Share of the scored segments labelled right.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub accuracy: Option<f64>,
+    /// Share of the scored segments' length labelled right.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub accuracy_by_length: Option<f64>,
+    /// Share of the map's length that has no ground truth (not scored).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unscored_length_share: Option<f64>,
     #[serde(skip)]
     pub confusion: Option<Confusion>,
 }
@@ -368,9 +377,11 @@ impl MapSummary {
         }
         if let (Some(a), Some(c)) = (self.accuracy, &self.confusion) {
             s.push_str(&format!(
-                "accuracy against ground truth: {:.1}% of {} segments\n",
+                "accuracy against ground truth: {:.1}% of {} segments, {:.1}% by length; {:.1}% of the map's length unscored\n",
                 100.0 * a,
-                c.total()
+                c.total(),
+                100.0 * self.accuracy_by_length.unwrap_or(f64::NAN),
+                100.0 * self.unscored_length_share.unwrap_or(f64::NAN),
             ));
             s.push_str(&c.render());
         }
@@ -385,10 +396,18 @@ pub fn summarise(segments: &[LabelledSegment], partitions: usize, workers: usize
     }
     let mut confusion = Confusion::default();
     let mut indeterminate = 0;
+    let (mut total_len, mut scored_len, mut right_len) = (0.0, 0.0, 0.0);
     for s in segments {
         *per_label.get_mut(s.label.as_str()).unwrap() += 1;
+        let len = s.segment().length();
+        let len = if len.is_finite() { len } else { 0.0 };
+        total_len += len;
         if let Some(t) = s.truth {
             confusion.add(t, s.label);
+            scored_len += len;
+            if t == s.label {
+                right_len += len;
+            }
         }
         indeterminate += s.indeterminate as usize;
     }
@@ -401,6 +420,8 @@ pub fn summarise(segments: &[LabelledSegment], partitions: usize, workers: usize
         indeterminate,
         interrupted: false,
         accuracy: has_truth.then(|| confusion.accuracy()),
+        accuracy_by_length: (has_truth && scored_len > 0.0).then(|| right_len / scored_len),
+        unscored_length_share: (has_truth && total_len > 0.0).then(|| 1.0 - scored_len / total_len),
         confusion: has_truth.then_some(confusion),
     }
 }

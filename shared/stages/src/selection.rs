@@ -66,6 +66,24 @@ impl LabelledMap {
         })
     }
 
+    /// This map after a transfer change (features computed anew); the
+    /// change's seed is fixed by the map's name and `k`.
+    pub fn perturbed(&self, change: &labelling::Perturbation, k: usize) -> LabelledMap {
+        let seed = 0x5eed
+            ^ ((k as u64) << 32)
+            ^ self
+                .name
+                .bytes()
+                .fold(0u64, |h, b| h.wrapping_mul(31).wrapping_add(u64::from(b)));
+        let p = change.apply(&self.segments, &self.labels, self.groups.as_deref(), seed);
+        LabelledMap::new(
+            format!("{}+{change}", self.name),
+            p.segments,
+            p.labels,
+            p.groups,
+        )
+    }
+
     /// A map of `segments` (features computed here, within `groups`).
     pub fn new(
         name: String,
@@ -240,26 +258,61 @@ pub fn without_blocks(template: &Ontology, blocks: &[String]) -> Ontology {
     o
 }
 
-/// Mean accuracy of leave-one-map-out over `maps` (each map scored by the
-/// template learned on the others and on `always`, classified as the
-/// pipeline does; the maps of `always` are never held out).
-pub fn inner_accuracy(
-    template: &Ontology,
-    maps: &[&LabelledMap],
-    always: &[&LabelledMap],
-    opts: &LearnOptions,
-) -> anyhow::Result<f64> {
-    let mut sum = 0.0;
-    for t in 0..maps.len() {
-        let train: Vec<&LabelledMap> = (0..maps.len())
-            .filter(|&i| i != t)
-            .map(|i| maps[i])
-            .chain(always.iter().copied())
-            .collect();
-        let model = learn_on(template, &train, opts)?;
-        sum += accuracy_of(maps[t], &classify_partitioned(&model, maps[t])?);
+/// The inner folds of a model choice: leave-one-map-out over `maps`, with
+/// the maps of `always` (e.g. simulated buildings) in every training set and
+/// never scored, and each held-out map scored as it is and after each of
+/// `changes` (the criterion then rewards a model that transfers: a model
+/// whose accuracy falls when a building's units or its segmenter's noise
+/// change is not preferred for fitting the training maps' quirks).
+pub struct InnerFolds<'a> {
+    pub maps: Vec<&'a LabelledMap>,
+    pub always: Vec<&'a LabelledMap>,
+    /// Per map of `maps`, its changed copies.
+    pub variants: Vec<Vec<LabelledMap>>,
+}
+
+impl<'a> InnerFolds<'a> {
+    /// Folds over `maps`, each held-out map also scored after `changes`.
+    pub fn new(
+        maps: &[&'a LabelledMap],
+        always: &[&'a LabelledMap],
+        changes: &[labelling::Perturbation],
+    ) -> Self {
+        InnerFolds {
+            maps: maps.to_vec(),
+            always: always.to_vec(),
+            variants: maps
+                .iter()
+                .map(|m| {
+                    changes
+                        .iter()
+                        .enumerate()
+                        .map(|(k, c)| m.perturbed(c, k))
+                        .collect()
+                })
+                .collect(),
+        }
     }
-    Ok(sum / maps.len() as f64)
+
+    /// Mean accuracy over the folds (each held-out map: the mean over it
+    /// and its changed copies), every map classified as the pipeline does.
+    pub fn accuracy(&self, template: &Ontology, opts: &LearnOptions) -> anyhow::Result<f64> {
+        let mut sum = 0.0;
+        for t in 0..self.maps.len() {
+            let train: Vec<&LabelledMap> = (0..self.maps.len())
+                .filter(|&i| i != t)
+                .map(|i| self.maps[i])
+                .chain(self.always.iter().copied())
+                .collect();
+            let model = learn_on(template, &train, opts)?;
+            let mut fold = accuracy_of(self.maps[t], &classify_partitioned(&model, self.maps[t])?);
+            for v in &self.variants[t] {
+                fold += accuracy_of(v, &classify_partitioned(&model, v)?);
+            }
+            sum += fold / (1 + self.variants[t].len()) as f64;
+        }
+        Ok(sum / self.maps.len() as f64)
+    }
 }
 
 /// What the selection chose, and how it got there.
@@ -285,21 +338,19 @@ impl Selection {
 /// template, repeatedly drop the block whose removal gives the best inner
 /// leave-one-map-out accuracy on `train`, as long as that accuracy does not
 /// fall (a tie drops the block: the smaller model is preferred). Needs at
-/// least two training maps; uses nothing of any other map. The maps of
-/// `always` (e.g. simulated buildings) are in every inner training set and
-/// never scored: the choice is judged on real maps only.
+/// least two training maps; uses nothing of any other map (see
+/// [`InnerFolds`] for the maps always trained on and the changed copies).
 pub fn select_blocks(
     template: &Ontology,
-    train: &[&LabelledMap],
-    always: &[&LabelledMap],
+    folds: &InnerFolds,
     opts: &LearnOptions,
 ) -> anyhow::Result<Selection> {
     anyhow::ensure!(
-        train.len() >= 2,
+        folds.maps.len() >= 2,
         "choosing a model by inner cross-validation needs at least two training maps"
     );
     let mut dropped: Vec<String> = Vec::new();
-    let mut current = inner_accuracy(template, train, always, opts)?;
+    let mut current = folds.accuracy(template, opts)?;
     let mut trace = vec![current];
     let blocks = assessment_blocks(template);
     loop {
@@ -307,7 +358,7 @@ pub fn select_blocks(
         for b in blocks.iter().filter(|b| !dropped.contains(b)) {
             let mut trial = dropped.clone();
             trial.push(b.clone());
-            let acc = inner_accuracy(&without_blocks(template, &trial), train, always, opts)?;
+            let acc = folds.accuracy(&without_blocks(template, &trial), opts)?;
             // Strictly better than the best so far, so ties keep model order
             // (deterministic whatever the hardware).
             if best.is_none_or(|(a, _)| acc > a + 1e-12) {
