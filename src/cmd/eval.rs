@@ -62,6 +62,59 @@ pub struct Args {
     /// Write `DIR/<map>.png` pictures of correct and wrong labels.
     #[arg(long)]
     pictures: Option<PathBuf>,
+    /// Classify each map through its corridor partitions (with halos, each
+    /// solved alone, stitched), as the pipeline's map workers do, instead of
+    /// one solve of the whole map. A credal model's labels are then taken at
+    /// the centre, without indeterminate sets.
+    #[arg(long, conflicts_with = "recordings")]
+    per_partition: bool,
+    /// MAP algorithm: exact, approximate (MPLP), or auto (exact up to
+    /// `--max-width`, approximate beyond). Printed per map.
+    #[arg(
+        long,
+        value_enum,
+        default_value = "auto",
+        conflicts_with = "recordings"
+    )]
+    solver: SolverArg,
+    /// Largest induced width `--solver auto` solves exactly.
+    #[arg(long, default_value_t = inference::SolveOptions::default().max_induced_width, conflicts_with = "recordings")]
+    max_width: usize,
+    /// Boundaries of the model's `Length` levels: `model` (as written),
+    /// increasing cuts in metres (`0.25,0.5,0.75,1.25,2.5`), or `doors` (on
+    /// each fold, cut at the training maps' door and other lengths so that
+    /// Table 3's door column holds there; `stages::levels`). The
+    /// probabilities stay as they are.
+    #[arg(long, default_value = "model")]
+    length_levels: stages::levels::LengthLevels,
+    /// Print the corridor partition whose labelled core is closest to 70
+    /// segments (over all maps; ties: the earlier map, then the lower
+    /// partition id) in the form of the CRALC paper's Table 4:
+    /// calculated/correct pairs, counts of right and wrong pairs.
+    /// Needs `--per-partition`.
+    #[arg(long, requires = "per_partition")]
+    table4: bool,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum SolverArg {
+    Exact,
+    Approx,
+    Auto,
+}
+
+impl Args {
+    fn solve_options(&self) -> inference::SolveOptions {
+        inference::SolveOptions {
+            method: match self.solver {
+                SolverArg::Exact => inference::Method::Exact,
+                SolverArg::Approx => inference::Method::Approx,
+                SolverArg::Auto => inference::Method::Auto,
+            },
+            max_induced_width: self.max_width,
+            ..Default::default()
+        }
+    }
 }
 
 use stages::selection::LabelledMap as EvalMap;
@@ -78,6 +131,10 @@ struct MapScore {
     variables: usize,
     /// Blocks the inner cross-validation dropped (`--select`).
     dropped: Vec<String>,
+    /// How MAP was solved on this map, in words.
+    solved: String,
+    /// `--per-partition`: the partitions and the stitched labels.
+    partitioned: Option<stages::selection::PartitionedClassification>,
 }
 
 impl MapScore {
@@ -175,15 +232,41 @@ fn evaluate(
         );
     }
     let mut scores = Vec::new();
+    let opts = args.solve_options();
     for (t, m) in maps.iter().enumerate() {
+        let train: Vec<&EvalMap> = (0..maps.len())
+            .filter(|&i| i != t)
+            .map(|i| &maps[i])
+            .collect();
+        let onto = args
+            .length_levels
+            .apply(&onto, &train)
+            .with_context(|| format!("setting the length levels without map {}", m.name))?;
+        if args.length_levels == stages::levels::LengthLevels::Doors {
+            if let Some(cuts) = length_cuts(&onto) {
+                eprintln!("{title}: map {}: length levels cut at {cuts:.3?} m", m.name);
+            }
+        }
         let (model, dropped) = if fixed {
-            (onto.clone(), Vec::new())
+            (onto, Vec::new())
         } else {
             learn_without(&onto, maps, t, select, args)?
         };
+        let mut partitioned = None;
         let (confusion, c) = match pipeline {
             Some(p) => p.score(&model, t, m)?,
-            None => stages::selection::score_on(&model, m, true)?,
+            None if args.per_partition => {
+                let pc = stages::selection::classify_partitioned_with(&model, m, &opts)?;
+                let scored = partitioned_scores(m, &pc);
+                partitioned = Some(pc);
+                scored
+            }
+            None => stages::selection::score_on_with(&model, m, true, &opts)?,
+        };
+        let solved = match (&partitioned, pipeline) {
+            (_, Some(_)) => "through the process graph".to_string(),
+            (Some(pc), None) => solved_partitions(pc, args),
+            (None, None) => solved_whole(c.method, args),
         };
         let mut determinate = Confusion::default();
         let mut indeterminate = 0;
@@ -199,14 +282,15 @@ fn evaluate(
             write_picture(dir, title, m, &c)?;
         }
         eprintln!(
-            "{title}: map {}: {}/{} = {:.3}{}{}",
+            "{title}: map {}: {}/{} = {:.3} ({}{}){}",
             m.name,
             confusion.correct(),
             confusion.total(),
             confusion.accuracy(),
+            solved,
             match pipeline {
-                Some(_) => " (through the process graph)".to_string(),
-                None => format!(" ({} variables)", c.variables),
+                Some(_) => String::new(),
+                None => format!(", {} variables", c.variables),
             },
             if select {
                 format!(
@@ -229,12 +313,175 @@ fn evaluate(
             method: c.method,
             variables: c.variables,
             dropped,
+            solved,
+            partitioned,
         });
     }
     Ok(Row {
         title: title.to_string(),
         maps: scores,
     })
+}
+
+/// The cuts of the model's `Length` levels, if it has them.
+fn length_cuts(onto: &cralc::Ontology) -> Option<Vec<f64>> {
+    let id = onto.node_by_name(stages::levels::LENGTH_FEATURE)?;
+    match &onto.nodes[id].kind {
+        cralc::NodeKind::Feature {
+            bins: cralc::Bins::Cuts(c),
+            ..
+        } => Some(c.clone()),
+        _ => None,
+    }
+}
+
+/// The MAP method of a whole-map solve, in words.
+fn solved_whole(method: u32, args: &Args) -> String {
+    match (method, args.solver) {
+        (0, _) => "exact MAP".to_string(),
+        (1, SolverArg::Auto) => format!(
+            "approximate MAP: auto fell back, induced width above --max-width {} \
+             (or a cluster table above the size limit)",
+            args.max_width
+        ),
+        (1, _) => "approximate MAP".to_string(),
+        _ => "credal MAP".to_string(),
+    }
+}
+
+/// The MAP methods of a partitioned classification, in words.
+fn solved_partitions(pc: &stages::selection::PartitionedClassification, args: &Args) -> String {
+    let n = pc.partitions.len();
+    let (exact, approx, credal) = (pc.solved_by(0), pc.solved_by(1), pc.solved_by(2));
+    let mut parts = Vec::new();
+    if exact > 0 {
+        parts.push(format!("{exact} exact"));
+    }
+    if approx > 0 {
+        parts.push(format!(
+            "{approx} approximate{}",
+            if matches!(args.solver, SolverArg::Auto) {
+                format!(
+                    " (auto fell back: induced width above --max-width {}, \
+                     or a cluster table above the size limit)",
+                    args.max_width
+                )
+            } else {
+                String::new()
+            }
+        ));
+    }
+    if credal > 0 {
+        parts.push(format!("{credal} credal"));
+    }
+    format!("MAP per partition: {} of {n} partitions", parts.join(", "))
+}
+
+/// Scores stitched per-partition labels; the classification carries no
+/// confidences (NaN) and no indeterminate sets.
+fn partitioned_scores(
+    m: &EvalMap,
+    pc: &stages::selection::PartitionedClassification,
+) -> (Confusion, stages::classify::Classification) {
+    let mut confusion = Confusion::default();
+    for (truth, label) in m.labels.iter().zip(&pc.labels) {
+        if let Some(t) = truth {
+            confusion.add(*t, *label);
+        }
+    }
+    let n = pc.labels.len();
+    let c = stages::classify::Classification {
+        labels: pc.labels.clone(),
+        confidence: vec![f64::NAN; n],
+        indeterminate: vec![false; n],
+        method: pc.partitions.iter().map(|p| p.method).max().unwrap_or(0),
+        log_prob: f64::NAN,
+        ground_ns: 0,
+        solve_ns: 0,
+        variables: pc.partitions.iter().map(|p| p.variables).sum(),
+    };
+    (confusion, c)
+}
+
+/// `--table4`: the corridor partition whose labelled core is closest to 70
+/// segments, as calculated/correct pairs in segment order, with counts.
+fn print_table4(row: &Row, maps: &[EvalMap]) -> anyhow::Result<()> {
+    const TARGET: usize = 70;
+    let mut best: Option<(usize, usize, &stages::selection::PartitionOutcome, &[Label])> = None;
+    for (mi, s) in row.maps.iter().enumerate() {
+        let Some(pc) = &s.partitioned else { continue };
+        for p in &pc.partitions {
+            if p.kind != partition::PartitionKind::Corridor {
+                continue;
+            }
+            let labelled = p
+                .core
+                .iter()
+                .filter(|&&i| maps[mi].labels[i].is_some())
+                .count();
+            let d = labelled.abs_diff(TARGET);
+            // Strictly closer: ties keep the earlier map and partition.
+            if best.is_none_or(|(bd, ..)| d < bd) {
+                best = Some((d, mi, p, &pc.labels));
+            }
+        }
+    }
+    let Some((_, mi, p, labels)) = best else {
+        anyhow::bail!("--table4: no map has a corridor partition");
+    };
+    let m = &maps[mi];
+    let mut pairs: Vec<(Label, Label)> = Vec::new();
+    for &i in &p.core {
+        if let Some(t) = m.labels[i] {
+            pairs.push((labels[i], t));
+        }
+    }
+    println!(
+        "Table 4 form: map {}, corridor partition {} ({} core segments, {} labelled; {} halo), {}",
+        m.name,
+        p.id,
+        p.core.len(),
+        pairs.len(),
+        p.halo,
+        row.title
+    );
+    println!("  calculated/correct, in segment order:");
+    for chunk in pairs.chunks(7) {
+        let cells: Vec<String> = chunk
+            .iter()
+            .map(|(c, t)| format!("{:<12}", format!("{c}/{t}")))
+            .collect();
+        println!("    {}", cells.join(" ").trim_end());
+    }
+    let right = pairs.iter().filter(|(c, t)| c == t).count();
+    println!(
+        "  right: {right} of {} ({:.1}%)",
+        pairs.len(),
+        100.0 * right as f64 / pairs.len().max(1) as f64
+    );
+    let mut counts: Vec<((Label, Label), usize)> = Vec::new();
+    for c in Label::ALL {
+        for t in Label::ALL {
+            let k = pairs.iter().filter(|&&x| x == (c, t)).count();
+            if k > 0 {
+                counts.push(((c, t), k));
+            }
+        }
+    }
+    counts.sort_by(|a, b| {
+        (a.0 .0 != a.0 .1)
+            .cmp(&(b.0 .0 != b.0 .1))
+            .then(b.1.cmp(&a.1))
+    });
+    for ((c, t), k) in counts {
+        println!(
+            "    {:<14}{k:>4}  {}",
+            format!("{c}/{t}"),
+            if c == t { "right" } else { "wrong" }
+        );
+    }
+    println!();
+    Ok(())
 }
 
 fn write_picture(
@@ -301,6 +548,7 @@ fn row_json(row: &Row) -> Value {
                 "determinate_accuracy": determinate_accuracy(&m.determinate),
                 "variables": m.variables,
                 "dropped": m.dropped,
+                "solved": m.solved,
             })
         })
         .collect();
@@ -454,12 +702,24 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     for r in &rows {
         print_row(r);
+        println!("  MAP inference per map:");
+        for m in &r.maps {
+            println!("    {}: {}", m.name, m.solved);
+        }
+        println!();
+    }
+    if args.table4 {
+        print_table4(&rows[0], &maps)?;
     }
     if let Some(path) = &args.report {
         let mut report = row_json(&rows[0]);
         report["model"] = json!(args.model.display().to_string());
         report["fixed"] = json!(args.fixed);
         report["imprecise_s"] = json!(args.imprecise_s);
+        report["per_partition"] = json!(args.per_partition);
+        report["solver"] = json!(format!("{:?}", args.solver).to_lowercase());
+        report["max_width"] = json!(args.max_width);
+        report["length_levels"] = json!(args.length_levels.describe());
         if let Some(b) = rows.get(1) {
             let mut bj = row_json(b);
             bj["model"] = json!(args.baseline_model.display().to_string());

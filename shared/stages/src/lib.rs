@@ -17,6 +17,7 @@ pub mod convert;
 pub mod feature_builder;
 pub mod features_wire;
 pub mod label_aggregator;
+pub mod levels;
 pub mod map_worker;
 pub mod metrics;
 pub mod outputs;

@@ -119,14 +119,18 @@ pub fn score_on(
     map: &LabelledMap,
     credal_sets: bool,
 ) -> anyhow::Result<(Confusion, crate::classify::Classification)> {
-    let c = crate::classify::classify_with(
-        model,
-        &map.segments,
-        &map.features,
-        &SolveOptions::default(),
-        credal_sets,
-    )
-    .with_context(|| format!("classifying map {}", map.name))?;
+    score_on_with(model, map, credal_sets, &SolveOptions::default())
+}
+
+/// [`score_on`] with the solver options `opts`.
+pub fn score_on_with(
+    model: &Ontology,
+    map: &LabelledMap,
+    credal_sets: bool,
+    opts: &SolveOptions,
+) -> anyhow::Result<(Confusion, crate::classify::Classification)> {
+    let c = crate::classify::classify_with(model, &map.segments, &map.features, opts, credal_sets)
+        .with_context(|| format!("classifying map {}", map.name))?;
     let mut confusion = Confusion::default();
     for (i, truth) in map.labels.iter().enumerate() {
         if let Some(t) = truth {
@@ -142,6 +146,50 @@ pub fn score_on(
 /// cheaper than one solve of the whole map (which may need approximate
 /// inference), and it is what a user of the pipeline gets.
 pub fn classify_partitioned(model: &Ontology, map: &LabelledMap) -> anyhow::Result<Vec<Label>> {
+    Ok(classify_partitioned_with(model, map, &SolveOptions::default())?.labels)
+}
+
+/// One partition of a [`classify_partitioned_with`] run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PartitionOutcome {
+    pub id: usize,
+    pub kind: partition::PartitionKind,
+    /// Its core segments (indices into the map), ascending.
+    pub core: Vec<usize>,
+    /// Halo segments it was grounded with.
+    pub halo: usize,
+    /// As [`crate::classify::Classification::method`]: 0 exact, 1 approximate, 2 credal.
+    pub method: u32,
+    pub variables: usize,
+}
+
+/// The stitched labels of a partitioned classification, and how each
+/// partition was solved.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PartitionedClassification {
+    /// One label per segment of the map.
+    pub labels: Vec<Label>,
+    pub partitions: Vec<PartitionOutcome>,
+}
+
+impl PartitionedClassification {
+    /// Partitions solved by `method` (0 exact, 1 approximate, 2 credal).
+    pub fn solved_by(&self, method: u32) -> usize {
+        self.partitions
+            .iter()
+            .filter(|p| p.method == method)
+            .count()
+    }
+}
+
+/// [`classify_partitioned`] with the solver options `opts` (exact,
+/// approximate or auto MAP, the width limit), keeping each partition's
+/// outcome.
+pub fn classify_partitioned_with(
+    model: &Ontology,
+    map: &LabelledMap,
+    opts: &SolveOptions,
+) -> anyhow::Result<PartitionedClassification> {
     use crate::features_wire::{decode, records_of};
     let records = records_of(&map.segments, &map.features);
     let plan = partition::plan_partitions(
@@ -151,23 +199,26 @@ pub fn classify_partitioned(model: &Ontology, map: &LabelledMap) -> anyhow::Resu
     );
     let index = crate::partitioner::RecordIndex::new(&records);
     let mut stitcher = crate::label_aggregator::Stitcher::default();
+    let mut partitions = Vec::with_capacity(plan.partitions.len());
     for p in &plan.partitions {
         let recs = crate::partitioner::partition_records(&records, &index, &p.core, &p.halo);
         let d = decode(&recs);
-        let c = crate::classify::classify_with(
-            model,
-            &d.geometry(),
-            &d.features,
-            &SolveOptions::default(),
-            false,
-        )
-        .with_context(|| format!("map {}, partition {}", map.name, p.id))?;
+        let c = crate::classify::classify_with(model, &d.geometry(), &d.features, opts, false)
+            .with_context(|| format!("map {}, partition {}", map.name, p.id))?;
         stitcher.add(
             p.id as u64,
             0,
             0,
             &crate::map_worker::partition_labels(&d, &c),
         );
+        partitions.push(PartitionOutcome {
+            id: p.id,
+            kind: p.kind,
+            core: p.core.clone(),
+            halo: p.halo.len(),
+            method: c.method,
+            variables: c.variables,
+        });
     }
     let mut labels = vec![Label::Other; map.segments.len()];
     for (seg, _, l) in stitcher.stitch() {
@@ -178,7 +229,7 @@ pub fn classify_partitioned(model: &Ontology, map: &LabelledMap) -> anyhow::Resu
             *slot = label;
         }
     }
-    Ok(labels)
+    Ok(PartitionedClassification { labels, partitions })
 }
 
 /// Accuracy of `labels` on the labelled segments of `map`.
