@@ -1091,7 +1091,7 @@ fn carmen_segment_names_the_line() {
 
 // ---------------------------------------------------------------- segment maps
 
-const MODEL: &str = "launch/models/seed-table3.cralc";
+const MODEL: &str = "launch/models/hand-set.cralc";
 
 const GOOD_MAP: &str = "\
 L1_1:  (0.0,0.0) -- (0.5,0.0) W
@@ -1269,7 +1269,7 @@ fn eval_recordings_names_the_missing_and_the_unsimulated_recording() {
         s(&missing),
         "--fixed",
         "--model",
-        "launch/models/seed-table3.cralc",
+        "launch/models/hand-set.cralc",
         "--report",
         s(&report),
     ]);
@@ -1282,7 +1282,7 @@ fn eval_recordings_names_the_missing_and_the_unsimulated_recording() {
         s(&plain),
         "--fixed",
         "--model",
-        "launch/models/seed-table3.cralc",
+        "launch/models/hand-set.cralc",
         "--report",
         s(&report),
     ]);

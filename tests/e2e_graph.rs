@@ -245,10 +245,10 @@ fn labels_do_not_depend_on_transport_or_workers() {
 fn slow_manifest(dir: &Path, delay_ms: u32) -> PathBuf {
     let text = std::fs::read_to_string(root().join("launch/segments.toml")).unwrap();
     let text = text.replace(
-        "args = [\"--model\", \"models/seed-table3.cralc\"]",
+        "args = [\"--model\", \"models/hand-set.cralc\"]",
         &format!(
             "args = [\"--model\", \"{}\", \"--delay-ms\", \"{delay_ms}\"]",
-            root().join("launch/models/seed-table3.cralc").display()
+            root().join("launch/models/hand-set.cralc").display()
         ),
     );
     let text = text.replace("[graph]", "[graph]\n").replace(
@@ -551,10 +551,10 @@ fn a_slow_worker_under_real_time_replay_loses_nothing() {
             ),
         )
         .replace(
-            "args = [\"--model\", \"models/seed-table3.cralc\"]",
+            "args = [\"--model\", \"models/hand-set.cralc\"]",
             &format!(
                 "args = [\"--model\", \"{}\", \"--delay-ms\", \"40\"]",
-                root().join("launch/models/seed-table3.cralc").display()
+                root().join("launch/models/hand-set.cralc").display()
             ),
         )
         .replace(

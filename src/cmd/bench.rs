@@ -95,7 +95,7 @@ pub struct StitchArgs {
     #[arg(long)]
     pub scale: Option<f64>,
     /// CRALC model the map workers use.
-    #[arg(long, default_value = "launch/models/seed-table3.cralc")]
+    #[arg(long, default_value = "launch/models/hand-set.cralc")]
     pub model: PathBuf,
     /// Largest number of core segments in one partition (the partitioner's default).
     #[arg(long, default_value_t = partition::PartitionParams::default().max_segments)]

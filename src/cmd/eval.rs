@@ -824,14 +824,14 @@ impl Pipeline {
     }
 
     /// The fused segment map of every recording, labelled by its ground
-    /// truth (from a run with the paper's model: the segment map does not
+    /// truth (from a run with the hand-set model: the segment map does not
     /// depend on the model).
     fn segment_maps(&self) -> anyhow::Result<Vec<EvalMap>> {
-        let seed = Path::new(env!("CARGO_MANIFEST_DIR")).join("launch/models/seed-table3.cralc");
+        let seed = Path::new(env!("CARGO_MANIFEST_DIR")).join("launch/models/hand-set.cralc");
         let seed = if seed.is_file() {
             seed
         } else {
-            PathBuf::from("launch/models/seed-table3.cralc")
+            PathBuf::from("launch/models/hand-set.cralc")
         };
         let mut maps = Vec::new();
         for (i, r) in self.recordings.iter().enumerate() {

@@ -280,7 +280,7 @@ mod tests {
         );
         let path = concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../../launch/models/seed-table3.cralc"
+            "/../../launch/models/hand-set.cralc"
         );
         let onto = cralc::load_ontology(std::path::Path::new(path)).unwrap();
         let g = cralc::ground_ontology(&onto, &without_labels(&abox).restricted_to(&onto)).unwrap();

@@ -4,7 +4,7 @@
 
 use proptest::prelude::*;
 
-const VALID: &str = include_str!("../../../launch/models/seed-table3.cralc");
+const VALID: &str = include_str!("../../../launch/models/hand-set.cralc");
 
 const WORDS: &[&str] = &[
     "sort",
@@ -121,7 +121,14 @@ proptest! {
 
 #[test]
 fn shipped_models_check() {
-    for m in ["seed-table3.cralc", "full-template.cralc"] {
+    for m in [
+        "seed-table3.cralc",
+        "hand-set.cralc",
+        "full-template.cralc",
+        "length-template.cralc",
+        "length-neighbours-template.cralc",
+        "per-segment-template.cralc",
+    ] {
         let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("../../launch/models")
             .join(m);

@@ -47,7 +47,7 @@ fn main() {
     };
     let model = std::env::var("LINTEL_MODEL")
         .map(PathBuf::from)
-        .unwrap_or_else(|_| root.join("launch/models/seed-table3.cralc"));
+        .unwrap_or_else(|_| root.join("launch/models/hand-set.cralc"));
     let rounds: usize = match std::env::var("LINTEL_ROUNDS") {
         Err(_) => 5,
         Ok(s) => match s.parse() {
