@@ -141,8 +141,9 @@ fn fixed_refuses_a_template_with_parameters_to_learn() {
 
 /// The issue's goal: with the assessments chosen by inner cross-validation
 /// on each fold's training maps, the collective model beats the relational
-/// Markov networks' 89.9% mean and the per-segment baseline chosen the same
-/// way; its credal version marks some (not all) segments indeterminate.
+/// Markov networks' 89.9% mean (Limketkai, Liao & Fox, "Relational Object
+/// Maps for Mobile Robots", IJCAI 2005) and the per-segment baseline chosen
+/// the same way; its credal version marks some (not all) segments indeterminate.
 #[test]
 fn selected_collective_model_beats_the_published_baseline_and_per_segment() {
     let r = run_eval(&[
