@@ -155,6 +155,18 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             None => format!("maximum likelihood, Dirichlet prior alpha = {}", args.alpha),
         }
     );
+    // The command that made it, so that anyone can make it again.
+    let command: Vec<String> = std::env::args()
+        .skip(1)
+        .map(|a| {
+            if a.is_empty() || a.contains(|c: char| c.is_whitespace() || c == '#') {
+                format!("'{a}'")
+            } else {
+                a
+            }
+        })
+        .collect();
+    text.push_str(&format!("# made by: lintel {}\n", command.join(" ")));
     if !dropped.is_empty() {
         text.push_str(&format!(
             "# assessments dropped by leave-one-map-out selection (--select): {}\n",

@@ -6,7 +6,7 @@
 //! related, created only for those pairs (as the paper does).
 //!
 //! Facts written (names the models in `launch/models` use):
-//! * segment attributes `length`, `depth`, `angle_to_line`,
+//! * segment attributes `length`, `run_length`, `depth`, `angle_to_line`,
 //!   `angle_to_corridor`, `neighbours` (count), `line_length` (only those
 //!   the feature map has: a segment without a line has no `depth`);
 //! * observed segment concepts `SingleAligned`, `SharpTurn`, `InLine`,
@@ -106,6 +106,7 @@ fn build_abox(segments: &[Segment], features: &FeatureMap, reads: Option<&ModelR
     if segments_kept {
         for (i, f) in features.segments.iter().enumerate().take(segments.len()) {
             attr(&mut abox, "length", i, f.length);
+            attr(&mut abox, "run_length", i, f.run_length);
             if let Some(d) = f.depth {
                 attr(&mut abox, "depth", i, d);
             }

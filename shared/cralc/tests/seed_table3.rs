@@ -97,7 +97,12 @@ fn priors_are_table_3() {
 fn length_rows_are_table_3() {
     let onto = model();
     let n = &onto.nodes[onto.node_by_name("Length").unwrap()];
-    let NodeKind::Feature { bins, attribute } = &n.kind else {
+    let NodeKind::Feature {
+        bins,
+        attribute,
+        smooth: None,
+    } = &n.kind
+    else {
         panic!("Length is a feature")
     };
     assert_eq!(attribute, "length");

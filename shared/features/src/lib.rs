@@ -122,6 +122,32 @@ pub struct SegmentFeatures {
     pub sharp_turn: bool,
     /// Number of `Neighbours` relations it takes part in.
     pub neighbours: u32,
+    /// Total length of the run of touching collinear segments it belongs to
+    /// (itself alone: its length). A wall or door that a segmenter cut into
+    /// pieces is measured whole (see [`RUN_MAX_GAP`]).
+    pub run_length: f64,
+}
+
+/// Two segments continue each other in one run when their nearest ends are
+/// at most this far apart (m), their directions within [`RUN_MAX_ANGLE`] and
+/// each one's ends within [`RUN_MAX_OFFSET`] of the other's line: the pieces
+/// a line extractor leaves when it cuts one straight surface. Fixed in
+/// advance, tighter than a door frame's step (5-25 cm) so that a recessed
+/// door never joins its wall.
+pub const RUN_MAX_GAP: f64 = 0.05;
+pub const RUN_MAX_ANGLE: f64 = 0.05;
+pub const RUN_MAX_OFFSET: f64 = 0.03;
+
+/// Whether `s` and `t` continue each other (see [`RUN_MAX_GAP`]).
+pub fn continues(s: &Segment, t: &Segment) -> bool {
+    s.endpoint_distance(t) <= RUN_MAX_GAP
+        && s.angle_to(t) <= RUN_MAX_ANGLE
+        && [t.a, t.b]
+            .iter()
+            .all(|q| s.signed_line_distance(q).abs() <= RUN_MAX_OFFSET)
+        && [s.a, s.b]
+            .iter()
+            .all(|q| t.signed_line_distance(q).abs() <= RUN_MAX_OFFSET)
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -308,6 +334,19 @@ pub fn build_features_grouped(
         }
     }
 
+    // Runs of touching collinear pieces (neighbours by construction).
+    let mut runs = UnionFind::new(n);
+    for np in &near {
+        let (i, j) = (np.a as usize, np.b as usize);
+        if np.neighbour && continues(&segments[i], &segments[j]) {
+            runs.union(i, j);
+        }
+    }
+    let mut run_total = vec![0.0f64; n];
+    for &i in &usable_idx {
+        run_total[runs.find(i)] += segments[i].length();
+    }
+
     // 2. Lines: groups of aligned segments, joined across gaps (open doors,
     // clutter) to the collinear group that continues them, and kept as lines
     // when long enough to be a wall side.
@@ -462,6 +501,11 @@ pub fn build_features_grouped(
                 single_aligned: false,
                 sharp_turn: false,
                 neighbours: 0,
+                run_length: if usable[i] {
+                    run_total[runs.find(i)]
+                } else {
+                    0.0
+                },
             };
             if let Some(l) = seg_line[i] {
                 let line = &lines[l];

@@ -161,3 +161,28 @@ fn groups_keep_overlapping_corridors_apart() {
     assert_eq!(fm.count(RelationKind::Aligned), 0);
     assert_eq!(fm.count(RelationKind::Neighbours), 0);
 }
+
+/// A wall cut into touching collinear pieces is measured whole by
+/// `run_length`; a door recessed 10 cm behind it, or a wall 20 cm away
+/// along the line, is not part of the run.
+#[test]
+fn run_length_measures_a_cut_wall_whole() {
+    let segs = vec![
+        Segment::from_coords(0.0, 0.0, 1.2, 0.0),
+        Segment::from_coords(1.2, 0.0, 2.0, 0.005),
+        Segment::from_coords(2.02, 0.005, 3.0, 0.0),
+        // door, recessed
+        Segment::from_coords(3.1, -0.1, 4.0, -0.1),
+        // next wall, 20 cm gap
+        Segment::from_coords(4.2, 0.0, 6.0, 0.0),
+    ];
+    let fm = build_features(&segs, &FeatureParams::default());
+    let run: Vec<f64> = fm.segments.iter().map(|f| f.run_length).collect();
+    let whole = segs[0].length() + segs[1].length() + segs[2].length();
+    for r in &run[..3] {
+        assert!((r - whole).abs() < 1e-9, "{run:?}");
+    }
+    assert!((run[3] - segs[3].length()).abs() < 1e-12, "{run:?}");
+    assert!((run[4] - segs[4].length()).abs() < 1e-12, "{run:?}");
+    assert!(continues(&segs[0], &segs[1]) && !continues(&segs[2], &segs[3]));
+}

@@ -4,7 +4,8 @@
 //! - segment: `a` id, `b` line id (`u64::MAX` none), `kind` truth label,
 //!   `flags` [`record_flag`]s, `revision`, `geom` endpoints, `values` =
 //!   length, orientation, depth, angle to line, angle to corridor,
-//!   single aligned (0/1), sharp turn (0/1), neighbours, position in line.
+//!   single aligned (0/1), sharp turn (0/1), neighbours, position in line,
+//!   run length.
 //! - relation: `a`, `b` segment ids, `kind` [`RelationKind`] index.
 //! - line: `a` line id, `geom` = centroid x, y, direction x, y; `values` =
 //!   length, aligned length, corridor id (−1 none), corridor side.
@@ -105,7 +106,7 @@ pub fn encode_each<E>(
                 f.sharp_turn as u8 as f64,
                 f.neighbours as f64,
                 f.line_position.map(|p| p as f64).unwrap_or(f64::NAN),
-                0.0,
+                f.run_length,
             ],
         })?;
     }
@@ -248,6 +249,7 @@ pub fn decode(records: &[FeatureRecord]) -> Decoded {
                         single_aligned: v[5] != 0.0,
                         sharp_turn: v[6] != 0.0,
                         neighbours: v[7] as u32,
+                        run_length: v[9],
                     },
                 ));
             }
