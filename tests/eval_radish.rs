@@ -226,3 +226,98 @@ fn recordings_are_scored_end_to_end_through_the_process_graph() {
     let office = maps[1]["accuracy"].as_f64().unwrap();
     assert!(office > 0.5, "office end to end {office:.3}");
 }
+
+/// The honest figures of issue 18: bootstrap intervals around every
+/// estimate, the logistic-regression baseline on the same folds, and the
+/// transfer rows (each change applied to the held-out map only).
+#[test]
+fn intervals_baselines_and_transfer_rows_are_reported() {
+    let r = run_eval(&[
+        "--model",
+        "launch/models/transfer-template.cralc",
+        "--lr-baseline",
+        "--transfer",
+        "scale:1.25",
+        "split",
+        "--bootstrap",
+        "300",
+    ]);
+    let iv = &r["intervals"];
+    for key in ["pooled", "mean", "worst_map"] {
+        let (e, lo, hi) = (
+            iv[key]["estimate"].as_f64().unwrap(),
+            iv[key]["lo95"].as_f64().unwrap(),
+            iv[key]["hi95"].as_f64().unwrap(),
+        );
+        assert!(
+            lo <= e && e <= hi && hi - lo > 0.01,
+            "{key}: {e} [{lo}, {hi}]"
+        );
+    }
+    assert_eq!(iv["per_map"].as_array().unwrap().len(), 4);
+    let worst = iv["worst_map"]["estimate"].as_f64().unwrap();
+    let per: Vec<f64> = r["maps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["accuracy"].as_f64().unwrap())
+        .collect();
+    assert_eq!(worst, per.iter().copied().fold(f64::INFINITY, f64::min));
+    // Length-weighted figures: a radish map has every segment labelled.
+    for m in r["maps"].as_array().unwrap() {
+        let by_len = m["accuracy_by_length"].as_f64().unwrap();
+        assert!((0.5..=1.0).contains(&by_len), "{by_len}");
+        assert_eq!(m["unscored_length_share"].as_f64().unwrap(), 0.0);
+    }
+    // Transfer rows: one per change, per map.
+    let t = r["transfer"].as_array().unwrap();
+    assert_eq!(t.len(), 2);
+    assert_eq!(t[0]["change"], "scale:1.25");
+    assert_eq!(t[1]["per_map"].as_array().unwrap().len(), 4);
+    // The logistic regression is scored on the same folds.
+    let others = r["others"].as_array().unwrap();
+    assert_eq!(others.len(), 1);
+    let lr = &others[0];
+    assert!(lr["title"]
+        .as_str()
+        .unwrap()
+        .contains("logistic regression"));
+    let lr_mean = lr["mean"]["accuracy"].as_f64().unwrap();
+    assert!(
+        lr_mean > 0.6,
+        "the baseline is a real classifier: {lr_mean}"
+    );
+    let d = &lr["pooled_difference_of_the_model"];
+    assert!(d["lo95"].as_f64().unwrap() <= d["hi95"].as_f64().unwrap());
+}
+
+/// Cross-source: learned on three radish-rm maps, scored on the fourth
+/// through `--test-on` (nothing of it in the training data): the same
+/// figure as that fold of leave-one-map-out without selection.
+#[test]
+fn test_on_scores_maps_outside_the_training_data() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let maps = radish_maps(root);
+    let cross = eval_report(&[
+        "--maps".into(),
+        maps[1].clone(),
+        maps[2].clone(),
+        maps[3].clone(),
+        "--scale".into(),
+        "10".into(),
+        "--model".into(),
+        "launch/models/full-template.cralc".into(),
+        "--test-on".into(),
+        maps[0].clone(),
+        "--bootstrap".into(),
+        "100".into(),
+    ]);
+    let lomo = run_eval(&[
+        "--model",
+        "launch/models/full-template.cralc",
+        "--bootstrap",
+        "100",
+    ]);
+    assert_eq!(cross["maps"][0]["map"], "a");
+    assert_eq!(cross["maps"][0]["accuracy"], lomo["maps"][0]["accuracy"]);
+}

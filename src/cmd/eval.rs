@@ -15,7 +15,7 @@ use stages::metrics::Confusion;
 #[derive(clap::Args)]
 pub struct Args {
     /// Labelled segment maps (`.map`, `.csv` or `.json`); at least two.
-    #[arg(long, num_args = 2.., required_unless_present = "recordings", conflicts_with = "recordings")]
+    #[arg(long, num_args = 1.., required_unless_present_any = ["recordings", "test_on"], conflicts_with = "recordings")]
     maps: Vec<PathBuf>,
     /// Simulated recordings with ground truth (`lintel simulate`), scored end
     /// to end: each is replayed through the real process graph (`lintel run`:
@@ -91,6 +91,13 @@ pub struct Args {
     /// advance: scikit-learn's default).
     #[arg(long, default_value_t = 1.0)]
     lr_c: f64,
+    /// Cross-source test: learn once on every map of `--maps` and
+    /// `--train-recordings` (choosing with `--select` by leave-one-map-out
+    /// over `--maps`), then score these maps (`.map`, `.csv`, `.json`) or
+    /// simulated recordings (`.mcap`: their segment maps, labelled by
+    /// ground truth). Nothing is held out of the training data.
+    #[arg(long, num_args = 1..)]
+    test_on: Vec<PathBuf>,
     /// Bootstrap resamples for the 95 % intervals.
     #[arg(long, default_value_t = 2000)]
     bootstrap: usize,
@@ -246,7 +253,10 @@ fn learn_without(
         .map(|(_, m)| m)
         .collect();
     let always: Vec<&EvalMap> = extra.iter().collect();
-    let without = || format!("without map {}", maps[held_out].name);
+    let without = || match maps.get(held_out) {
+        Some(m) => format!("without map {}", m.name),
+        None => "on all the training maps".to_string(),
+    };
     // Candidates: each template, trained with the extra maps or, with
     // --choose-extra, also without them.
     let extra_choices: &[bool] = if args.choose_extra && !extra.is_empty() {
@@ -895,6 +905,123 @@ pub fn simulated_maps(recordings: &[PathBuf], work: Option<&Path>) -> anyhow::Re
     .segment_maps()
 }
 
+/// `--test-on`: learn on all the training data, score each test map.
+fn cross_source(args: &Args, extra: Vec<EvalMap>, work: &Path) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(
+        args.transfer.is_empty() && args.recordings.is_empty() && !args.lr_baseline,
+        "--test-on scores the model as learned: without --recordings, --transfer or --lr-baseline"
+    );
+    let train: Vec<EvalMap> = args
+        .maps
+        .iter()
+        .map(|p| EvalMap::read(p, args.scale))
+        .collect::<anyhow::Result<_>>()?;
+    let mut tests = Vec::new();
+    for (k, p) in args.test_on.iter().enumerate() {
+        if p.extension().is_some_and(|e| e == "mcap") {
+            tests.extend(simulated_maps(
+                std::slice::from_ref(p),
+                Some(&work.join(format!("test-{k}"))),
+            )?);
+        } else {
+            tests.push(EvalMap::read(p, args.scale)?);
+        }
+    }
+    anyhow::ensure!(
+        !train.is_empty() || !extra.is_empty(),
+        "--test-on needs training data: --maps or --train-recordings"
+    );
+    // All training maps as one fold set: held out is an index past them.
+    let all: Vec<EvalMap> = train.into_iter().chain(extra).collect();
+    let n_real = args.maps.len();
+    let onto = load_model(&args.model)?;
+    let mut templates = vec![(args.model.display().to_string(), onto.clone())];
+    for c in &args.also_model {
+        templates.push((c.display().to_string(), load_model(c)?));
+    }
+    let (model, dropped, chosen) = if args.fixed {
+        (onto, Vec::new(), templates[0].0.clone())
+    } else {
+        // The real maps are the folds, the simulated ones always trained on.
+        let (real, sims) = all.split_at(n_real);
+        learn_without(&templates, real, sims, usize::MAX, args.select, args)?
+    };
+    eprintln!(
+        "learned on {} map(s){}; template {chosen}{}",
+        all.len(),
+        if args.maps.is_empty() {
+            " (simulated)".to_string()
+        } else {
+            String::new()
+        },
+        if dropped.is_empty() {
+            String::new()
+        } else {
+            format!(", dropped: {}", dropped.join(", "))
+        }
+    );
+    let mut maps = Vec::new();
+    for m in &tests {
+        let (confusion, c) = stages::selection::score_on(&model, m, false)?;
+        let mut right = Vec::new();
+        let (mut length_right, mut length_scored, mut length_total) = (0.0, 0.0, 0.0);
+        for (i, truth) in m.labels.iter().enumerate() {
+            let len = m.segments[i].length();
+            length_total += len;
+            let Some(t) = truth else { continue };
+            length_scored += len;
+            if *t == c.labels[i] {
+                length_right += len;
+            }
+            right.push(*t == c.labels[i]);
+        }
+        eprintln!(
+            "cross-source: map {}: {}/{} = {:.3}",
+            m.name,
+            confusion.correct(),
+            confusion.total(),
+            confusion.accuracy()
+        );
+        maps.push(MapScore {
+            name: m.name.clone(),
+            determinate: confusion.clone(),
+            confusion,
+            indeterminate: 0,
+            method: c.method,
+            variables: c.variables,
+            dropped: dropped.clone(),
+            chosen: chosen.clone(),
+            right,
+            length_right,
+            length_scored,
+            length_total,
+            transfer: Vec::new(),
+            solved: solved_whole(c.method, args),
+            partitioned: None,
+        });
+    }
+    let row = Row {
+        title: format!("{chosen} learned on the training data, scored on --test-on"),
+        maps,
+    };
+    print_row(&row);
+    let right: Vec<Vec<bool>> = row.maps.iter().map(|m| m.right.clone()).collect();
+    let summary = labelling::bootstrap::summarise(&right, args.bootstrap, 1);
+    print_intervals(
+        std::slice::from_ref(&row),
+        std::slice::from_ref(&summary),
+        args,
+    );
+    if let Some(path) = &args.report {
+        let mut report = row_json(&row);
+        report["intervals"] = summary_json(&summary);
+        report["model"] = json!(args.model.display().to_string());
+        let text = serde_json::to_string_pretty(&report)?;
+        std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let tmp;
     let work = match &args.work_dir {
@@ -925,6 +1052,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         "--transfer changes segment maps: use it with --maps"
     );
     let extra = simulated_maps(&args.train_recordings, Some(&work.join("train")))?;
+    if !args.test_on.is_empty() {
+        return cross_source(&args, extra, &work);
+    }
+    anyhow::ensure!(
+        pipeline.is_some() || args.maps.len() >= 2,
+        "leave-one-map-out needs at least two maps (or --test-on)"
+    );
     let maps: Vec<EvalMap> = match &pipeline {
         Some(p) => p.segment_maps()?,
         None => args
