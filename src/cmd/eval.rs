@@ -161,10 +161,13 @@ use stages::selection::LabelledMap as EvalMap;
 struct MapScore {
     name: String,
     confusion: Confusion,
-    /// Among labelled segments.
+    /// Among labelled segments: shown indeterminate (the inner credal set
+    /// holds two labels or more).
     indeterminate: u64,
-    /// Confusion over the labelled segments the model decided.
-    determinate: Confusion,
+    /// Confusion over the labelled segments not shown indeterminate.
+    not_shown: Confusion,
+    /// Credal set figures of the labelled segments.
+    sets: SetScore,
     method: u32,
     variables: usize,
     /// Blocks the inner cross-validation dropped (`--select`).
@@ -185,7 +188,110 @@ struct MapScore {
     partitioned: Option<stages::selection::PartitionedClassification>,
 }
 
+/// How the credal sets of a map's labelled segments score: the exact set of
+/// a segment lies between its inner and outer sets, so each exact figure
+/// lies between the inner and the outer one.
+#[derive(Clone, Default)]
+struct SetScore {
+    /// Labelled segments.
+    n: u64,
+    /// The true label is in the inner set (set accuracy, inner).
+    inner_right: u64,
+    /// Labels in the inner sets, summed.
+    inner_size: u64,
+    /// The outer set holds two labels or more: not certified determinate.
+    uncertified: u64,
+    /// The true label is in the outer set (set accuracy, outer).
+    outer_right: u64,
+    /// Labels in the outer sets, summed.
+    outer_size: u64,
+    /// Confusion over the segments certified determinate.
+    certified: Confusion,
+}
+
+impl SetScore {
+    fn add(&mut self, truth: Label, c: &stages::classify::Classification, i: usize) {
+        let (inner, outer) = (c.possible[i], c.outer[i]);
+        self.n += 1;
+        self.inner_right += u64::from(inner.contains(truth));
+        self.inner_size += inner.len() as u64;
+        self.outer_right += u64::from(outer.contains(truth));
+        self.outer_size += outer.len() as u64;
+        if outer.len() > 1 {
+            self.uncertified += 1;
+        } else {
+            self.certified.add(truth, c.labels[i]);
+        }
+    }
+    fn merge(&mut self, o: &SetScore) {
+        self.n += o.n;
+        self.inner_right += o.inner_right;
+        self.inner_size += o.inner_size;
+        self.uncertified += o.uncertified;
+        self.outer_right += o.outer_right;
+        self.outer_size += o.outer_size;
+        self.certified.merge(&o.certified);
+    }
+    fn share(&self, k: u64) -> f64 {
+        if self.n == 0 {
+            f64::NAN
+        } else {
+            k as f64 / self.n as f64
+        }
+    }
+    fn json(&self, shown: f64, rest: Option<f64>) -> Value {
+        json!({
+            "shown_indeterminate_share": shown,
+            "accuracy_not_shown_indeterminate": rest,
+            "set_accuracy_inner": self.share(self.inner_right),
+            "mean_set_size_inner": self.share(self.inner_size),
+            "not_certified_determinate_share": self.share(self.uncertified),
+            "set_accuracy_outer": self.share(self.outer_right),
+            "mean_set_size_outer": self.share(self.outer_size),
+            "accuracy_certified_determinate": accuracy_if_any(&self.certified),
+        })
+    }
+}
+
+impl Row {
+    /// The set figures of every map together.
+    fn pooled_sets(&self) -> SetScore {
+        let mut s = SetScore::default();
+        for m in &self.maps {
+            s.merge(&m.sets);
+        }
+        s
+    }
+    /// The credal figures pooled over all segments and as means of the
+    /// per-map figures (maps without a figure left out of a mean).
+    fn credal_json(&self) -> Value {
+        let mut det = Confusion::default();
+        for m in &self.maps {
+            det.merge(&m.not_shown);
+        }
+        let p = self.pooled_sets();
+        let pooled = p.json(
+            p.share(self.maps.iter().map(|m| m.indeterminate).sum()),
+            accuracy_if_any(&det),
+        );
+        let per_map: Vec<Value> = self.maps.iter().map(|m| m.credal_json()).collect();
+        let mut mean = serde_json::Map::new();
+        if let Some(Value::Object(keys)) = per_map.first() {
+            for k in keys.keys() {
+                let xs: Vec<f64> = per_map.iter().filter_map(|v| v[k].as_f64()).collect();
+                let m = (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64);
+                mean.insert(k.clone(), json!(m));
+            }
+        }
+        json!({"pooled": pooled, "mean": Value::Object(mean)})
+    }
+}
+
 impl MapScore {
+    fn credal_json(&self) -> Value {
+        self.sets
+            .json(self.indeterminate_share(), accuracy_if_any(&self.not_shown))
+    }
     fn indeterminate_share(&self) -> f64 {
         let t = self.confusion.total();
         if t == 0 {
@@ -370,8 +476,9 @@ fn evaluate(
             (Some(pc), None) => solved_partitions(pc, args),
             (None, None) => solved_whole(c.method, args),
         };
-        let mut determinate = Confusion::default();
+        let mut not_shown = Confusion::default();
         let mut indeterminate = 0;
+        let mut sets = SetScore::default();
         let mut right = Vec::new();
         let (mut length_right, mut length_scored, mut length_total) = (0.0, 0.0, 0.0);
         for (i, truth) in m.labels.iter().enumerate() {
@@ -383,10 +490,11 @@ fn evaluate(
                 length_right += len;
             }
             right.push(*truth == c.labels[i]);
+            sets.add(*truth, &c, i);
             if c.indeterminate[i] {
                 indeterminate += 1;
             } else {
-                determinate.add(*truth, c.labels[i]);
+                not_shown.add(*truth, c.labels[i]);
             }
         }
         let mut transfer = Vec::new();
@@ -432,7 +540,8 @@ fn evaluate(
             name: m.name.clone(),
             confusion,
             indeterminate,
-            determinate,
+            not_shown,
+            sets,
             method: c.method,
             variables: c.variables,
             dropped,
@@ -516,9 +625,10 @@ fn evaluate_logistic(maps: &[EvalMap], extra: &[EvalMap], args: &Args) -> anyhow
         );
         scores.push(MapScore {
             name: m.name.clone(),
-            determinate: confusion.clone(),
+            not_shown: confusion.clone(),
             confusion,
             indeterminate: 0,
+            sets: SetScore::default(),
             method: 0,
             variables: 0,
             dropped: Vec::new(),
@@ -605,10 +715,14 @@ fn partitioned_scores(
         }
     }
     let n = pc.labels.len();
+    let credal = pc.partitions.iter().any(|p| p.method == 2);
+    let (possible, outer) = stages::classify::Classification::unbracketed_sets(&pc.labels, credal);
     let c = stages::classify::Classification {
         labels: pc.labels.clone(),
         confidence: vec![f64::NAN; n],
         indeterminate: vec![false; n],
+        possible,
+        outer,
         method: pc.partitions.iter().map(|p| p.method).max().unwrap_or(0),
         log_prob: f64::NAN,
         ground_ns: 0,
@@ -732,8 +846,8 @@ fn write_picture(
     Ok(())
 }
 
-/// Accuracy on the decided segments; `None` when the model decided none.
-fn determinate_accuracy(c: &Confusion) -> Option<f64> {
+/// The accuracy of `c`; `None` when it holds no segment.
+fn accuracy_if_any(c: &Confusion) -> Option<f64> {
     (c.total() > 0).then(|| c.accuracy())
 }
 
@@ -760,22 +874,19 @@ fn row_json(row: &Row) -> Value {
                 "per_class": per_class_json(&m.confusion),
                 "confusion": m.confusion.matrix,
                 "indeterminate_share": m.indeterminate_share(),
-                "determinate_accuracy": determinate_accuracy(&m.determinate),
+                "accuracy_not_shown_indeterminate": accuracy_if_any(&m.not_shown),
                 "variables": m.variables,
                 "dropped": m.dropped,
                 "template": m.chosen,
                 "accuracy_by_length": m.length_right / m.length_scored,
                 "unscored_length_share": 1.0 - m.length_scored / m.length_total,
                 "solved": m.solved,
+                "credal": row.credal().then(|| m.credal_json()),
             })
         })
         .collect();
     let pooled = row.pooled();
     let n = row.maps.len() as f64;
-    let mut det = Confusion::default();
-    for m in &row.maps {
-        det.merge(&m.determinate);
-    }
     json!({
         "maps": maps,
         "mean": {
@@ -784,8 +895,9 @@ fn row_json(row: &Row) -> Value {
             "per_class": per_class_json(&pooled),
             "confusion": pooled.matrix,
             "indeterminate_share": row.maps.iter().map(|m| m.indeterminate_share()).sum::<f64>() / n,
-            "determinate_accuracy": determinate_accuracy(&det),
-        }
+            "accuracy_not_shown_indeterminate": mean_of(row.maps.iter().map(|m| accuracy_if_any(&m.not_shown))),
+        },
+        "credal": row.credal().then(|| row.credal_json()),
     })
 }
 
@@ -794,20 +906,21 @@ fn print_row(row: &Row) {
     println!("{}", row.title);
     print!("  map      n   accuracy   door P/R/F1        wall P/R/F1        other P/R/F1");
     if credal {
-        print!("     indet.  det. acc.");
+        print!("   shown ind.  acc. rest  set acc.");
     }
     println!();
-    let line = |name: &str, c: &Confusion, acc: f64, ind: Option<(f64, Option<f64>)>| {
+    let line = |name: &str, c: &Confusion, acc: f64, ind: Option<(f64, Option<f64>, f64)>| {
         print!("  {:<5}{:>5}   {:>6.1}%", name, c.total(), 100.0 * acc);
         for l in Label::ALL {
             let s = c.class(l);
             print!("   {:>4.2}/{:>4.2}/{:>4.2}  ", s.precision, s.recall, s.f1);
         }
-        if let Some((share, det)) = ind {
+        if let Some((share, det, set)) = ind {
             match det {
-                Some(d) => print!("  {:>6.1}%  {:>6.1}%", 100.0 * share, 100.0 * d),
-                None => print!("  {:>6.1}%        —", 100.0 * share),
+                Some(d) => print!("     {:>6.1}%    {:>6.1}%", 100.0 * share, 100.0 * d),
+                None => print!("     {:>6.1}%          —", 100.0 * share),
             }
+            print!("   {:>6.1}%", 100.0 * set);
         }
         println!();
     };
@@ -819,7 +932,8 @@ fn print_row(row: &Row) {
             credal.then(|| {
                 (
                     m.indeterminate_share(),
-                    determinate_accuracy(&m.determinate),
+                    accuracy_if_any(&m.not_shown),
+                    m.sets.share(m.sets.inner_right),
                 )
             }),
         );
@@ -827,7 +941,7 @@ fn print_row(row: &Row) {
     let pooled = row.pooled();
     let mut det = Confusion::default();
     for m in &row.maps {
-        det.merge(&m.determinate);
+        det.merge(&m.not_shown);
     }
     let n = row.maps.len() as f64;
     line(
@@ -841,10 +955,18 @@ fn print_row(row: &Row) {
                     .map(|m| m.indeterminate_share())
                     .sum::<f64>()
                     / n,
-                determinate_accuracy(&det),
+                mean_of(row.maps.iter().map(|m| accuracy_if_any(&m.not_shown))),
+                row.maps
+                    .iter()
+                    .map(|m| m.sets.share(m.sets.inner_right))
+                    .sum::<f64>()
+                    / n,
             )
         }),
     );
+    if credal {
+        print_credal_notes(row, &det);
+    }
     println!(
         "  (mean = mean of per-map accuracies; P/R/F1 of the mean row pooled over all maps: {:.1}% pooled accuracy)",
         100.0 * pooled.accuracy()
@@ -867,6 +989,52 @@ fn print_row(row: &Row) {
     println!("  confusion of all maps together:");
     print!("{}", pooled.render());
     println!();
+}
+
+/// The mean of the figures that exist; `None` if none does.
+fn mean_of(xs: impl Iterator<Item = Option<f64>>) -> Option<f64> {
+    let xs: Vec<f64> = xs.flatten().collect();
+    (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64)
+}
+
+/// The credal figures pooled over all maps, and what the outer bound says.
+fn print_credal_notes(row: &Row, det: &Confusion) {
+    let p = row.pooled_sets();
+    let pct = |x: f64| format!("{:.1}%", 100.0 * x);
+    let opt = |x: Option<f64>| x.map_or("—".to_string(), pct);
+    println!(
+        "  credal, pooled over all {} segments: {} shown indeterminate, {} right on the rest, set accuracy {} (mean set size {:.2})",
+        p.n,
+        pct(p.share(row.maps.iter().map(|m| m.indeterminate).sum())),
+        opt(accuracy_if_any(det)),
+        pct(p.share(p.inner_right)),
+        p.share(p.inner_size)
+    );
+    println!(
+        "  (shown indeterminate: a distribution of the credal set was found that makes another label the MAP label; \
+         the rest are only not shown indeterminate, which does not certify them; mean row: means of per-map figures)"
+    );
+    let per_map: Vec<String> = row
+        .maps
+        .iter()
+        .map(|m| format!("{} {}", m.name, pct(m.sets.share(m.sets.uncertified))))
+        .collect();
+    println!(
+        "  outer bound: not certified determinate {} pooled ({}), set accuracy {} pooled (mean set size {:.2}), {} right on the certified",
+        pct(p.share(p.uncertified)),
+        per_map.join(", "),
+        pct(p.share(p.outer_right)),
+        p.share(p.outer_size),
+        opt(accuracy_if_any(&p.certified))
+    );
+    println!(
+        "  (the exact credal MAP sets lie between the inner and the outer sets: the exact indeterminate share \
+         lies between {} and {}, the exact set accuracy between {} and {})",
+        pct(p.share(row.maps.iter().map(|m| m.indeterminate).sum())),
+        pct(p.share(p.uncertified)),
+        pct(p.share(p.inner_right)),
+        pct(p.share(p.outer_right))
+    );
 }
 
 /// The segment maps of simulated recordings, labelled by their ground
@@ -1320,10 +1488,16 @@ impl Pipeline {
                 confusion.add(*truth, *label);
             }
         }
+        // labels.json says which labels were shown indeterminate, not their
+        // sets: the chosen label is all that is known to be inside.
+        let (possible, outer) =
+            stages::classify::Classification::unbracketed_sets(&run.labels, model.is_credal());
         let c = stages::classify::Classification {
             labels: run.labels,
             confidence: run.confidence,
             indeterminate: run.indeterminate,
+            possible,
+            outer,
             method: if model.is_credal() { 2 } else { 0 },
             log_prob: f64::NAN,
             ground_ns: 0,

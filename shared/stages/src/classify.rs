@@ -8,20 +8,89 @@ use features::FeatureMap;
 use geometry::{Label, Segment};
 use inference::{Method, SolveOptions};
 
+/// A set of labels (bit [`Label::index`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub struct LabelSet(u8);
+
+impl LabelSet {
+    pub const EMPTY: LabelSet = LabelSet(0);
+    pub const ALL: LabelSet = LabelSet(0b111);
+
+    pub fn of(l: Label) -> LabelSet {
+        LabelSet(1 << l.index())
+    }
+    pub fn with(self, l: Label) -> LabelSet {
+        LabelSet(self.0 | 1 << l.index())
+    }
+    pub fn contains(self, l: Label) -> bool {
+        self.0 >> l.index() & 1 == 1
+    }
+    pub fn len(self) -> usize {
+        self.0.count_ones() as usize
+    }
+    pub fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+    /// `self` is a subset of `other`.
+    pub fn is_subset(self, other: LabelSet) -> bool {
+        self.0 & !other.0 == 0
+    }
+    pub fn iter(self) -> impl Iterator<Item = Label> {
+        Label::ALL.into_iter().filter(move |&l| self.contains(l))
+    }
+    /// The labels joined by `|` (`door|wall`), or `-` for none.
+    pub fn describe(self) -> String {
+        if self.is_empty() {
+            return "-".to_string();
+        }
+        self.iter().map(Label::as_str).collect::<Vec<_>>().join("|")
+    }
+}
+
 /// The answer for every segment of the map, in input order.
+///
+/// For a credal model the exact credal MAP set of a segment (the labels that
+/// are its MAP label under some distribution of the credal set) is not
+/// computed; it is bracketed: `possible` ⊆ exact set ⊆ `outer`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Classification {
     pub labels: Vec<Label>,
     /// Normalised max-marginal of the chosen label.
     pub confidence: Vec<f64>,
-    /// A credal model left more than one label undominated.
+    /// *Shown indeterminate*: `possible` holds more than one label, so some
+    /// distribution of the credal set makes another label the MAP label.
+    /// `false` does not certify the label: see `outer`.
     pub indeterminate: Vec<bool>,
+    /// Inner set: the chosen label and every label found to be the MAP label
+    /// under a distribution of the credal set (`inference::possible_values`).
+    /// The chosen label alone for a precise model, or without credal sets.
+    pub possible: Vec<LabelSet>,
+    /// Outer set: the labels the outer bound (`inference::solve_credal_map`'s
+    /// undominated values) could not exclude; every label that is the MAP
+    /// label under some distribution is in it. A single label certifies the
+    /// segment determinate. The chosen label alone for a precise model.
+    pub outer: Vec<LabelSet>,
     /// 0 exact, 1 approximate, 2 credal.
     pub method: u32,
     pub log_prob: f64,
     pub ground_ns: u64,
     pub solve_ns: u64,
     pub variables: usize,
+}
+
+impl Classification {
+    /// The `(possible, outer)` sets of labels known without credal sets:
+    /// inside, each chosen label alone; outside, every label for a credal
+    /// model (nothing excluded) and the chosen label for a precise one.
+    pub fn unbracketed_sets(labels: &[Label], credal: bool) -> (Vec<LabelSet>, Vec<LabelSet>) {
+        let inner: Vec<LabelSet> = labels.iter().map(|&l| LabelSet::of(l)).collect();
+        let outer = if credal {
+            vec![LabelSet::ALL; labels.len()]
+        } else {
+            inner.clone()
+        };
+        (inner, outer)
+    }
 }
 
 /// The model grounded over a segment map's ABox (segments, pairs, lines).
@@ -64,51 +133,70 @@ pub fn classify_with(
             abox::TYPE_PARTITION
         )
     })?;
-    let (assignment, marginals, indeterminate_vars, method, log_prob) = if g.network.is_credal() {
+    // The SegType value index of each label.
+    let values = &onto.nodes[type_node].values;
+    let label_of_value: Vec<Option<Label>> =
+        values.iter().map(|v| v.parse::<Label>().ok()).collect();
+    let set_of = |vals: &[usize]| {
+        vals.iter()
+            .filter_map(|&k| label_of_value.get(k).copied().flatten())
+            .fold(LabelSet::EMPTY, LabelSet::with)
+    };
+    // Per network variable: (inner, outer) label sets of credal models.
+    let mut sets: Vec<Option<(LabelSet, LabelSet)>> = Vec::new();
+    let (assignment, marginals, method, log_prob) = if g.network.is_credal() {
         let sol =
             inference::solve_credal_map(&g.network, &g.evidence, opts).context("credal MAP")?;
-        // A label is indeterminate when another label is the MAP label under
-        // some distribution of the credal set (the inner approximation; the
-        // outer one compounds interval bounds over the whole map and keeps
-        // every label of every segment).
-        let mut ind = vec![false; g.network.variables.len()];
-        if credal_sets {
-            let query: Vec<usize> = (0..n).filter_map(|i| g.var(type_node, i)).collect();
-            let possible = inference::possible_values(&g.network, &g.evidence, &sol, &query, opts)
-                .context("credal MAP sets")?;
-            for (&v, p) in query.iter().zip(&possible) {
-                ind[v] = p.len() > 1;
-            }
+        // Inner: the chosen value and the values shown to be the MAP value
+        // under some distribution of the credal set; outer: the undominated
+        // values. The exact set lies between the two.
+        sets = vec![None; g.network.variables.len()];
+        let query: Vec<usize> = (0..n).filter_map(|i| g.var(type_node, i)).collect();
+        let inner: Vec<Vec<usize>> = if credal_sets {
+            inference::possible_values(&g.network, &g.evidence, &sol, &query, opts)
+                .context("credal MAP sets")?
+        } else {
+            query.iter().map(|&v| vec![sol.chosen[v]]).collect()
+        };
+        for (&v, p) in query.iter().zip(&inner) {
+            sets[v] = Some((set_of(p), set_of(&sol.undominated[v])));
         }
         let lp = sol.centre.log_prob;
-        (sol.chosen, sol.centre.max_marginals, ind, 2, lp)
+        (sol.chosen, sol.centre.max_marginals, 2, lp)
     } else {
         let sol = inference::solve_map(&g.network, &g.evidence, opts).context("MAP inference")?;
         let m = if sol.method == Method::Exact { 0 } else { 1 };
         let lp = sol.log_prob;
-        (sol.assignment, sol.max_marginals, Vec::new(), m, lp)
+        (sol.assignment, sol.max_marginals, m, lp)
     };
     let solve_ns = t1.elapsed().as_nanos() as u64;
     let labels = abox::labels_from_assignment(onto, &g, &assignment, n);
     let mut out_labels = Vec::with_capacity(n);
     let mut confidence = Vec::with_capacity(n);
     let mut indeterminate = Vec::with_capacity(n);
+    let mut possible = Vec::with_capacity(n);
+    let mut outer = Vec::with_capacity(n);
     for (i, l) in labels.iter().enumerate() {
         let var = g.var(type_node, i);
-        out_labels.push(l.unwrap_or(Label::Other));
+        let label = l.unwrap_or(Label::Other);
+        out_labels.push(label);
         let c = var
             .and_then(|v| marginals.get(v).and_then(|m| m.get(assignment[v]).copied()))
             .unwrap_or(if l.is_some() { 1.0 } else { 0.0 });
         confidence.push(c);
-        indeterminate.push(
-            var.map(|v| indeterminate_vars.get(v).copied().unwrap_or(false))
-                .unwrap_or(false),
-        );
+        let (inner, out) = var
+            .and_then(|v| sets.get(v).copied().flatten())
+            .unwrap_or((LabelSet::of(label), LabelSet::of(label)));
+        indeterminate.push(inner.len() > 1);
+        possible.push(inner);
+        outer.push(out);
     }
     Ok(Classification {
         labels: out_labels,
         confidence,
         indeterminate,
+        possible,
+        outer,
         method,
         log_prob,
         ground_ns,
