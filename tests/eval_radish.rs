@@ -180,11 +180,68 @@ fn selected_collective_model_beats_the_published_baseline_and_per_segment() {
         share > 0.0 && share < 0.5,
         "credal indeterminate share {share:.3} should be some segments, not none or all"
     );
-    let det = credal["mean"]["determinate_accuracy"].as_f64().unwrap();
+    let rest = credal["mean"]["accuracy_not_shown_indeterminate"]
+        .as_f64()
+        .unwrap();
     let acc = credal["mean"]["accuracy"].as_f64().unwrap();
     assert!(
-        det > acc,
-        "determinate segments ({det:.3}) should be labelled better than all ({acc:.3})"
+        rest > acc,
+        "segments not shown indeterminate ({rest:.3}) should be labelled better than all ({acc:.3})"
+    );
+    // The credal row's three figures, pooled and mean; each exact figure is
+    // bracketed by the inner and the outer sets.
+    for how in ["pooled", "mean"] {
+        let c = &credal["credal"][how];
+        let f = |k: &str| {
+            c[k].as_f64()
+                .unwrap_or_else(|| panic!("credal.{how}.{k} missing: {c}"))
+        };
+        let shown = f("shown_indeterminate_share");
+        assert!(shown > 0.0 && shown < 0.5, "{how}: shown share {shown:.3}");
+        assert!(f("accuracy_not_shown_indeterminate") > acc - 0.05);
+        let (inner, outer) = (f("set_accuracy_inner"), f("set_accuracy_outer"));
+        assert!(
+            inner >= f("accuracy_not_shown_indeterminate").min(acc) && inner <= outer,
+            "{how}: set accuracy inner {inner:.3}, outer {outer:.3}"
+        );
+        assert!(f("not_certified_determinate_share") >= shown);
+        assert!(
+            f("mean_set_size_inner") >= 1.0 && f("mean_set_size_inner") <= f("mean_set_size_outer")
+        );
+    }
+    let pooled_shown = credal["credal"]["pooled"]["shown_indeterminate_share"]
+        .as_f64()
+        .unwrap();
+    let maps = credal["maps"].as_array().unwrap();
+    let n: f64 = maps
+        .iter()
+        .map(|m| {
+            m["confusion"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .flat_map(|r| r.as_array().unwrap())
+                .map(|x| x.as_f64().unwrap())
+                .sum::<f64>()
+        })
+        .sum();
+    let shown: f64 = maps
+        .iter()
+        .map(|m| {
+            let t: f64 = m["confusion"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .flat_map(|r| r.as_array().unwrap())
+                .map(|x| x.as_f64().unwrap())
+                .sum();
+            t * m["credal"]["shown_indeterminate_share"].as_f64().unwrap()
+        })
+        .sum();
+    assert!(
+        (pooled_shown - shown / n).abs() < 1e-9,
+        "pooled shown share {pooled_shown} is not the per-map counts pooled ({})",
+        shown / n
     );
 }
 

@@ -128,7 +128,7 @@ fn solve_credal(
     out.flush()?;
     let indeterminate = sol.indeterminate.iter().filter(|&&x| x).count();
     eprintln!(
-        "credal MAP: {indeterminate} of {} variables indeterminate; centre log10 probability {:.9}\nsolve {:.3} ms",
+        "credal MAP: {indeterminate} of {} variables not certified determinate (more than one value undominated by the outer bound); centre log10 probability {:.9}\nsolve {:.3} ms",
         net.variables.len(),
         sol.centre.log10_prob(),
         sol.elapsed.as_secs_f64() * 1e3

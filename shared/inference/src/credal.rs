@@ -54,7 +54,9 @@ pub struct CredalMapSolution {
     /// Per variable, the values not interval-dominated (ascending); a single
     /// value for observed variables.
     pub undominated: Vec<Vec<usize>>,
-    /// `undominated[v].len() > 1`.
+    /// `undominated[v].len() > 1`: *not certified determinate* by the outer
+    /// bound. This does not show the variable indeterminate (see
+    /// [`possible_values`] for that).
     pub indeterminate: Vec<bool>,
     /// The chosen assignment: precise MAP at the centre of the credal set.
     pub chosen: Vec<usize>,

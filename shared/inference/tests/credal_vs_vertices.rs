@@ -133,6 +133,9 @@ fn credal_bounds_and_undominated_sets_match_vertex_enumeration() {
     let mut indeterminate_seen = 0;
     let mut inner_indeterminate_seen = 0;
     let mut pruned_seen = 0;
+    // Unobserved variables whose inner set equals the set of values winning
+    // at some vertex, and those whose inner set misses such a value.
+    let (mut inner_exact, mut inner_misses) = (0, 0);
     let opts = SolveOptions::default();
     while cases < 150 {
         let n = 2 + rng.below(3);
@@ -269,11 +272,36 @@ fn credal_bounds_and_undominated_sets_match_vertex_enumeration() {
             if possible[v].len() > 1 {
                 inner_indeterminate_seen += 1;
             }
+            if ev.iter().all(|&(u, _)| u != v) {
+                let at_vertices: Vec<usize> = (0..net.variables[v].cardinality)
+                    .filter(|&k| winners[v][k])
+                    .collect();
+                if possible[v] == at_vertices {
+                    inner_exact += 1;
+                } else {
+                    inner_misses += 1;
+                }
+            }
         }
     }
     assert!(
         indeterminate_seen > 0 && pruned_seen > 0 && inner_indeterminate_seen > 0,
         "{indeterminate_seen} indeterminate, {pruned_seen} pruned, {inner_indeterminate_seen} certainly indeterminate"
+    );
+    // The inner search (one favouring distribution per alternative) is not
+    // exact: some variables have a value that wins at a vertex of the credal
+    // set and that it does not find. So a variable it leaves with one value
+    // is only *not shown* indeterminate, never certified determinate (what
+    // eval and the docs call it). Most variables it does get right.
+    eprintln!("inner sets: {inner_exact} equal to the vertex winners, {inner_misses} miss one");
+    assert!(
+        inner_misses > 0,
+        "the inner search matched vertex enumeration on all {inner_exact} variables: \
+         if it is now exact, say so (eval, README, RESULTS) and make this test assert it"
+    );
+    assert!(
+        inner_exact > 4 * inner_misses,
+        "{inner_exact} exact, {inner_misses} missed: the inner search got much worse"
     );
 }
 

@@ -204,3 +204,109 @@ pub fn classify_with(
         variables: g.network.variables.len(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::selection::{learn_on, learn_options, LabelledMap};
+
+    /// One side of a corridor at height `y`: walls, recessed doors and short
+    /// clutter at an angle, in a pattern varied by `seed`.
+    fn corridor_map(name: &str, seed: u64) -> LabelledMap {
+        let mut segments = Vec::new();
+        let mut labels = Vec::new();
+        let mut state = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % 1000) as f64 / 1000.0
+        };
+        for side in 0..2 {
+            let y = 3.0 * side as f64;
+            let mut x = 0.0;
+            for k in 0..14 {
+                let wall = 1.5 + 3.0 * next();
+                segments.push(Segment::from_coords(x, y, x + wall, y));
+                labels.push(Some(Label::Wall));
+                x += wall + 0.1;
+                if k % 3 == 2 {
+                    let d = 0.2 + 0.3 * next();
+                    segments.push(Segment::from_coords(x, y + 0.3, x + d, y + 0.3 + d));
+                    labels.push(Some(Label::Other));
+                } else {
+                    let w = 0.8 + 0.2 * next();
+                    let r = if side == 0 { -0.1 } else { 0.1 };
+                    segments.push(Segment::from_coords(x, y + r, x + w, y + r));
+                    labels.push(Some(Label::Door));
+                    x += w + 0.1;
+                }
+            }
+        }
+        let features = features::build_features(&segments, &features::FeatureParams::default());
+        LabelledMap {
+            name: name.into(),
+            segments,
+            labels,
+            groups: None,
+            features,
+        }
+    }
+
+    fn template() -> Ontology {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../launch/models/length-neighbours-template.cralc");
+        cralc::load_ontology(&path).unwrap()
+    }
+
+    #[test]
+    fn label_sets_bracket_the_credal_sets_and_are_singletons_for_precise_models() {
+        let t = template();
+        let train = [corridor_map("a", 1), corridor_map("b", 2)];
+        let test = corridor_map("c", 3);
+        let train: Vec<&LabelledMap> = train.iter().collect();
+        let opts = SolveOptions::default();
+
+        let precise = learn_on(&t, &train, &learn_options(&t, None, 1.0, true)).unwrap();
+        let c = classify(&precise, &test.segments, &test.features, &opts).unwrap();
+        for i in 0..c.labels.len() {
+            assert_eq!(c.possible[i], LabelSet::of(c.labels[i]));
+            assert_eq!(c.outer[i], LabelSet::of(c.labels[i]));
+            assert!(!c.indeterminate[i]);
+        }
+
+        let credal = learn_on(&t, &train, &learn_options(&t, Some(2.0), 1.0, true)).unwrap();
+        let c = classify(&credal, &test.segments, &test.features, &opts).unwrap();
+        assert_eq!(c.method, 2);
+        let mut shown = 0;
+        for i in 0..c.labels.len() {
+            assert!(c.possible[i].contains(c.labels[i]), "segment {i}");
+            assert!(
+                c.possible[i].is_subset(c.outer[i]),
+                "segment {i}: inner {} outside outer {}",
+                c.possible[i].describe(),
+                c.outer[i].describe()
+            );
+            assert_eq!(c.indeterminate[i], c.possible[i].len() > 1);
+            shown += usize::from(c.indeterminate[i]);
+        }
+        assert!(shown > 0, "no segment shown indeterminate with s = 2");
+        // Without credal sets: the chosen labels alone inside, the same outer sets.
+        let quick = classify_with(&credal, &test.segments, &test.features, &opts, false).unwrap();
+        assert_eq!(quick.labels, c.labels);
+        assert_eq!(quick.outer, c.outer);
+        for i in 0..c.labels.len() {
+            assert_eq!(quick.possible[i], LabelSet::of(c.labels[i]));
+        }
+    }
+
+    #[test]
+    fn label_sets_describe_their_labels() {
+        let s = LabelSet::of(Label::Wall).with(Label::Door);
+        assert_eq!(s.describe(), "door|wall");
+        assert_eq!(s.len(), 2);
+        assert!(s.is_subset(LabelSet::ALL) && !LabelSet::ALL.is_subset(s));
+        assert_eq!(LabelSet::EMPTY.describe(), "-");
+        assert_eq!(LabelSet::ALL.iter().count(), 3);
+    }
+}

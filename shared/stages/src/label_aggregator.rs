@@ -371,7 +371,7 @@ impl MapSummary {
         );
         if self.indeterminate > 0 {
             s.push_str(&format!(
-                "indeterminate (credal): {} segments\n",
+                "shown indeterminate (credal; other labels not ruled out for the rest): {} segments\n",
                 self.indeterminate
             ));
         }

@@ -202,6 +202,7 @@ mod tests {
             name: "t".into(),
             labels: lengths.iter().map(|(_, l)| Some(*l)).collect(),
             segments,
+            groups: None,
             features,
         }
     }

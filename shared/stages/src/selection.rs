@@ -156,7 +156,7 @@ pub fn learn_on_with_report(
 
 /// Classifies `map` collectively with `model` and scores its labelled
 /// segments; `credal_sets`: decide which labels of a credal model are
-/// indeterminate (see [`crate::classify::classify_with`]).
+/// shown indeterminate (see [`crate::classify::classify_with`]).
 pub fn score_on(
     model: &Ontology,
     map: &LabelledMap,

@@ -278,7 +278,9 @@ pub struct WireLabel {
     pub truth: u8,
     /// 1 if the segment is in the partition's core.
     pub core: u8,
-    /// 1 if a credal model left more than one label undominated.
+    /// 1 if the segment is shown indeterminate: a credal model makes another
+    /// label the MAP label under a distribution of its credal set that the
+    /// inner search found. 0 does not certify the label.
     pub indeterminate: u8,
     /// Max-marginal confidence of the label, in [0, 1].
     pub confidence: f32,
