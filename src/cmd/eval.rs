@@ -1152,7 +1152,8 @@ fn cross_source(args: &Args, extra: Vec<EvalMap>, work: &Path) -> anyhow::Result
         );
         maps.push(MapScore {
             name: m.name.clone(),
-            determinate: confusion.clone(),
+            not_shown: confusion.clone(),
+            sets: SetScore::default(),
             confusion,
             indeterminate: 0,
             method: c.method,
