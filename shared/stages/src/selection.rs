@@ -348,21 +348,61 @@ impl<'a> InnerFolds<'a> {
     /// Mean accuracy over the folds (each held-out map: the mean over it
     /// and its changed copies), every map classified as the pipeline does.
     pub fn accuracy(&self, template: &Ontology, opts: &LearnOptions) -> anyhow::Result<f64> {
-        let mut sum = 0.0;
-        for t in 0..self.maps.len() {
-            let train: Vec<&LabelledMap> = (0..self.maps.len())
-                .filter(|&i| i != t)
-                .map(|i| self.maps[i])
-                .chain(self.always.iter().copied())
+        // The folds are independent: they run on the cores this process
+        // may use, and are summed in fold order (the same figure whatever
+        // the number of threads).
+        let n = self.maps.len();
+        let threads = std::thread::available_parallelism()
+            .map_or(1, |p| p.get())
+            .clamp(1, n.max(1));
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let mut folds: Vec<Option<anyhow::Result<f64>>> = (0..n).map(|_| None).collect();
+        std::thread::scope(|scope| {
+            let workers: Vec<_> = (0..threads)
+                .map(|_| {
+                    scope.spawn(|| {
+                        let mut done = Vec::new();
+                        loop {
+                            let t = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                            if t >= n {
+                                break done;
+                            }
+                            done.push((t, self.fold_accuracy(t, template, opts)));
+                        }
+                    })
+                })
                 .collect();
-            let model = learn_on(template, &train, opts)?;
-            let mut fold = accuracy_of(self.maps[t], &classify_partitioned(&model, self.maps[t])?);
-            for v in &self.variants[t] {
-                fold += accuracy_of(v, &classify_partitioned(&model, v)?);
+            for w in workers {
+                for (t, r) in w.join().expect("an inner fold panicked") {
+                    folds[t] = Some(r);
+                }
             }
-            sum += fold / (1 + self.variants[t].len()) as f64;
+        });
+        let mut sum = 0.0;
+        for f in folds {
+            sum += f.expect("every fold ran")?;
         }
-        Ok(sum / self.maps.len() as f64)
+        Ok(sum / n as f64)
+    }
+
+    /// Fold `t`: learned without map `t`, scored on it and its changed copies.
+    fn fold_accuracy(
+        &self,
+        t: usize,
+        template: &Ontology,
+        opts: &LearnOptions,
+    ) -> anyhow::Result<f64> {
+        let train: Vec<&LabelledMap> = (0..self.maps.len())
+            .filter(|&i| i != t)
+            .map(|i| self.maps[i])
+            .chain(self.always.iter().copied())
+            .collect();
+        let model = learn_on(template, &train, opts)?;
+        let mut fold = accuracy_of(self.maps[t], &classify_partitioned(&model, self.maps[t])?);
+        for v in &self.variants[t] {
+            fold += accuracy_of(v, &classify_partitioned(&model, v)?);
+        }
+        Ok(fold / (1 + self.variants[t].len()) as f64)
     }
 }
 
