@@ -242,15 +242,28 @@ fn labels_do_not_depend_on_transport_or_workers() {
     }
 }
 
-fn slow_manifest(dir: &Path, delay_ms: u32) -> PathBuf {
-    let text = std::fs::read_to_string(root().join("launch/segments.toml")).unwrap();
-    let text = text.replace(
-        "args = [\"--model\", \"models/hand-set.cralc\"]",
+/// The map worker's arguments in the shipped manifests.
+const WORKER_ARGS: &str = "args = [\"--model\", \"models/default.cralc\"]";
+
+/// `text` with the map worker's arguments replaced (they must be there: a
+/// manifest that changed them would otherwise run the test unchanged).
+fn with_worker_args(text: &str, delay_ms: u32) -> String {
+    assert!(
+        text.contains(WORKER_ARGS),
+        "the manifest's map worker args changed"
+    );
+    text.replace(
+        WORKER_ARGS,
         &format!(
             "args = [\"--model\", \"{}\", \"--delay-ms\", \"{delay_ms}\"]",
-            root().join("launch/models/hand-set.cralc").display()
+            root().join("launch/models/default.cralc").display()
         ),
-    );
+    )
+}
+
+fn slow_manifest(dir: &Path, delay_ms: u32) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("launch/segments.toml")).unwrap();
+    let text = with_worker_args(&text, delay_ms);
     let text = text.replace("[graph]", "[graph]\n").replace(
         "inputs = { features = \"feature-builder/features\" }",
         "inputs = { features = \"feature-builder/features\" }\nargs = [\"--max-segments\", \"40\"]",
@@ -542,19 +555,12 @@ fn a_slow_worker_under_real_time_replay_loses_nothing() {
     // workers that take 40 ms more per partition than they need.
     let work = tmp("slow-realtime");
     let graph = std::fs::read_to_string(root().join("launch/default.toml")).unwrap();
-    let graph = graph
+    let graph = with_worker_args(&graph, 40)
         .replace(
             "args = [\"--recording\", \"../recordings/office.mcap\"]",
             &format!(
                 "args = [\"--recording\", \"{}\", \"--duration\", \"4\"]",
                 root().join("recordings/corridor.mcap").display()
-            ),
-        )
-        .replace(
-            "args = [\"--model\", \"models/hand-set.cralc\"]",
-            &format!(
-                "args = [\"--model\", \"{}\", \"--delay-ms\", \"40\"]",
-                root().join("launch/models/hand-set.cralc").display()
             ),
         )
         .replace(

@@ -489,17 +489,14 @@ fn evaluate(
         let mut not_shown = Confusion::default();
         let mut indeterminate = 0;
         let mut sets = SetScore::default();
-        let mut right = Vec::new();
-        let (mut length_right, mut length_scored, mut length_total) = (0.0, 0.0, 0.0);
+        let SegmentScores {
+            right,
+            length_right,
+            length_scored,
+            length_total,
+        } = SegmentScores::of(m, &c.labels);
         for (i, truth) in m.labels.iter().enumerate() {
-            let len = m.segments[i].length();
-            length_total += len;
             let Some(truth) = truth else { continue };
-            length_scored += len;
-            if *truth == c.labels[i] {
-                length_right += len;
-            }
-            right.push(*truth == c.labels[i]);
             sets.add(*truth, &c, i);
             if c.indeterminate[i] {
                 indeterminate += 1;
@@ -856,6 +853,37 @@ fn write_picture(
     Ok(())
 }
 
+/// Per labelled segment of a map, right or wrong, and the lengths behind
+/// the length-weighted accuracy.
+struct SegmentScores {
+    right: Vec<bool>,
+    length_right: f64,
+    length_scored: f64,
+    length_total: f64,
+}
+
+impl SegmentScores {
+    fn of(m: &EvalMap, labels: &[Label]) -> Self {
+        let mut s = SegmentScores {
+            right: Vec::new(),
+            length_right: 0.0,
+            length_scored: 0.0,
+            length_total: 0.0,
+        };
+        for (i, truth) in m.labels.iter().enumerate() {
+            let len = m.segments[i].length();
+            s.length_total += len;
+            let Some(t) = truth else { continue };
+            s.length_scored += len;
+            if *t == labels[i] {
+                s.length_right += len;
+            }
+            s.right.push(*t == labels[i]);
+        }
+        s
+    }
+}
+
 /// The accuracy of `c`; `None` when it holds no segment.
 fn accuracy_if_any(c: &Confusion) -> Option<f64> {
     (c.total() > 0).then(|| c.accuracy())
@@ -1131,18 +1159,12 @@ fn cross_source(args: &Args, extra: Vec<EvalMap>, work: &Path) -> anyhow::Result
     let mut maps = Vec::new();
     for m in &tests {
         let (confusion, c) = stages::selection::score_on(&model, m, false)?;
-        let mut right = Vec::new();
-        let (mut length_right, mut length_scored, mut length_total) = (0.0, 0.0, 0.0);
-        for (i, truth) in m.labels.iter().enumerate() {
-            let len = m.segments[i].length();
-            length_total += len;
-            let Some(t) = truth else { continue };
-            length_scored += len;
-            if *t == c.labels[i] {
-                length_right += len;
-            }
-            right.push(*t == c.labels[i]);
-        }
+        let SegmentScores {
+            right,
+            length_right,
+            length_scored,
+            length_total,
+        } = SegmentScores::of(m, &c.labels);
         eprintln!(
             "cross-source: map {}: {}/{} = {:.3}",
             m.name,

@@ -140,14 +140,21 @@ pub const RUN_MAX_OFFSET: f64 = 0.03;
 
 /// Whether `s` and `t` continue each other (see [`RUN_MAX_GAP`]).
 pub fn continues(s: &Segment, t: &Segment) -> bool {
-    s.endpoint_distance(t) <= RUN_MAX_GAP
-        && s.angle_to(t) <= RUN_MAX_ANGLE
+    collinear_within(s, t, RUN_MAX_GAP, RUN_MAX_ANGLE, RUN_MAX_OFFSET)
+}
+
+/// Whether the nearest ends of `s` and `t` are at most `gap` apart, their
+/// directions within `angle` (radians), and each one's ends within `offset`
+/// of the other's line.
+pub fn collinear_within(s: &Segment, t: &Segment, gap: f64, angle: f64, offset: f64) -> bool {
+    s.endpoint_distance(t) <= gap
+        && s.angle_to(t) <= angle
         && [t.a, t.b]
             .iter()
-            .all(|q| s.signed_line_distance(q).abs() <= RUN_MAX_OFFSET)
+            .all(|q| s.signed_line_distance(q).abs() <= offset)
         && [s.a, s.b]
             .iter()
-            .all(|q| t.signed_line_distance(q).abs() <= RUN_MAX_OFFSET)
+            .all(|q| t.signed_line_distance(q).abs() <= offset)
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]

@@ -157,14 +157,7 @@ impl Perturbation {
 
 /// Whether `s` and `t` are neighbouring and collinear within the merge limits.
 fn mergeable(s: &Segment, t: &Segment) -> bool {
-    s.endpoint_distance(t) <= MERGE_MAX_GAP
-        && s.angle_to(t) <= MERGE_MAX_ANGLE
-        && [t.a, t.b]
-            .iter()
-            .all(|p| s.signed_line_distance(p).abs() <= MERGE_MAX_OFFSET)
-        && [s.a, s.b]
-            .iter()
-            .all(|p| t.signed_line_distance(p).abs() <= MERGE_MAX_OFFSET)
+    features::collinear_within(s, t, MERGE_MAX_GAP, MERGE_MAX_ANGLE, MERGE_MAX_OFFSET)
 }
 
 /// The segment spanning both: the two farthest apart of the four ends.
