@@ -51,6 +51,19 @@ pub struct Args {
     /// choice favours a model that transfers.
     #[arg(long, num_args = 1..)]
     select_under: Vec<labelling::Perturbation>,
+    /// With `--select`: which maps are held out in turn by the selection's
+    /// cross-validation (the others are always trained on): `all`, `maps`
+    /// (those of `--maps`) or `recordings` (those of `--recordings`, e.g.
+    /// to choose for what the process graph makes of a recording).
+    #[arg(long, value_enum, default_value = "all")]
+    select_on: SelectOn,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum SelectOn {
+    All,
+    Maps,
+    Recordings,
 }
 
 fn load(path: &std::path::Path) -> anyhow::Result<cralc::Ontology> {
@@ -86,7 +99,20 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             refs.len() >= 2,
             "--select chooses assessments by leave-one-map-out: give at least two maps"
         );
-        let folds = stages::selection::InnerFolds::new(&refs, &[], &args.select_under);
+        // The inner folds: the maps `--select-on` names; the others are in
+        // every inner training set and never held out.
+        let n_maps = args.maps.len();
+        let (held, always): (Vec<&stages::selection::LabelledMap>, Vec<_>) = match args.select_on {
+            SelectOn::All => (refs.clone(), Vec::new()),
+            SelectOn::Maps => (refs[..n_maps].to_vec(), refs[n_maps..].to_vec()),
+            SelectOn::Recordings => (refs[n_maps..].to_vec(), refs[..n_maps].to_vec()),
+        };
+        anyhow::ensure!(
+            held.len() >= 2,
+            "--select-on {:?}: the inner cross-validation needs at least two of those maps",
+            args.select_on
+        );
+        let folds = stages::selection::InnerFolds::new(&held, &always, &args.select_under);
         let mut best: Option<(f64, cralc::Ontology, Vec<String>, PathBuf)> = None;
         for (path, t) in &candidates {
             let opts = stages::selection::learn_options(
