@@ -182,8 +182,18 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
     );
     // The command that made it, so that anyone can make it again.
-    let command: Vec<String> = std::env::args()
-        .skip(1)
+    // `--out` is left out: where the model is written does not change it.
+    let mut words: Vec<String> = Vec::new();
+    let mut args_iter = std::env::args().skip(1);
+    while let Some(a) = args_iter.next() {
+        if a == "--out" {
+            args_iter.next();
+        } else if !a.starts_with("--out=") {
+            words.push(a);
+        }
+    }
+    let command: Vec<String> = words
+        .into_iter()
         .map(|a| {
             if a.is_empty() || a.contains(|c: char| c.is_whitespace() || c == '#') {
                 format!("'{a}'")
@@ -192,7 +202,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             }
         })
         .collect();
-    text.push_str(&format!("# made by: lintel {}\n", command.join(" ")));
+    text.push_str(&format!(
+        "# made by: lintel {} --out FILE\n",
+        command.join(" ")
+    ));
     if !dropped.is_empty() {
         text.push_str(&format!(
             "# assessments dropped by leave-one-map-out selection (--select): {}\n",
