@@ -378,3 +378,42 @@ fn test_on_scores_maps_outside_the_training_data() {
     assert_eq!(cross["maps"][0]["map"], "a");
     assert_eq!(cross["maps"][0]["accuracy"], lomo["maps"][0]["accuracy"]);
 }
+
+/// Bad arguments of the issue-18 flags are clear errors, not panics.
+#[test]
+fn bad_transfer_changes_and_test_maps_are_clear_errors() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let maps = radish_maps(root);
+    let eval = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_lintel"))
+            .current_dir(root)
+            .args([
+                "eval",
+                "--scale",
+                "10",
+                "--model",
+                "launch/models/full-template.cralc",
+            ])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let o = eval(&["--maps", &maps[0], &maps[1], "--transfer", "rotate:1"]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("rotate:1") && e.contains("scale:FACTOR"), "{e}");
+    let o = eval(&["--maps", &maps[0], &maps[1], "--transfer", "noise:-0.1"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = eval(&["--maps", &maps[0], "--test-on", "no/such.map"]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("no/such.map") && !e.contains("panicked"), "{e}");
+    let o = eval(&["--maps", &maps[0], &maps[1], "--lr-baseline", "--lr-c", "0"]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("C = 0") && !e.contains("panicked"), "{e}");
+    // One map is not a leave-one-map-out.
+    let o = eval(&["--maps", &maps[0]]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("at least two maps"));
+}
