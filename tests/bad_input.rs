@@ -1463,6 +1463,56 @@ fn manifest_not_toml() {
     );
 }
 
+/// Issue 20, defect 2: a loader variable in a node's `env` would run any
+/// library in a workspace service; it needs `allow_external_binaries`.
+#[test]
+fn manifest_env_with_a_loader_variable() {
+    let d = Dir::new();
+    let m = d.file(
+        "preload.toml",
+        GOOD_MANIFEST.replace(
+            "service = \"scan-reader\"\n",
+            "service = \"scan-reader\"\nenv = { RUST_LOG = \"info\", LD_PRELOAD = \"/tmp/evil.so\" }\n",
+        ),
+    );
+    let o = lintel(&["validate", s(&m)]);
+    assert_fails(
+        &o,
+        1,
+        &[
+            "preload.toml:7:41",
+            "node 'scan-reader', field 'env.LD_PRELOAD'",
+            "makes the process load code",
+            "allow_external_binaries = true",
+        ],
+    );
+    let o = run_manifest(&d, &m);
+    assert_fails(&o, 1, &["preload.toml:7:41", "env.LD_PRELOAD"]);
+    assert!(
+        !d.path("runs").exists(),
+        "nothing runs for a manifest that does not load"
+    );
+    // A key holding '=' would reach the process as another variable.
+    let m = d.file(
+        "equals.toml",
+        GOOD_MANIFEST
+            .replace(
+                "name = \"t\"",
+                "name = \"t\"\nallow_external_binaries = true",
+            )
+            .replace(
+                "service = \"scan-reader\"\n",
+                "service = \"scan-reader\"\nenv = { \"LD_PRELOAD=/tmp/evil.so\" = \"\" }\n",
+            ),
+    );
+    let o = lintel(&["validate", s(&m)]);
+    assert_fails(
+        &o,
+        1,
+        &["equals.toml:8:", "is not an environment variable name"],
+    );
+}
+
 #[test]
 fn manifest_that_does_not_exist() {
     let o = lintel(&["validate", "no/such/manifest.toml"]);

@@ -20,7 +20,7 @@ pub use model::{
     DEFAULT_MAX_RESTARTS, DEFAULT_RESTART_DELAY, DEFAULT_STOP_GRACE,
 };
 pub use problem::{Location, ManifestErrors, Problem, ProblemKind};
-pub use validate::{check_binaries, validate};
+pub use validate::{check_binaries, loader_variable, validate};
 
 use std::path::Path;
 

@@ -62,6 +62,12 @@ pub enum ProblemKind {
     RestartWithoutOnFailure,
     /// An explicit `path` without `[graph] allow_external_binaries = true`.
     ExternalBinaryNotAllowed,
+    /// A node's `env` sets a variable that makes the process load code (see
+    /// [`crate::loader_variable`]) without `[graph] allow_external_binaries = true`.
+    LoaderVariableNotAllowed,
+    /// A node's `env` name that is empty or holds `=` or NUL (which would set
+    /// another variable than the one written).
+    BadEnvName,
     /// Neither or both of `service` and `path`.
     BinaryChoice,
     UnknownService,

@@ -10,7 +10,8 @@ use std::path::Path;
 /// duplicate or badly formed ids, unknown services, external binaries that
 /// are not allowed, inputs from unknown nodes or outputs, payload type
 /// mismatches, missing required inputs, cycles, restart fields without
-/// `restart = "on-failure"`, zero replicas.
+/// `restart = "on-failure"`, zero replicas, `env` variables that load code
+/// (see [`loader_variable`]) without `allow_external_binaries`.
 pub fn validate(manifest: &Manifest) -> Vec<Problem> {
     validate_except(manifest, &HashSet::new())
 }
@@ -138,6 +139,31 @@ pub(crate) fn validate_except(manifest: &Manifest, dropped: &HashSet<String>) ->
                 None
             }
         };
+
+        // The environment: no variable that loads code, unless the manifest
+        // may run any code anyway.
+        for name in node.env.keys() {
+            let field = format!("env.{name}");
+            if name.is_empty() || name.contains('=') || name.contains('\0') {
+                push(
+                    node,
+                    &field,
+                    ProblemKind::BadEnvName,
+                    format!("{name:?} is not an environment variable name (it is empty or holds '=' or NUL)"),
+                );
+            } else if let Some(why) = loader_variable(name) {
+                if !manifest.graph.allow_external_binaries {
+                    push(
+                        node,
+                        &field,
+                        ProblemKind::LoaderVariableNotAllowed,
+                        format!(
+                            "{name} makes the process load code ({why}): it needs [graph] allow_external_binaries = true"
+                        ),
+                    );
+                }
+            }
+        }
 
         // Declared outputs of a known service must be the catalogue's.
         if let Some(info) = info {
@@ -314,6 +340,37 @@ pub(crate) fn validate_except(manifest: &Manifest, dropped: &HashSet<String>) ->
         );
     }
     problems
+}
+
+/// Why environment variable `name` makes a process load code or choose which
+/// code it loads, if it does; `None` for an ordinary variable.
+///
+/// The list is glibc's own: the variables its dynamic loader removes from the
+/// environment of set-user-ID programs (`UNSECURE_ENVVARS` in
+/// `sysdeps/generic/unsecvars.h`), because they let whoever sets them change
+/// what a program it does not control loads or reads. Every `LD_*` name is
+/// refused, not only the ones glibc lists today, since the loader reads that
+/// family alone (`ld.so(8)`). `TMPDIR` is on glibc's list but is left out: it
+/// chooses where temporary files go and loads nothing. Names are compared
+/// without regard to case. The services spawn no program, so `PATH` is not
+/// on the list.
+pub fn loader_variable(name: &str) -> Option<&'static str> {
+    let upper = name.to_ascii_uppercase();
+    if upper.starts_with("LD_") {
+        return Some("read by the dynamic loader (ld.so), e.g. LD_PRELOAD and LD_AUDIT load any shared library into the process");
+    }
+    Some(match upper.as_str() {
+        "GLIBC_TUNABLES" => "parsed by the dynamic loader before the program starts, and chooses the libraries' hardware variants",
+        "GCONV_PATH" => "iconv loads its conversion modules (shared libraries) from it",
+        "GETCONF_DIR" => "getconf runs the programs found there",
+        "LOCPATH" | "NLSPATH" => "libc loads locale data and message catalogues from it",
+        "MALLOC_TRACE" => "malloc writes its trace to the file it names",
+        "HOSTALIASES" | "LOCALDOMAIN" | "RES_OPTIONS" | "RESOLV_HOST_CONF" | "NIS_PATH" => {
+            "it redirects libc's name resolution"
+        }
+        "TZDIR" => "libc loads time-zone files from it",
+        _ => return None,
+    })
 }
 
 fn port_list(ports: &[crate::catalogue::Port]) -> String {

@@ -442,3 +442,51 @@ fn bad_cpu_lists() {
     let m = parse_manifest(&text, Path::new(FILE)).expect("loads");
     assert_eq!(m.nodes[0].cpus, vec![0, 1023]);
 }
+
+#[test]
+fn loader_variables_need_allow_external_binaries() {
+    let text = format!(
+        "{SOURCE}env = {{ RUST_LOG = \"info\", LD_PRELOAD = \"/tmp/evil.so\", ld_audit = \"/tmp/a.so\", GCONV_PATH = \"/tmp\", GLIBC_TUNABLES = \"x\" }}\n"
+    );
+    assert_eq!(
+        problems(&text),
+        vec![
+            "launch/x.toml:4:41: node 'segment-source', field 'env.LD_PRELOAD': LD_PRELOAD makes the process load code (read by the dynamic loader (ld.so), e.g. LD_PRELOAD and LD_AUDIT load any shared library into the process): it needs [graph] allow_external_binaries = true",
+            "launch/x.toml:4:68: node 'segment-source', field 'env.ld_audit': ld_audit makes the process load code (read by the dynamic loader (ld.so), e.g. LD_PRELOAD and LD_AUDIT load any shared library into the process): it needs [graph] allow_external_binaries = true",
+            "launch/x.toml:4:94: node 'segment-source', field 'env.GCONV_PATH': GCONV_PATH makes the process load code (iconv loads its conversion modules (shared libraries) from it): it needs [graph] allow_external_binaries = true",
+            "launch/x.toml:4:119: node 'segment-source', field 'env.GLIBC_TUNABLES': GLIBC_TUNABLES makes the process load code (parsed by the dynamic loader before the program starts, and chooses the libraries' hardware variants): it needs [graph] allow_external_binaries = true",
+        ]
+    );
+    assert_eq!(kinds(&text), vec![ProblemKind::LoaderVariableNotAllowed; 4]);
+    // Allowed when the manifest may run any binary anyway.
+    assert_eq!(
+        problems(&format!(
+            "[graph]\nallow_external_binaries = true\n\n{text}"
+        )),
+        Vec::<String>::new()
+    );
+    // An ordinary variable, and TMPDIR (it loads nothing), pass.
+    assert_eq!(
+        problems(&format!(
+            "{SOURCE}env = {{ RUST_LOG = \"info\", TMPDIR = \"/tmp\" }}\n"
+        )),
+        Vec::<String>::new()
+    );
+}
+
+#[test]
+fn env_names_with_an_equals_sign_are_refused() {
+    // "LD_PRELOAD=/tmp/evil.so" = "" would reach the process as LD_PRELOAD.
+    let text = format!(
+        "[graph]\nallow_external_binaries = true\n{SOURCE}env = {{ \"LD_PRELOAD=/tmp/evil.so\" = \"\", \"\" = \"x\" }}\n"
+    );
+    assert_eq!(
+        kinds(&text),
+        vec![ProblemKind::BadEnvName, ProblemKind::BadEnvName]
+    );
+    assert!(
+        problems(&text)[0].contains("field 'env.LD_PRELOAD=/tmp/evil.so'"),
+        "{:?}",
+        problems(&text)
+    );
+}
