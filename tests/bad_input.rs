@@ -1513,6 +1513,46 @@ fn manifest_env_with_a_loader_variable() {
     );
 }
 
+/// Issue 20, defect 8: more replicas than the bus sets each edge up for
+/// failed at run time (`ExceedsMaxSupportedPublishers`, restarts, exit 0).
+#[test]
+fn manifest_with_more_replicas_than_the_bus_allows() {
+    let d = Dir::new();
+    let text = std::fs::read_to_string(root().join("launch/default.toml")).unwrap();
+    let line = text
+        .lines()
+        .position(|l| l.starts_with("replicas = \"auto\""))
+        .unwrap()
+        + 1;
+    let m = d.file(
+        "many.toml",
+        text.replacen("replicas = \"auto\"", "replicas = 10000", 1),
+    );
+    let o = lintel(&["validate", s(&m)]);
+    assert_fails(
+        &o,
+        1,
+        &[
+            &format!("many.toml:{line}:12"),
+            "field 'replicas'",
+            "replicas = 10000 is more than the bus allows: at most 64",
+        ],
+    );
+    let o = run_manifest(&d, &m);
+    assert_fails(&o, 1, &[&format!("many.toml:{line}:12"), "at most 64"]);
+    // `--workers` is the same count.
+    let o = lintel(&["run", "--workers", "100", "--out", s(&d.path("runs"))]);
+    assert_fails(
+        &o,
+        2,
+        &[
+            "--workers",
+            "100 workers is more than the bus allows: at most 64",
+        ],
+    );
+    assert!(!d.path("runs").exists(), "nothing runs");
+}
+
 #[test]
 fn manifest_that_does_not_exist() {
     let o = lintel(&["validate", "no/such/manifest.toml"]);

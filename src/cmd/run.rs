@@ -23,8 +23,8 @@ pub struct Args {
     /// CRALC model for the map workers.
     #[arg(long)]
     pub model: Option<PathBuf>,
-    /// Map workers ("auto" replicas); default: one per core.
-    #[arg(long)]
+    /// Map workers ("auto" replicas), 1 to 64; default: one per core.
+    #[arg(long, value_parser = parse_workers)]
     pub workers: Option<usize>,
     /// Replay rate: 1 = real time, 0 = as fast as possible.
     #[arg(long)]
@@ -44,6 +44,22 @@ pub struct Args {
     /// Seconds a publisher waits on a full consumer before it gives up.
     #[arg(long, default_value_t = 60.0)]
     pub backpressure_timeout: f64,
+}
+
+/// `--workers`: what a manifest's `replicas` may be.
+fn parse_workers(s: &str) -> Result<usize, String> {
+    let n: u64 = s
+        .parse()
+        .map_err(|_| format!("'{s}' is not a number of workers"))?;
+    match n {
+        0 => Err("at least 1 worker".into()),
+        n if n > manifest::MAX_REPLICAS as u64 => Err(format!(
+            "{n} workers is more than the bus allows: at most {} processes of one node (each edge is set up for {} publishers)",
+            manifest::MAX_REPLICAS,
+            manifest::MAX_REPLICAS
+        )),
+        n => Ok(n as usize),
+    }
 }
 
 pub fn default_manifest(segments: bool) -> PathBuf {
@@ -66,11 +82,11 @@ pub fn run(args: Args) -> Result<ExitCode> {
             return Ok(ExitCode::from(1));
         }
     };
-    let cores = args.workers.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    });
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cores = args.workers.unwrap_or(cpus);
+    for p in manifest::check_replicas(&manifest, cpus) {
+        eprintln!("lintel: warning: {p}");
+    }
     let abs = |p: &PathBuf| {
         crate::launch::plan::absolute(p)
             .to_string_lossy()

@@ -19,6 +19,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 .parent()
                 .map(std::path::Path::to_path_buf)
                 .unwrap_or_default();
+            let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+            for p in manifest::check_replicas(&m, cpus) {
+                eprintln!("warning: {p}");
+            }
             let missing = manifest::check_binaries(&m, &exe_dir);
             let mut errors = 0;
             for p in &missing {

@@ -61,6 +61,9 @@ pub struct PlanSettings {
     pub connect_timeout: Duration,
 }
 
+// Every replica of a node publishes on the edge its consumer reads.
+const _: () = assert!(manifest::MAX_REPLICAS as usize <= bus::ipc::MAX_PUBLISHERS);
+
 pub const ACKS_PORT: &str = "acks";
 pub const PLANS_PORT: &str = "plans";
 

@@ -42,6 +42,12 @@ pub enum BinarySource {
     Path(PathBuf),
 }
 
+/// The most processes (replicas) of one node. Every replica of a node
+/// publishes on the one edge its consumer reads, and the bus sets each edge up
+/// for at most this many publishers (`bus::ipc::MAX_PUBLISHERS`; the launcher
+/// asserts the two agree). `"auto"` is capped to it.
+pub const MAX_REPLICAS: u32 = 64;
+
 /// How many processes run a node.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Replicas {
@@ -51,11 +57,12 @@ pub enum Replicas {
 }
 
 impl Replicas {
-    /// The number of processes on a machine with `cores` cores (at least 1).
+    /// The number of processes on a machine with `cores` cores (at least 1;
+    /// `"auto"` at most [`MAX_REPLICAS`]).
     pub fn count(self, cores: usize) -> usize {
         match self {
             Replicas::Count(n) => n as usize,
-            Replicas::Auto => cores.max(1),
+            Replicas::Auto => cores.clamp(1, MAX_REPLICAS as usize),
         }
     }
 }

@@ -565,15 +565,22 @@ fn parse_cpus(v: &[i64]) -> Result<Vec<usize>, String> {
     Ok(out)
 }
 
+pub(crate) fn too_many_replicas(n: u64) -> String {
+    format!(
+        "replicas = {n} is more than the bus allows: at most {MAX_REPLICAS} processes of one node (each edge is set up for {MAX_REPLICAS} publishers)"
+    )
+}
+
 fn parse_replicas(item: &Item) -> Result<Replicas, String> {
     if let Some(n) = item.as_integer() {
         return match u32::try_from(n) {
             Ok(0) => Err("replicas must be at least 1 (or \"auto\"), not 0".to_string()),
+            Ok(n) if n > MAX_REPLICAS => Err(too_many_replicas(n as u64)),
             Ok(n) => Ok(Replicas::Count(n)),
             Err(_) if n < 0 => Err(format!(
                 "replicas must be a positive number (or \"auto\"), not {n}"
             )),
-            Err(_) => Err(format!("{n} replicas is too many")),
+            Err(_) => Err(too_many_replicas(n as u64)),
         };
     }
     match item.as_str() {

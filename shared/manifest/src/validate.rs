@@ -52,6 +52,31 @@ pub fn check_binaries(manifest: &Manifest, exe_dir: &Path) -> Vec<Problem> {
     problems
 }
 
+/// Nodes with more replicas than `cpus`, the CPUs a run may use: not an
+/// error (the processes take turns), but no faster than `cpus` of them, and
+/// each costs memory. Separate from [`validate`] because it depends on the
+/// machine. `"auto"` is one per CPU and never reported.
+pub fn check_replicas(manifest: &Manifest, cpus: usize) -> Vec<Problem> {
+    manifest
+        .nodes
+        .iter()
+        .filter_map(|node| match node.replicas {
+            Replicas::Count(n) if n as usize > cpus.max(1) => Some(Problem {
+                file: manifest.file.clone(),
+                location: node.locations.of("replicas"),
+                node: Some(node.id.clone()),
+                field: Some("replicas".into()),
+                kind: ProblemKind::BadReplicas,
+                message: format!(
+                    "{n} replicas on {cpus} CPU{}: they take turns on them (\"auto\" is one per CPU)",
+                    if cpus == 1 { "" } else { "s" }
+                ),
+            }),
+            _ => None,
+        })
+        .collect()
+}
+
 /// As [`validate`], but references to `dropped` ids (nodes that had parse
 /// problems of their own) are not reported again.
 pub(crate) fn validate_except(manifest: &Manifest, dropped: &HashSet<String>) -> Vec<Problem> {
@@ -288,13 +313,40 @@ pub(crate) fn validate_except(manifest: &Manifest, dropped: &HashSet<String>) ->
         }
 
         // Replicas and restarts.
-        if node.replicas == Replicas::Count(0) {
-            push(
+        match node.replicas {
+            Replicas::Count(0) => push(
                 node,
                 "replicas",
                 ProblemKind::BadReplicas,
                 "replicas must be at least 1 (or \"auto\")".into(),
-            );
+            ),
+            Replicas::Count(n) if n > MAX_REPLICAS => push(
+                node,
+                "replicas",
+                ProblemKind::BadReplicas,
+                crate::parse::too_many_replicas(n.into()),
+            ),
+            _ => {}
+        }
+        // One process reads what many write, or many read what one writes:
+        // a replicated node feeding a replicated node has no edge layout.
+        for (port, source) in &node.inputs {
+            if let Some(producer) = by_id.get(source.node.as_str()) {
+                if producer.replicas != Replicas::Count(1)
+                    && node.replicas != Replicas::Count(1)
+                    && producer.id != node.id
+                {
+                    push(
+                        node,
+                        &format!("inputs.{port}"),
+                        ProblemKind::BadReplicas,
+                        format!(
+                            "replicated node '{}' cannot feed replicated node '{}': give one of them replicas = 1",
+                            producer.id, node.id
+                        ),
+                    );
+                }
+            }
         }
         if node.restart != RestartPolicy::OnFailure {
             if node.locations.has("max_restarts") || node.max_restarts != DEFAULT_MAX_RESTARTS {

@@ -490,3 +490,47 @@ fn env_names_with_an_equals_sign_are_refused() {
         problems(&text)
     );
 }
+
+#[test]
+fn replicas_beyond_what_the_bus_sets_up() {
+    for value in ["65", "10000", "4294967296"] {
+        let text = format!("{SOURCE}replicas = {value}\n");
+        assert_eq!(
+            problems(&text),
+            vec![format!(
+                "launch/x.toml:4:12: node 'segment-source', field 'replicas': replicas = {value} is more than the bus allows: at most 64 processes of one node (each edge is set up for 64 publishers)"
+            )]
+        );
+    }
+    assert_eq!(
+        problems(&format!("{SOURCE}replicas = 64\n")),
+        Vec::<String>::new()
+    );
+    // "auto" is one per core, at most the same limit.
+    assert_eq!(manifest::Replicas::Auto.count(1000), 64);
+    assert_eq!(manifest::Replicas::Auto.count(0), 1);
+}
+
+#[test]
+fn a_replicated_node_cannot_feed_a_replicated_node() {
+    let text = "[[node]]\nid = \"src\"\nservice = \"segment-source\"\nreplicas = 2\n\n[[node]]\nid = \"features\"\nservice = \"feature-builder\"\ninputs = { segments = \"src/segments\" }\nreplicas = \"auto\"\n";
+    assert_eq!(
+        problems(text),
+        vec!["launch/x.toml:9:23: node 'features', field 'inputs.segments': replicated node 'src' cannot feed replicated node 'features': give one of them replicas = 1"]
+    );
+}
+
+#[test]
+fn more_replicas_than_cpus_is_a_warning() {
+    let text = format!("{SOURCE}replicas = 8\n");
+    let m = manifest::parse_manifest(&text, Path::new(FILE)).unwrap();
+    let w: Vec<String> = manifest::check_replicas(&m, 2)
+        .iter()
+        .map(|p| p.to_string())
+        .collect();
+    assert_eq!(
+        w,
+        vec!["launch/x.toml:4:12: node 'segment-source', field 'replicas': 8 replicas on 2 CPUs: they take turns on them (\"auto\" is one per CPU)"]
+    );
+    assert!(manifest::check_replicas(&m, 8).is_empty());
+}
