@@ -492,6 +492,34 @@ fn killing_a_node_stops_the_run_cleanly(name: &str, comm: &str) {
         "shared memory left: {:?}",
         shm_files_of(launcher)
     );
+    // Issue 20, defect 9: the summary calls it a failure, not an
+    // interruption, and names the node.
+    let out = std::env::temp_dir().join(format!("lintel-e2e-{}-{name}", std::process::id()));
+    let p = latest(&out).join("summary.json");
+    let summary: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
+    )
+    .unwrap();
+    assert_eq!(summary["status"], "failed", "{summary}");
+    assert_eq!(summary["interrupted"], false, "{summary}");
+    assert_eq!(summary["failed_node"], comm, "{summary}");
+    assert!(
+        summary["failure"]
+            .as_str()
+            .unwrap_or("")
+            .contains("SIGKILL"),
+        "{summary}"
+    );
+}
+
+#[test]
+fn a_killed_segmenter_is_a_failure_not_an_interruption() {
+    killing_a_node_stops_the_run_cleanly("kill-segmenter", "segmenter");
+}
+
+#[test]
+fn a_killed_partitioner_is_a_failure_not_an_interruption() {
+    killing_a_node_stops_the_run_cleanly("kill-partitioner", "partitioner");
 }
 
 #[test]
@@ -521,6 +549,8 @@ fn an_interrupted_run_leaves_complete_outputs_and_says_so() {
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(run.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["interrupted"], serde_json::Value::Bool(true));
+    assert_eq!(summary["status"], "interrupted");
+    assert!(summary.get("failed_node").is_none(), "{summary}");
     let csv = std::fs::read_to_string(run.join("labels.csv")).unwrap();
     assert!(csv.starts_with("id,x1,y1,x2,y2,label"));
     let scene = recordings::mcap_io::read_json_channel(&run.join("labels.mcap"), "/labels")

@@ -141,11 +141,14 @@ pub fn run(args: Args) -> Result<ExitCode> {
         eprintln!("{line}");
     }
     eprintln!("outputs: {}", result.run_dir.display());
-    if !result.failed.is_empty() {
-        eprintln!("lintel: failed: {}", result.failed.join(", "));
+    use crate::launch::run::RunStatus;
+    let status = result.status();
+    if status == RunStatus::Failed {
+        let names: Vec<&str> = result.failed.iter().map(|f| f.node.as_str()).collect();
+        eprintln!("lintel: failed: {}", names.join(", "));
         return Ok(ExitCode::from(1));
     }
-    if result.interrupted {
+    if status == RunStatus::Interrupted {
         // A stop is not a loss: batches in flight at the stop are simply not
         // processed, and the outputs hold what was (whole files).
         if result.report.mismatched_edges > 0 {
@@ -158,7 +161,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         }
         return Ok(ExitCode::from(130));
     }
-    if result.report.lost > 0 || result.report.mismatched_edges > 0 {
+    if status == RunStatus::DataLoss {
         eprintln!("lintel: completed with data loss");
         return Ok(ExitCode::from(3));
     }

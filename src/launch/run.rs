@@ -30,8 +30,113 @@ pub struct RunOptions {
 pub struct RunResult {
     pub run_dir: PathBuf,
     pub report: RunReport,
-    pub failed: Vec<String>,
+    /// Nodes that failed, in the order they ended.
+    pub failed: Vec<NodeFailure>,
+    /// The user stopped the run (SIGINT, SIGTERM, SIGHUP) before any node failed.
     pub interrupted: bool,
+}
+
+/// A node instance that ended badly.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NodeFailure {
+    pub node: String,
+    /// How it ended: "exit 1", "killed by signal 9 (SIGKILL)", "error".
+    pub how: String,
+    /// Its failure stopped the graph (it was not stopped by the user or by
+    /// the launcher first).
+    pub cause: bool,
+}
+
+/// How a run ended, from the worst: the exit code of `lintel run` and the
+/// `status` of `summary.json`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunStatus {
+    /// A node failed (exit 1).
+    Failed,
+    /// Stopped by the user (exit 130).
+    Interrupted,
+    /// Ran to its end, but batches were lost (exit 3).
+    DataLoss,
+    Completed,
+}
+
+impl RunStatus {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RunStatus::Failed => "failed",
+            RunStatus::Interrupted => "interrupted",
+            RunStatus::DataLoss => "completed with data loss",
+            RunStatus::Completed => "completed",
+        }
+    }
+}
+
+impl RunResult {
+    pub fn status(&self) -> RunStatus {
+        if !self.failed.is_empty() {
+            RunStatus::Failed
+        } else if self.interrupted {
+            RunStatus::Interrupted
+        } else if self.report.lost > 0 || self.report.mismatched_edges > 0 {
+            RunStatus::DataLoss
+        } else {
+            RunStatus::Completed
+        }
+    }
+
+    /// The node whose failure stopped the graph, else the first that failed.
+    pub fn failed_node(&self) -> Option<&NodeFailure> {
+        self.failed
+            .iter()
+            .find(|f| f.cause)
+            .or_else(|| self.failed.first())
+    }
+}
+
+/// Say in `summary.json` how the run ended, as the launcher saw it: the
+/// aggregator writes the file, but cannot tell a stop the user asked for from
+/// one that a failed node caused. `status` is one of [`RunStatus`];
+/// `interrupted` is true only for a stop by the user; `failed_node` and
+/// `failed` name the nodes that failed. When the aggregator wrote no summary
+/// (it failed itself, or never got that far), one with these fields alone is
+/// written. Written to a temporary name and renamed.
+pub fn record_run_status(result: &RunResult) -> Result<()> {
+    let path = result.run_dir.join("summary.json");
+    let mut summary = match std::fs::read(&path) {
+        Ok(bytes) => match serde_json::from_slice::<serde_json::Value>(&bytes) {
+            Ok(serde_json::Value::Object(m)) => m,
+            _ => serde_json::Map::new(),
+        },
+        Err(_) => serde_json::Map::new(),
+    };
+    let status = result.status();
+    summary.insert("status".into(), status.as_str().into());
+    summary.insert(
+        "interrupted".into(),
+        (status == RunStatus::Interrupted).into(),
+    );
+    if let Some(f) = result.failed_node() {
+        summary.insert("failed_node".into(), f.node.clone().into());
+        summary.insert("failure".into(), f.how.clone().into());
+    }
+    summary.insert(
+        "failed".into(),
+        result
+            .failed
+            .iter()
+            .map(|f| serde_json::json!({ "node": f.node, "how": f.how }))
+            .collect::<Vec<_>>()
+            .into(),
+    );
+    let tmp = result.run_dir.join("summary.json.partial");
+    let write = || -> std::io::Result<()> {
+        std::fs::write(&tmp, serde_json::to_vec_pretty(&summary)?)?;
+        std::fs::rename(&tmp, &path)
+    };
+    write().map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        anyhow!("writing {}: {e}", path.display())
+    })
 }
 
 /// A run id that sorts by time: `20261213-231500-12345`.
@@ -151,13 +256,17 @@ pub fn run_graph(manifest: &Manifest, opts: &RunOptions) -> Result<RunResult> {
                 n.id
             );
         }
-        run_in_process(&plan, opts, &run_dir)
+        let result = run_in_process(&plan, opts, &run_dir)?;
+        record_run_status(&result)?;
+        Ok(result)
     } else {
         clean_stale_runs(false);
         let result = run_processes(manifest, &plan, opts, &run_dir, &prefix);
         // Every child is gone now: nothing of the run may stay in shared memory.
         bus::ipc::remove_run_files(&prefix);
-        result
+        let result = result?;
+        record_run_status(&result)?;
+        Ok(result)
     }
 }
 
@@ -284,7 +393,7 @@ fn run_processes(
     }
     let grace = manifest.graph.stop_grace;
     let mut outcomes: BTreeMap<String, NodeOutcome> = BTreeMap::new();
-    let mut failed: Vec<String> = Vec::new();
+    let mut failed: Vec<NodeFailure> = Vec::new();
     let mut stopping: Option<(Instant, u8)> = None;
     let mut interrupted = false;
     let mut memory = super::supervisor::MemorySampler::default();
@@ -318,6 +427,14 @@ fn run_processes(
             continue;
         };
         let ok = end.status.success() || end.status.code() == Some(3);
+        if !ok && stopping.is_none() && bus::signal::stop_requested() {
+            // The user's stop came first (a terminal's Ctrl-C reaches every
+            // node too): this node ended by it, not of its own.
+            eprintln!("lintel: stop requested: asking every node to finish");
+            interrupted = true;
+            services.request_stop();
+            stopping = Some((Instant::now(), 0));
+        }
         if !ok {
             // A dead node's ports would stall its peers until cleaned up.
             let cleaned = services.cleanup_dead_nodes();
@@ -358,11 +475,19 @@ fn run_processes(
                 end.instance_id,
                 describe_status(&end.status)
             );
-            failed.push(end.instance_id.clone());
+            failed.push(NodeFailure {
+                node: end.instance_id.clone(),
+                how: describe_status(&end.status),
+                cause: true,
+            });
             services.request_stop();
             stopping = Some((Instant::now(), 0));
         } else if !ok {
-            failed.push(end.instance_id.clone());
+            failed.push(NodeFailure {
+                node: end.instance_id.clone(),
+                how: describe_status(&end.status),
+                cause: false,
+            });
         } else if spec.critical && stopping.is_none() && !sup.is_empty() {
             eprintln!(
                 "lintel: critical node '{}' finished: stopping the graph",
@@ -478,7 +603,11 @@ fn run_in_process(plan: &RunPlan, _opts: &RunOptions, run_dir: &Path) -> Result<
             }
             Err(e) => {
                 eprintln!("[{id}] error: {e:#}");
-                failed.push(id.clone());
+                failed.push(NodeFailure {
+                    node: id.clone(),
+                    how: format!("error: {e:#}"),
+                    cause: true,
+                });
                 "error".to_string()
             }
         };
