@@ -798,6 +798,71 @@ fn timestamps_going_backwards() {
     );
 }
 
+/// The counters of node `node` in the newest run under `runs`.
+fn run_stats(runs: &Path, node: &str) -> serde_json::Value {
+    let p = runs.join("latest").join(format!("{node}.stats.json"));
+    serde_json::from_slice(&std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())))
+        .unwrap()
+}
+
+/// Issue 20, defect 4: `lintel run` kept only the scans stamped at or after
+/// the first one (350 of 700 after a clock reset, 1 of 700 when every stamp
+/// goes back), with exit 0 and no word. Now every scan is replayed in log
+/// order, with one warning and a counter.
+#[test]
+fn run_replays_every_scan_when_stamps_go_backwards() {
+    require_services();
+    for (name, back, stamp) in [
+        (
+            "reset.mcap",
+            1,
+            (|i: u64| SECOND + (i % 350) * SECOND / 10) as fn(u64) -> u64,
+        ),
+        (
+            "reversed.mcap",
+            699,
+            (|i: u64| SECOND + (700 - i) * SECOND / 10) as fn(u64) -> u64,
+        ),
+    ] {
+        let mut raw = Raw::unchunked();
+        room_recording(&mut raw, 700, |i, scan, pose, t| {
+            // Log time and header stamp alike.
+            *t = stamp(i);
+            *scan = scan_payload(*t, room_ranges(), ONE_DEGREE);
+            *pose = pose_payload(*t, 0.0, 0.0, 0.0);
+        });
+        let d = Dir::new();
+        let f = d.file(name, raw.finish());
+        let runs = d.path("runs");
+        let o = lintel(&["run", "-q", "--recording", s(&f), "--out", s(&runs)]);
+        no_panic(&o);
+        assert_eq!(o.code, Some(0), "{}", o.all());
+        assert!(
+            o.stderr.contains(&format!(
+                "{name}: {back} scan(s) with a time before the previous scan's: replayed in log order"
+            )),
+            "{}",
+            o.all()
+        );
+        assert_eq!(
+            o.stderr.matches("before the previous scan's").count(),
+            1,
+            "warned once\n{}",
+            o.all()
+        );
+        let reader = run_stats(&runs, "scan-reader");
+        assert_eq!(reader["counters"]["scans"], 700, "{reader}");
+        assert_eq!(reader["counters"]["backward_scan_times"], back, "{reader}");
+        let seg = run_stats(&runs, "segmenter");
+        assert_eq!(
+            seg["inputs"]["scans"]["items"].as_u64().map(|_| ()),
+            Some(()),
+            "{seg}"
+        );
+        assert_eq!(seg["inputs"]["scans"]["batches"], 700, "{seg}");
+    }
+}
+
 #[test]
 fn mcap_segment_to_an_existing_output_on_error_leaves_it_intact() {
     let d = Dir::new();

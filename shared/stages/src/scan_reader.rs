@@ -19,7 +19,7 @@ pub struct Args {
     #[arg(long)]
     pub recording: PathBuf,
     /// Playback rate: 1 = real time, 0 = as fast as possible.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = parse_rate)]
     pub rate: f64,
     /// Play the recording again and again until stopped.
     #[arg(long = "loop")]
@@ -36,6 +36,67 @@ pub struct Args {
     /// Print `@progress done total` lines on stdout for the launcher's progress bar.
     #[arg(long)]
     pub progress: bool,
+}
+
+/// `--rate`: a finite number, 0 or more.
+fn parse_rate(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(r) if r.is_finite() && r >= 0.0 => Ok(r),
+        Ok(r) => Err(format!(
+            "the rate must be a finite number, 0 (as fast as possible) or more, not {r}"
+        )),
+        Err(_) => Err(format!("'{s}' is not a number")),
+    }
+}
+
+/// The longest the scan reader sleeps at once while pacing a replay: a stop
+/// (the launcher's event, SIGTERM) is seen within this long, at any rate.
+pub const PACING_SLICE: Duration = Duration::from_millis(100);
+
+/// Recording time of each scan, in log order, from 0: the stamps' steps,
+/// with a step that goes back (a clock reset, a merged log) taken as the
+/// recording's typical step (the median of the forward steps) instead, so
+/// that every scan is replayed in log order and paced. Returns the times and
+/// the number of steps that went back.
+pub fn replay_times(stamps: &[u64]) -> (Vec<u64>, usize) {
+    let mut forward: Vec<u64> = stamps
+        .windows(2)
+        .filter(|w| w[1] >= w[0])
+        .map(|w| w[1] - w[0])
+        .collect();
+    forward.sort_unstable();
+    let typical = forward.get(forward.len() / 2).copied().unwrap_or(0);
+    let mut times = Vec::with_capacity(stamps.len());
+    let (mut t, mut backward) = (0u64, 0usize);
+    for (i, &s) in stamps.iter().enumerate() {
+        if i > 0 {
+            let prev = stamps[i - 1];
+            let step = if s >= prev {
+                s - prev
+            } else {
+                backward += 1;
+                typical
+            };
+            t = t.saturating_add(step);
+        }
+        times.push(t);
+    }
+    (times, backward)
+}
+
+/// Sleep until `due` (since `start`) at most [`PACING_SLICE`] at a time,
+/// waking at once on the launcher's stop event; `Err(Stopped)` on a stop.
+fn pace(node: &Node, start: Instant, due_secs: f64) -> Result<()> {
+    loop {
+        crate::stopped(node)?;
+        let left = due_secs - start.elapsed().as_secs_f64();
+        if left.is_nan() || left <= 0.0 {
+            return Ok(());
+        }
+        node.wait(Duration::from_secs_f64(
+            left.min(PACING_SLICE.as_secs_f64()),
+        ))?;
+    }
 }
 
 /// The scans of a recording, in time order, and the error that cut it short
@@ -72,13 +133,14 @@ pub fn topics(remap: &[String]) -> Result<recordings::mcap_io::ScanTopics> {
 }
 
 fn load_mcap(args: &Args) -> Result<(Vec<LaserScan>, Option<String>)> {
-    let reader = recordings::mcap_io::McapScanReader::open(&args.recording, &topics(&args.remap)?)
-        .with_context(|| format!("opening {}", args.recording.display()))?;
+    let mut reader =
+        recordings::mcap_io::McapScanReader::open(&args.recording, &topics(&args.remap)?)
+            .with_context(|| format!("opening {}", args.recording.display()))?;
     let mut scans = Vec::new();
     // A damaged part (a bad chunk, one bad message) costs what it holds, not
     // the rest of the recording: read on, count, report.
     let (mut lost, mut first_loss): (usize, Option<String>) = (0, None);
-    for item in reader {
+    for item in reader.by_ref() {
         match item {
             Ok(s) => scans.push(s),
             Err(e) if e.is_data_loss() => {
@@ -90,6 +152,23 @@ fn load_mcap(args: &Args) -> Result<(Vec<LaserScan>, Option<String>)> {
                     anyhow::Error::new(e).context(format!("reading {}", args.recording.display()))
                 )
             }
+        }
+    }
+    // What the reader tolerated is not an error, but the user hears of it
+    // (as from `lintel segment`; backward times are the replay's to count).
+    let st = reader.stats();
+    for (n, what) in [
+        (
+            st.scans_before_first_pose,
+            "before the first pose (given the first pose)",
+        ),
+        (
+            st.scans_without_next_pose,
+            "without a later pose to interpolate to (given the latest pose)",
+        ),
+    ] {
+        if n > 0 {
+            eprintln!("warning: {}: {n} scan(s) {what}", args.recording.display());
         }
     }
     match first_loss {
@@ -132,17 +211,37 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         node.count(bus::DATA_LOSS_COUNTER, 1);
     }
     let mut out = node.output::<Scans>("scans")?;
+    // Every scan in log order, on a recording clock that never goes back.
+    let stamps: Vec<u64> = scans.iter().map(|s| s.stamp_ns).collect();
+    let (times, backward) = replay_times(&stamps);
+    if backward > 0 {
+        eprintln!(
+            "warning: {}: {backward} scan(s) with a time before the previous scan's: replayed in log order, {} after the previous one",
+            args.recording.display(),
+            if times.len() > 1 { "a typical scan period" } else { "at once" }
+        );
+    }
+    node.count("backward_scan_times", backward as u64);
     let first = scans.first().map(|s| s.stamp_ns).unwrap_or(0);
-    let last = scans.last().map(|s| s.stamp_ns).unwrap_or(0);
-    let start_ns = first + (args.start_offset.max(0.0) * 1e9) as u64;
+    let last = times.last().copied().unwrap_or(0);
+    let start_ns = (args.start_offset.max(0.0) * 1e9) as u64;
     let end_ns = args
         .duration
-        .map(|d| start_ns + (d.max(0.0) * 1e9) as u64)
+        .map(|d| start_ns.saturating_add((d.max(0.0) * 1e9) as u64))
         .unwrap_or(u64::MAX);
-    let selected: Vec<&LaserScan> = scans
+    // (scan, its recording time): `--start-offset` and `--duration` select
+    // on this clock, so they choose a stretch of the log, never scans out of it.
+    let selected: Vec<(&LaserScan, u64)> = scans
         .iter()
-        .filter(|s| s.stamp_ns >= start_ns && s.stamp_ns <= end_ns)
+        .zip(times.iter().copied())
+        .filter(|(_, t)| *t >= start_ns && *t <= end_ns)
         .collect();
+    if selected.len() < scans.len() {
+        node.count(
+            "scans_outside_the_time_range",
+            (scans.len() - selected.len()) as u64,
+        );
+    }
     node.note("recording", args.recording.display().to_string());
     if selected.is_empty() {
         eprintln!(
@@ -151,33 +250,28 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         );
         node.count("empty_recordings", 1);
     }
-    let span_ns = selected
-        .last()
-        .map(|s| s.stamp_ns)
-        .unwrap_or(0)
-        .saturating_sub(selected.first().map(|s| s.stamp_ns).unwrap_or(0));
-    let loop_period = span_ns + (last.saturating_sub(first) / scans.len().max(1) as u64).max(1);
+    let t0 = selected.first().map(|s| s.1).unwrap_or(0);
+    let span_ns = selected.last().map(|s| s.1).unwrap_or(0).saturating_sub(t0);
+    let loop_period = span_ns + (last / scans.len().max(1) as u64).max(1);
     let total = selected.len() as u64;
     let mut index = 0u64;
     let mut last_progress = Instant::now();
     let wall_start = Instant::now();
     let mut round = 0u64;
     loop {
-        for scan in &selected {
+        for &(scan, t) in &selected {
             crate::stopped(node)?;
-            let rel_ns = scan.stamp_ns - selected[0].stamp_ns + round * loop_period;
+            let rel_ns = (t - t0) as f64 + round as f64 * loop_period as f64;
             if args.rate > 0.0 {
-                // Real-time pacing is the one place a stage sleeps: the recording's clock says when.
-                let due = Duration::from_nanos((rel_ns as f64 / args.rate) as u64);
-                let now = wall_start.elapsed();
-                if due > now {
-                    std::thread::sleep(due - now);
-                }
+                // Real-time pacing is the one place a stage sleeps: the
+                // recording's clock says when, and a stop cuts it short.
+                pace(node, wall_start, rel_ns / 1e9 / args.rate)?;
             }
-            out.send(
-                scan_header(scan, index, scan.stamp_ns + round * loop_period),
-                &scan.ranges,
-            )?;
+            // Stamps as replayed: the recording's own while they go forward.
+            let stamp = first
+                .saturating_add(t)
+                .saturating_add(round.saturating_mul(loop_period));
+            out.send(scan_header(scan, index, stamp), &scan.ranges)?;
             index += 1;
             if args.progress
                 && (last_progress.elapsed() > Duration::from_millis(100) || index == total)

@@ -479,6 +479,13 @@ impl McapScanReader {
                 Ok(Decoded::Pose(pose)) => {
                     self.stats.poses += 1;
                     let next_pose = (header.log_time, pose);
+                    if self.prev_pose.is_some_and(|p| next_pose.0 < p.0) {
+                        // The clock went back (a reset, logs joined): no
+                        // later pose on the old clock will come, so the
+                        // scans waiting for one take the latest, before any
+                        // scan of the new clock (file order holds).
+                        self.flush_pending();
+                    }
                     self.release_with(next_pose);
                     self.prev_pose = Some(next_pose);
                 }
@@ -487,6 +494,11 @@ impl McapScanReader {
                     if let Some(last) = self.last_scan_time {
                         if header.log_time < last {
                             self.stats.backward_scan_times += 1;
+                            // As for a pose that goes back: what waits from
+                            // the old clock comes out first.
+                            if self.prev_pose.is_some() {
+                                self.flush_pending();
+                            }
                         }
                     }
                     self.last_scan_time = Some(header.log_time);

@@ -528,6 +528,39 @@ fn backward_timestamps_are_counted_and_kept() {
     assert_eq!(reader.stats().backward_scan_times, 1);
 }
 
+/// Issue 20, defect 4: a scan still waiting for a later pose when the clock
+/// resets came out after the first scans of the new clock.
+#[test]
+fn a_clock_reset_keeps_file_order_and_each_scan_its_pose() {
+    let mut raw = Raw::new();
+    let sid = raw.scan_channel();
+    let pid = raw.pose_channel();
+    // Pose then scan, 10 apart, x = the stamp; the clock resets after 3 scans.
+    for t in [100u64, 110, 120, 100, 110, 120] {
+        raw.message(pid, t, &pose_msg(t, t as f64, 0.0, 0.0));
+        raw.message(sid, t, &scan_msg(t, vec![1.0; 3], 0.1));
+    }
+    let f = fixture_bytes(&raw.finish());
+    let mut reader = McapScanReader::open(&f.path, &ScanTopics::default()).unwrap();
+    let got: Vec<(u64, f64)> = reader
+        .by_ref()
+        .map(|s| s.unwrap())
+        .map(|s| (s.stamp_ns, s.pose.x))
+        .collect();
+    assert_eq!(
+        got,
+        vec![
+            (100, 100.0),
+            (110, 110.0),
+            (120, 120.0),
+            (100, 100.0),
+            (110, 110.0),
+            (120, 120.0)
+        ]
+    );
+    assert_eq!(reader.stats().backward_scan_times, 1);
+}
+
 #[test]
 fn pose_is_interpolated_between_neighbours() {
     let mut raw = Raw::new();
