@@ -389,6 +389,79 @@ fn interrupting_the_launcher_stops_everything_and_cleans_up() {
     );
 }
 
+/// Issue 20, defect 10: SIGHUP (the terminal closed) ended the launcher at
+/// once and left the run's shared memory (71 files); it is a stop like SIGTERM.
+#[test]
+fn a_hangup_stops_the_run_like_sigterm_and_cleans_up() {
+    let (mut child, kids) = start_endless_replay("sighup", Stdio::piped());
+    let launcher = child.id();
+    unsafe { libc::kill(launcher as i32, libc::SIGHUP) };
+    let status = wait_exit(&mut child, Duration::from_secs(30));
+    assert_eq!(status.code(), Some(130), "a hangup is an interruption");
+    for k in kids {
+        assert!(!alive(k), "child {k} survived the hangup");
+    }
+    assert!(
+        shm_files_of(launcher).is_empty(),
+        "shared memory left: {:?}",
+        shm_files_of(launcher)
+    );
+}
+
+/// Issue 20, defect 10: at `--rate 1e-300` the scan reader slept for
+/// centuries before its second scan, deaf to the stop and to SIGTERM.
+#[test]
+fn a_tiny_rate_does_not_make_the_scan_reader_deaf() {
+    let out = tmp("tiny-rate");
+    let mut child = lintel()
+        .args([
+            "run",
+            "-q",
+            "--recording",
+            "recordings/corridor.mcap",
+            "--rate",
+            "1e-300",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let launcher = child.id();
+    let start = Instant::now();
+    while children_of(launcher).len() < 7 {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the graph did not start"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(600));
+    // SIGTERM to the scan reader itself: it stops within its pacing slice.
+    let reader = children_of(launcher)
+        .into_iter()
+        .find(|(_, c)| c.starts_with("scan-reader"))
+        .map(|(p, _)| p)
+        .expect("a scan reader");
+    let t = Instant::now();
+    unsafe { libc::kill(reader as i32, libc::SIGTERM) };
+    while alive(reader) {
+        assert!(
+            t.elapsed() < Duration::from_secs(2),
+            "the scan reader ignored SIGTERM"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // And the launcher's stop ends the rest without SIGTERM or SIGKILL.
+    unsafe { libc::kill(launcher as i32, libc::SIGINT) };
+    wait_exit(&mut child, Duration::from_secs(30));
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert!(!err.contains("SIGKILL"), "{err}");
+    assert!(shm_files_of(launcher).is_empty());
+}
+
 #[test]
 fn a_killed_launcher_takes_its_children_and_the_next_run_cleans_up() {
     let (mut child, kids) = start_endless_replay("kill9", Stdio::null());

@@ -383,8 +383,10 @@ fn run_processes(
             cpus: node.cpus.clone(),
         });
     }
-    let services = create_services(plan, prefix)?;
+    // Before the shared memory exists: a signal from now on is a stop that
+    // removes it, never the default action that leaves it behind.
     bus::signal::install_stop_handlers();
+    let services = create_services(plan, prefix)?;
     let mut sup = Supervisor::new(run_dir, opts.quiet);
     let progress = opts.progress.then(super::supervisor::progress_bar);
     sup.set_progress(progress.clone());

@@ -1,4 +1,6 @@
-//! SIGINT/SIGTERM become a cooperative stop: a flag the event loop checks.
+//! SIGINT, SIGTERM and SIGHUP become a cooperative stop: a flag the event
+//! loop checks. (SIGHUP's default action would end the process at once,
+//! leaving a run's shared memory behind when its terminal closes.)
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Once;
@@ -6,11 +8,31 @@ use std::sync::Once;
 static STOP: AtomicBool = AtomicBool::new(false);
 static INSTALL: Once = Once::new();
 
-extern "C" fn on_signal(_sig: libc::c_int) {
+extern "C" fn on_signal(sig: libc::c_int) {
     STOP.store(true, Ordering::SeqCst);
+    if sig == libc::SIGHUP {
+        // The terminal is gone: what is still written to it would fail (and
+        // a failed `eprintln!` panics), so standard streams that were the
+        // terminal go to /dev/null. open, isatty, dup2 and close are
+        // async-signal-safe.
+        // SAFETY: only async-signal-safe calls on a NUL-terminated literal.
+        unsafe {
+            let null = libc::open(c"/dev/null".as_ptr(), libc::O_RDWR);
+            if null >= 0 {
+                for fd in 0..=2 {
+                    if libc::isatty(fd) == 1 {
+                        libc::dup2(null, fd);
+                    }
+                }
+                if null > 2 {
+                    libc::close(null);
+                }
+            }
+        }
+    }
 }
 
-/// Route SIGINT and SIGTERM to [`stop_requested`] (idempotent).
+/// Route SIGINT, SIGTERM and SIGHUP to [`stop_requested`] (idempotent).
 pub fn install_stop_handlers() {
     INSTALL.call_once(|| unsafe {
         let mut action: libc::sigaction = std::mem::zeroed();
@@ -19,6 +41,7 @@ pub fn install_stop_handlers() {
         action.sa_flags = libc::SA_RESTART;
         libc::sigaction(libc::SIGINT, &action, std::ptr::null_mut());
         libc::sigaction(libc::SIGTERM, &action, std::ptr::null_mut());
+        libc::sigaction(libc::SIGHUP, &action, std::ptr::null_mut());
     });
 }
 
