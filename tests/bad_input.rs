@@ -1642,6 +1642,62 @@ fn ontology_cycle() {
     );
 }
 
+/// Issue 20, defect 10: `include "/dev/zero"` read 2 GB; a device, a FIFO
+/// or a directory is refused, and a file's size is bounded.
+#[test]
+fn ontology_include_of_a_device_a_directory_or_a_huge_file() {
+    let d = Dir::new();
+    let f = d.file("zero.cralc", "sort S\ninclude \"/dev/zero\"\n");
+    let o = lintel_with(&["model", "check", s(&f)], Some(SMALL_MEMORY));
+    assert_fails(
+        &o,
+        1,
+        &[
+            "zero.cralc:2:",
+            "/dev/zero",
+            "it is a device, not a regular file",
+        ],
+    );
+    let f = d.file("dir.cralc", "sort S\ninclude \".\"\n");
+    let o = lintel(&["model", "check", s(&f)]);
+    assert_fails(
+        &o,
+        1,
+        &["dir.cralc:2:", "it is a directory, not a regular file"],
+    );
+    // A sparse file of 17 MiB (the limit is 16 MiB).
+    let big = std::fs::File::create(d.path("big.cralc")).unwrap();
+    big.set_len(17 << 20).unwrap();
+    let f = d.file("includes-big.cralc", "include \"big.cralc\"\n");
+    let o = lintel_with(&["model", "check", s(&f)], Some(SMALL_MEMORY));
+    assert_fails(&o, 1, &["includes-big.cralc:1:", "larger than 16 MiB"]);
+    // The top-level file too.
+    let o = lintel(&["model", "check", "/dev/zero"]);
+    assert_fails(&o, 1, &["/dev/zero", "not a regular file"]);
+}
+
+/// Issue 20, defect 10: an include chain of 10,000 files overflowed the
+/// stack (SIGSEGV); includes are now followed on an explicit stack.
+#[test]
+fn ontology_include_chain_of_ten_thousand_files() {
+    let d = Dir::new();
+    let n = 10_000;
+    for i in 0..n {
+        let next = if i + 1 < n {
+            format!("include \"c{}.cralc\"\n", i + 1)
+        } else {
+            "sort S\n".to_string()
+        };
+        d.file(
+            &format!("c{i}.cralc"),
+            format!("{next}concept A{i} : S\nP(A{i}) = 0.5\n"),
+        );
+    }
+    let o = lintel(&["model", "check", s(&d.path("c0.cralc"))]);
+    no_panic(&o);
+    assert_eq!(o.code, Some(0), "{}", o.all());
+}
+
 #[test]
 fn ontology_include_cycle() {
     let d = Dir::new();
@@ -1790,13 +1846,50 @@ fn uai_table_size_overflowing_usize() {
 
 #[test]
 fn uai_huge_table_size_is_not_allocated() {
-    // One variable of cardinality 2^37 and a factor over it that claims all
-    // its 2^37 entries, with one present: an error, not a 1 TiB allocation.
-    let text = "MARKOV\n1\n137438953472\n1\n1 0\n137438953472\n1.0\n";
+    // Three variables of cardinality 2^16 and a factor over them that claims
+    // all its 2^48 entries, with one present: an error, not a 2 PiB
+    // allocation. (A cardinality of 2^37 is now refused on its own: see
+    // `uai_huge_cardinality_is_refused`.)
+    let text = "MARKOV\n3\n65536 65536 65536\n1\n3 0 1 2\n281474976710656\n1.0\n";
     let d = Dir::new();
     let f = d.file("huge.uai", text);
     let o = lintel_with(&["solve", s(&f)], Some(SMALL_MEMORY));
     assert_fails(&o, 1, &["huge.uai", "factor 0", "more than"]);
+}
+
+/// Issue 20, defect 10: `MARKOV 1 4294967296 0` (22 bytes) aborted with a
+/// 34 GB allocation; 2^20 took three minutes to solve.
+#[test]
+fn uai_huge_cardinality_is_refused() {
+    let d = Dir::new();
+    let f = d.file("card.uai", "MARKOV 1 4294967296 0");
+    let o = lintel_with(&["solve", s(&f)], Some(SMALL_MEMORY));
+    assert_fails(
+        &o,
+        1,
+        &[
+            "card.uai:1: token 3",
+            "variable 0 has cardinality 4294967296, more than 65536",
+        ],
+    );
+    // Many variables, each allowed: their sum is bounded.
+    let f = d.file(
+        "many.uai",
+        format!("MARKOV\n2000\n{}\n0\n", "65536 ".repeat(2000)),
+    );
+    let o = lintel_with(&["solve", s(&f)], Some(SMALL_MEMORY));
+    assert_fails(
+        &o,
+        1,
+        &[
+            "many.uai:3:",
+            "add up to more than 67108864 values (at variable 1024)",
+        ],
+    );
+    // At the bound it solves.
+    let f = d.file("ok.uai", "MARKOV 1 65536 0");
+    let o = lintel_with(&["solve", s(&f)], Some(SMALL_MEMORY));
+    assert_eq!(o.code, Some(0), "{}", o.all());
 }
 
 // ---------------------------------------------------------------- usage

@@ -13,8 +13,8 @@ mod print;
 
 pub use error::{ErrorKind, ModelError, ModelErrors, Span};
 pub use model::{
-    load_ontology, parse_ontology, Bins, Concept, NameRef, Node, NodeId, NodeKind, Ontology, Prob,
-    Role, RoleId, Row, Smoothing, SortId,
+    load_ontology, parse_ontology, read_source, Bins, Concept, NameRef, Node, NodeId, NodeKind,
+    Ontology, Prob, Role, RoleId, Row, Smoothing, SortId, MAX_SOURCE_BYTES,
 };
 pub use print::{concept_to_string, concept_to_unicode};
 

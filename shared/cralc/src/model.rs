@@ -239,18 +239,75 @@ impl Ontology {
     }
 }
 
+/// The largest ontology file read (the shipped models are about 5 KB).
+pub const MAX_SOURCE_BYTES: u64 = 16 << 20;
+
+/// The text of ontology file `path`: a regular file (not a device, a FIFO
+/// or a directory: `include "/dev/zero"` would read forever) of at most
+/// [`MAX_SOURCE_BYTES`], in UTF-8. The error is the reason, for
+/// [`ErrorKind::Include`].
+pub fn read_source(path: &Path) -> Result<String, String> {
+    use std::io::Read;
+    let not_regular = |m: &std::fs::Metadata| {
+        let t = m.file_type();
+        let what = if t.is_dir() {
+            "a directory"
+        } else {
+            use std::os::unix::fs::FileTypeExt;
+            if t.is_char_device() || t.is_block_device() {
+                "a device"
+            } else if t.is_fifo() {
+                "a FIFO"
+            } else if t.is_socket() {
+                "a socket"
+            } else {
+                "a special file"
+            }
+        };
+        format!("it is {what}, not a regular file")
+    };
+    // Checked before opening (opening a FIFO would block), and again on the
+    // open file (the name may have changed in between).
+    let m = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    if !m.is_file() {
+        return Err(not_regular(&m));
+    }
+    let f = std::fs::File::open(path).map_err(|e| e.to_string())?;
+    let m = f.metadata().map_err(|e| e.to_string())?;
+    if !m.is_file() {
+        return Err(not_regular(&m));
+    }
+    let too_big = || format!("it is larger than {} MiB", MAX_SOURCE_BYTES >> 20);
+    if m.len() > MAX_SOURCE_BYTES {
+        return Err(too_big());
+    }
+    let mut bytes = Vec::with_capacity(m.len() as usize);
+    f.take(MAX_SOURCE_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| e.to_string())?;
+    if bytes.len() as u64 > MAX_SOURCE_BYTES {
+        return Err(too_big());
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        format!(
+            "it is not UTF-8 text (byte offset {})",
+            e.utf8_error().valid_up_to()
+        )
+    })
+}
+
 /// Reads an ontology file (following `include`s relative to the including file) and checks it.
 pub fn load_ontology(path: &Path) -> Result<Ontology, ModelErrors> {
     let mut b = Builder::default();
     let shown = path.display().to_string();
-    match std::fs::read_to_string(path) {
+    match read_source(path) {
         Ok(src) => b.collect(
             &src,
             &shown,
             path.parent().map(Path::to_path_buf),
             Some(path.to_path_buf()),
         ),
-        Err(e) => b.errors.push(ModelError::new(
+        Err(reason) => b.errors.push(ModelError::new(
             Span {
                 file: shown.clone(),
                 line: 0,
@@ -258,7 +315,7 @@ pub fn load_ontology(path: &Path) -> Result<Ontology, ModelErrors> {
             },
             ErrorKind::Include {
                 path: shown,
-                reason: e.to_string(),
+                reason,
             },
         )),
     }
@@ -277,68 +334,96 @@ pub fn parse_ontology(src: &str, file: &str) -> Result<Ontology, ModelErrors> {
 struct Builder {
     stmts: Vec<SpannedStmt>,
     errors: Vec<ModelError>,
-    include_stack: Vec<PathBuf>,
+    /// Files being read (an include of one of them is a cycle).
+    on_stack: HashSet<PathBuf>,
     included: HashSet<PathBuf>,
 }
 
+/// One file being read: its statements still to take, where its includes
+/// are resolved from, and its canonical name.
+struct Frame {
+    stmts: std::vec::IntoIter<SpannedStmt>,
+    dir: Option<PathBuf>,
+    canon: Option<PathBuf>,
+}
+
 impl Builder {
+    /// The statements of `src` with every include replaced by the included
+    /// file's, depth first, on an explicit stack (an include chain of any
+    /// length cannot overflow the thread's stack).
     fn collect(&mut self, src: &str, file: &str, dir: Option<PathBuf>, me: Option<PathBuf>) {
-        let canon = me.as_ref().and_then(|p| p.canonicalize().ok());
-        if let Some(c) = &canon {
-            self.include_stack.push(c.clone());
-            self.included.insert(c.clone());
-        }
-        match parse_statements(src, file) {
-            Err(e) => self.errors.push(e),
-            Ok(stmts) => {
-                for s in stmts {
-                    if let Stmt::Include(rel) = &s.stmt {
-                        let p = match &dir {
-                            Some(d) => d.join(rel),
-                            None => PathBuf::from(rel),
-                        };
-                        let canon_inc = p.canonicalize().ok();
-                        if let Some(c) = &canon_inc {
-                            if self.include_stack.contains(c) {
-                                self.errors.push(ModelError::new(
-                                    s.span.clone(),
-                                    ErrorKind::Include {
-                                        path: rel.clone(),
-                                        reason: "it includes itself (include cycle)".into(),
-                                    },
-                                ));
-                                continue;
-                            }
-                            if self.included.contains(c) {
-                                continue; // already read once: a diamond, not a cycle
-                            }
-                        }
-                        match std::fs::read_to_string(&p) {
-                            Ok(text) => {
-                                let shown = p.display().to_string();
-                                self.collect(
-                                    &text,
-                                    &shown,
-                                    p.parent().map(Path::to_path_buf),
-                                    Some(p.clone()),
-                                );
-                            }
-                            Err(e) => self.errors.push(ModelError::new(
-                                s.span.clone(),
-                                ErrorKind::Include {
-                                    path: rel.clone(),
-                                    reason: e.to_string(),
-                                },
-                            )),
-                        }
-                    } else {
-                        self.stmts.push(s);
-                    }
+        let mut stack = vec![self.open_frame(src, file, dir, me)];
+        while let Some(top) = stack.last_mut() {
+            let Some(s) = top.stmts.next() else {
+                if let Some(c) = stack.pop().and_then(|f| f.canon) {
+                    self.on_stack.remove(&c);
+                }
+                continue;
+            };
+            let Stmt::Include(rel) = &s.stmt else {
+                self.stmts.push(s);
+                continue;
+            };
+            let p = match &top.dir {
+                Some(d) => d.join(rel),
+                None => PathBuf::from(rel),
+            };
+            if let Some(c) = p.canonicalize().ok() {
+                if self.on_stack.contains(&c) {
+                    self.errors.push(ModelError::new(
+                        s.span.clone(),
+                        ErrorKind::Include {
+                            path: rel.clone(),
+                            reason: "it includes itself (include cycle)".into(),
+                        },
+                    ));
+                    continue;
+                }
+                if self.included.contains(&c) {
+                    continue; // already read once: a diamond, not a cycle
                 }
             }
+            match read_source(&p) {
+                Ok(text) => {
+                    let shown = p.display().to_string();
+                    let frame =
+                        self.open_frame(&text, &shown, p.parent().map(Path::to_path_buf), Some(p));
+                    stack.push(frame);
+                }
+                Err(reason) => self.errors.push(ModelError::new(
+                    s.span.clone(),
+                    ErrorKind::Include {
+                        path: rel.clone(),
+                        reason,
+                    },
+                )),
+            }
         }
-        if canon.is_some() {
-            self.include_stack.pop();
+    }
+
+    fn open_frame(
+        &mut self,
+        src: &str,
+        file: &str,
+        dir: Option<PathBuf>,
+        me: Option<PathBuf>,
+    ) -> Frame {
+        let canon = me.as_ref().and_then(|p| p.canonicalize().ok());
+        if let Some(c) = &canon {
+            self.on_stack.insert(c.clone());
+            self.included.insert(c.clone());
+        }
+        let stmts = match parse_statements(src, file) {
+            Ok(stmts) => stmts,
+            Err(e) => {
+                self.errors.push(e);
+                Vec::new()
+            }
+        };
+        Frame {
+            stmts: stmts.into_iter(),
+            dir,
+            canon,
         }
     }
 

@@ -28,6 +28,19 @@ use crate::network::{Evidence, Network, NetworkKind, Table};
 /// `f64`): beyond it the file is refused before anything is allocated.
 pub const MAX_TABLE_ENTRIES: usize = 1 << 32;
 
+/// Largest cardinality of one variable. The solvers keep arrays of a
+/// variable's values (and prune them pairwise), so a cardinality of 2^32
+/// declared in 22 bytes asked for 34 GB, and 2^20 took three minutes to
+/// solve with no factor at all; 2^16 takes half a second. lintel's own
+/// networks have cardinalities below 10, and the UAI competitions' stay in
+/// the hundreds.
+pub const MAX_CARDINALITY: usize = 1 << 16;
+
+/// Largest sum of the cardinalities of all variables (2^26 values, 512 MiB
+/// as `f64`): many variables just under [`MAX_CARDINALITY`] are refused too,
+/// before anything is allocated for them.
+pub const MAX_TOTAL_VALUES: usize = 1 << 26;
+
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum UaiProblem {
     #[error("cannot read the file: {0}")]
@@ -40,6 +53,14 @@ pub enum UaiProblem {
     Preamble(String),
     #[error("variable {var} has cardinality 0")]
     ZeroCardinality { var: usize },
+    #[error("variable {var} has cardinality {cardinality}, more than {max}")]
+    CardinalityTooLarge {
+        var: usize,
+        cardinality: usize,
+        max: usize,
+    },
+    #[error("the variables' cardinalities add up to more than {max} values (at variable {var})")]
+    TooManyValues { var: usize, max: usize },
     #[error("factor {factor}: scope names variable {var}, but the network has {count} variables")]
     BadScope {
         factor: usize,
@@ -271,10 +292,25 @@ pub fn parse_uai(text: &str, name: &str) -> Result<Network, UaiError> {
     };
     let mut net = Network::new(kind);
     let n = t.usize(|| "the number of variables".to_string())?;
+    let mut total = 0usize;
     for v in 0..n {
         let c = t.usize(|| format!("the cardinality of variable {v}"))?;
         if c == 0 {
             return Err(t.error(UaiProblem::ZeroCardinality { var: v }));
+        }
+        if c > MAX_CARDINALITY {
+            return Err(t.error(UaiProblem::CardinalityTooLarge {
+                var: v,
+                cardinality: c,
+                max: MAX_CARDINALITY,
+            }));
+        }
+        total += c;
+        if total > MAX_TOTAL_VALUES {
+            return Err(t.error(UaiProblem::TooManyValues {
+                var: v,
+                max: MAX_TOTAL_VALUES,
+            }));
         }
         net.add_variable(format!("x{v}"), c);
     }
