@@ -739,6 +739,80 @@ fn scan_with_zero_or_nan_angle_increment() {
     );
 }
 
+/// Issue 20, defect 10: these passed without a word.
+#[test]
+fn scan_with_an_absurd_angle_increment_or_a_nan_range_max() {
+    let mut raw = Raw::unchunked();
+    room_recording(&mut raw, 8, |i, scan, _, _| {
+        let t = SECOND + i * SECOND / 10;
+        match i {
+            1 => *scan = scan_payload(t, room_ranges(), 1e-30),
+            3 => *scan = scan_payload(t, room_ranges(), 1e30),
+            5 => {
+                let mut msg: LaserScanMsg = ros2::from_cdr(scan).unwrap();
+                msg.range_max = f32::NAN;
+                *scan = ros2::to_cdr(&msg, 1024).unwrap();
+            }
+            _ => {}
+        }
+    });
+    let d = Dir::new();
+    let f = d.file("geometry.mcap", raw.finish());
+    let o = lintel(&["segment", s(&f), "--out", s(&d.path("out"))]);
+    assert_fails(
+        &o,
+        3,
+        &[
+            "geometry.mcap",
+            "message #1",
+            "angle_increment is 0.000000000000000000000000000001 rad, finer than",
+            "message #3",
+            "more than a full turn",
+            "message #5",
+            "range_max NaN: a range limit is NaN",
+        ],
+    );
+    require_services();
+    let o = lintel(&[
+        "run",
+        "-q",
+        "--recording",
+        s(&f),
+        "--out",
+        s(&d.path("runs")),
+    ]);
+    assert_fails(&o, 3, &["geometry.mcap", "message #1", "angle_increment"]);
+}
+
+#[test]
+fn pose_with_a_zero_quaternion() {
+    let mut raw = Raw::unchunked();
+    room_recording(&mut raw, 6, |i, _, pose, _| {
+        if i == 2 {
+            let mut msg: PoseStampedMsg = ros2::from_cdr(pose).unwrap();
+            msg.pose.orientation = ros2::Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 0.0,
+            };
+            *pose = ros2::to_cdr(&msg, 128).unwrap();
+        }
+    });
+    let d = Dir::new();
+    let f = d.file("zeroq.mcap", raw.finish());
+    let o = lintel(&["segment", s(&f), "--out", s(&d.path("out"))]);
+    assert_fails(
+        &o,
+        3,
+        &[
+            "zeroq.mcap",
+            "topic `/pose` message #2",
+            "orientation (0, 0, 0, 0) has squared norm 0, not 1",
+        ],
+    );
+}
+
 #[test]
 fn pose_with_nan() {
     let mut raw = Raw::unchunked();

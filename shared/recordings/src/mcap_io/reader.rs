@@ -545,6 +545,59 @@ fn invalid(
     }
 }
 
+/// The finest angle increment a scan may have (radians; about 0.2 arc
+/// seconds, 170 times finer than the finest lidar's 0.01°): below it every
+/// beam points the same way.
+pub const MIN_ANGLE_INCREMENT: f32 = 1e-6;
+
+/// Why a scan's beam geometry and range limits are unusable, if they are:
+/// an increment that is not finite, zero, or below [`MIN_ANGLE_INCREMENT`];
+/// beams that span more than a full turn; a non-finite `angle_min`; a NaN
+/// `range_min` or `range_max` (an infinite `range_max` means no limit).
+pub fn scan_geometry_problem(msg: &LaserScanMsg) -> Option<String> {
+    let inc = msg.angle_increment;
+    if !(inc.is_finite() && inc != 0.0) {
+        return Some(format!("angle_increment is {inc}"));
+    }
+    if inc.abs() < MIN_ANGLE_INCREMENT {
+        return Some(format!(
+            "angle_increment is {inc} rad, finer than {MIN_ANGLE_INCREMENT} (every beam would point the same way)"
+        ));
+    }
+    let span = f64::from(inc.abs()) * (msg.ranges.len().saturating_sub(1)) as f64;
+    if span > std::f64::consts::TAU * (1.0 + 1e-6) {
+        return Some(format!(
+            "angle_increment {inc} rad over {} beams spans {span:.6e} rad, more than a full turn",
+            msg.ranges.len()
+        ));
+    }
+    if !msg.angle_min.is_finite() {
+        return Some(format!("angle_min is {}", msg.angle_min));
+    }
+    if msg.range_min.is_nan() || msg.range_max.is_nan() {
+        return Some(format!(
+            "range_min {} / range_max {}: a range limit is NaN",
+            msg.range_min, msg.range_max
+        ));
+    }
+    None
+}
+
+/// Why an orientation is not a rotation, if it is not: its squared norm is
+/// not finite or is off 1 by more than 0.01, the tolerance beyond which tf2
+/// refuses a quaternion (`QUATERNION_NORMALIZATION_TOLERANCE`). A zero
+/// quaternion would read as heading 0.
+pub fn quaternion_problem(q: &ros2::Quaternion) -> Option<String> {
+    let n2 = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w;
+    if !n2.is_finite() || (n2 - 1.0).abs() > 0.01 {
+        return Some(format!(
+            "orientation ({}, {}, {}, {}) has squared norm {n2}, not 1: not a rotation",
+            q.x, q.y, q.z, q.w
+        ));
+    }
+    None
+}
+
 fn decode(
     channel: &ChannelState,
     index: u64,
@@ -568,11 +621,8 @@ fn decode(
             if msg.ranges.is_empty() {
                 return bad("scan has no beams".into());
             }
-            if !(msg.angle_increment.is_finite() && msg.angle_increment != 0.0) {
-                return bad(format!("angle_increment is {}", msg.angle_increment));
-            }
-            if !msg.angle_min.is_finite() {
-                return bad(format!("angle_min is {}", msg.angle_min));
+            if let Some(problem) = scan_geometry_problem(&msg) {
+                return bad(problem);
             }
             let Some(stamp_ns) = msg.header.stamp.to_ns() else {
                 return bad(format!(
@@ -595,6 +645,9 @@ fn decode(
         Kind::Pose => {
             let msg: PoseStampedMsg = ros2::from_cdr(payload).map_err(decode_error)?;
             let p = msg.pose;
+            if let Some(problem) = quaternion_problem(&p.orientation) {
+                return Err(invalid(path, channel, index, log_time, problem));
+            }
             let pose = Pose2::new(p.position.x, p.position.y, p.orientation.yaw());
             if !pose.is_finite() {
                 return Err(invalid(
@@ -617,6 +670,9 @@ fn decode(
                 return Ok(Decoded::Nothing);
             };
             let tr = t.transform;
+            if let Some(problem) = quaternion_problem(&tr.rotation) {
+                return Err(invalid(path, channel, index, log_time, problem));
+            }
             let pose = Pose2::new(tr.translation.x, tr.translation.y, tr.rotation.yaw());
             if !pose.is_finite() {
                 return Err(invalid(
