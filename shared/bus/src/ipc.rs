@@ -176,7 +176,7 @@ impl RunServices {
         let node = create_node(prefix, "lintel-launcher")?;
         // The first node of a prefix creates its management files; every
         // process of the run is this user's, so nobody else needs them.
-        restrict_run_files(prefix);
+        restrict_run_files(prefix)?;
         Ok(RunServices {
             node,
             pubsub: Vec::new(),
@@ -351,21 +351,87 @@ pub fn remove_run_files(prefix: &str) -> usize {
 /// Make every file of a run (names starting with `prefix`) readable and
 /// writable by its user only: iceoryx2 opens a few of them (the per-prefix
 /// `global_mgmt` file) to everyone. Returns the number of files changed.
-pub fn restrict_run_files(prefix: &str) -> usize {
-    use std::os::unix::fs::PermissionsExt;
+///
+/// A name under the prefix that is a symbolic link, not a regular file, or
+/// another user's file was planted, not made by this run: it is refused
+/// (an error naming each) and never followed, so root's run cannot be made
+/// to chmod another file. Each file is opened with `O_PATH | O_NOFOLLOW`
+/// (a link opens as itself), checked on its descriptor and changed through
+/// that descriptor (`/proc/self/fd/N`: `fchmod` refuses an `O_PATH`
+/// descriptor), so it cannot be swapped for a link between the check and the
+/// change. Not a plain `open`: closing any descriptor of a file drops this
+/// process's POSIX locks on it, and iceoryx2 tells live nodes by such locks
+/// (the launcher's node then looked dead, and its services were removed).
+pub fn restrict_run_files(prefix: &str) -> Result<usize, BusError> {
+    use std::os::unix::fs::{MetadataExt, OpenOptionsExt, PermissionsExt};
+    // SAFETY: geteuid has no preconditions.
+    let me = unsafe { libc::geteuid() };
     let mut changed = 0;
+    let mut problems = Vec::new();
+    let foreign = |m: &std::fs::Metadata| -> Option<String> {
+        let t = m.file_type();
+        if t.is_symlink() {
+            Some("a symbolic link".into())
+        } else if !t.is_file() {
+            Some("not a regular file".into())
+        } else if m.uid() != me {
+            Some(format!("owned by uid {}, not by this user ({me})", m.uid()))
+        } else {
+            None
+        }
+    };
     for path in run_files(prefix) {
-        if let Ok(m) = std::fs::symlink_metadata(&path) {
-            let mode = m.permissions().mode() & 0o777;
-            if mode & 0o077 != 0
-                && std::fs::set_permissions(&path, std::fs::Permissions::from_mode(mode & 0o700))
-                    .is_ok()
-            {
-                changed += 1;
+        // Before opening (a FIFO or a device is not opened at all) ...
+        match std::fs::symlink_metadata(&path) {
+            Ok(m) => {
+                if let Some(p) = foreign(&m) {
+                    problems.push(format!("{} is {p}", path.display()));
+                    continue;
+                }
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => {
+                problems.push(format!("{}: {e}", path.display()));
+                continue;
             }
         }
+        // ... and on the descriptor, opened without following a link.
+        let file = match std::fs::OpenOptions::new()
+            .read(true)
+            .custom_flags(libc::O_PATH | libc::O_NOFOLLOW)
+            .open(&path)
+        {
+            Ok(f) => f,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => {
+                problems.push(format!("{}: {e}", path.display()));
+                continue;
+            }
+        };
+        let m = file
+            .metadata()
+            .map_err(|e| BusError::Ipc(format!("{}: {e}", path.display())))?;
+        if let Some(p) = foreign(&m) {
+            problems.push(format!("{} is {p}", path.display()));
+            continue;
+        }
+        let mode = m.mode() & 0o777;
+        if mode & 0o077 != 0 {
+            use std::os::fd::AsRawFd;
+            let by_fd = format!("/proc/self/fd/{}", file.as_raw_fd());
+            std::fs::set_permissions(&by_fd, std::fs::Permissions::from_mode(mode & 0o700))
+                .map_err(|e| BusError::Ipc(format!("{} (through {by_fd}): {e}", path.display())))?;
+            changed += 1;
+        }
     }
-    changed
+    if problems.is_empty() {
+        Ok(changed)
+    } else {
+        Err(BusError::ForeignRunFiles {
+            prefix: prefix.to_string(),
+            problems,
+        })
+    }
 }
 
 /// Prefixes of lintel runs whose launcher process is gone (killed with

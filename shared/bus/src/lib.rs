@@ -47,6 +47,13 @@ pub enum BusError {
     Port { port: String, problem: String },
     #[error("iceoryx2: {0}")]
     Ipc(String),
+    /// Files under a run's prefix that this user did not make: a symbolic
+    /// link, something else than a regular file, or another user's file.
+    #[error("refusing the shared memory of run '{prefix}': {}", problems.join("; "))]
+    ForeignRunFiles {
+        prefix: String,
+        problems: Vec<String>,
+    },
     #[error("port '{port}': no subscriber took data for {seconds:.1} s (is the consumer alive?)")]
     BackpressureTimeout { port: String, seconds: f64 },
     #[error("port '{port}': timed out after {seconds:.1} s waiting for {what}")]
