@@ -462,6 +462,116 @@ fn a_tiny_rate_does_not_make_the_scan_reader_deaf() {
     assert!(shm_files_of(launcher).is_empty());
 }
 
+/// Whether this test may make PID namespaces (`unshare -p`, as root).
+fn can_unshare() -> bool {
+    // SAFETY: geteuid has no preconditions.
+    let root = unsafe { libc::geteuid() } == 0;
+    root && Command::new("unshare")
+        .args(["-p", "-f", "--mount-proc", "true"])
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// Issue 20, defect 1: liveness was a pid in /proc, which means nothing in
+/// another PID namespace. A `lintel clean` inside `unshare -p` removed the
+/// files of a live run outside it.
+#[test]
+fn a_clean_in_another_pid_namespace_leaves_a_live_run_alone() {
+    if !can_unshare() {
+        eprintln!("skipped: needs root and unshare -p");
+        return;
+    }
+    let (mut child, _kids) = start_endless_replay("pidns-clean", Stdio::piped());
+    let launcher = child.id();
+    let before = shm_files_of(launcher);
+    assert!(!before.is_empty());
+    let o = Command::new("unshare")
+        .args(["-p", "-f", "--mount-proc"])
+        .arg(env!("CARGO_BIN_EXE_lintel"))
+        .arg("clean")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let after = shm_files_of(launcher);
+    let gone: Vec<&String> = before.iter().filter(|f| !after.contains(f)).collect();
+    assert!(
+        gone.is_empty(),
+        "a clean in another PID namespace removed {gone:?}"
+    );
+    // The run still works, and stops as asked.
+    std::thread::sleep(Duration::from_millis(500));
+    unsafe { libc::kill(launcher as i32, libc::SIGINT) };
+    let status = wait_exit(&mut child, Duration::from_secs(30));
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(130), "{err}");
+    assert!(shm_files_of(launcher).is_empty());
+}
+
+/// Issue 20, defect 1, the other way: a run inside a PID namespace, whose
+/// launcher's pid there is no process outside, is left alone by a
+/// `lintel clean` outside (it failed after 30 s: "timed out ... waiting for
+/// 1 subscriber(s)").
+#[test]
+fn a_clean_outside_leaves_a_live_run_in_a_pid_namespace_alone() {
+    if !can_unshare() {
+        eprintln!("skipped: needs root and unshare -p");
+        return;
+    }
+    let out = tmp("pidns-inside");
+    // The launcher's pid inside: one that no process has outside.
+    let pid = (20_000..32_000)
+        .find(|p| !Path::new(&format!("/proc/{p}")).exists())
+        .unwrap();
+    let script = format!(
+        "echo {} > /proc/sys/kernel/ns_last_pid; {} run -q --recording recordings/corridor.mcap --rate 1 --loop --out {}",
+        pid - 1,
+        env!("CARGO_BIN_EXE_lintel"),
+        out.display()
+    );
+    let mut child = Command::new("unshare")
+        .args(["-p", "-f", "--mount-proc", "sh", "-c", &script])
+        .current_dir(root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while shm_files_of(pid).len() < 20 {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the run in the namespace did not start (pid {pid} there)"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(800));
+    let before = shm_files_of(pid);
+    let o = run(&["clean"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let after = shm_files_of(pid);
+    let gone: Vec<&String> = before.iter().filter(|f| !after.contains(f)).collect();
+    assert!(gone.is_empty(), "a clean outside removed {gone:?}");
+    // Stop it: the launcher is the namespace's sh's child.
+    let sh = children_of(child.id())
+        .into_iter()
+        .map(|(p, _)| p)
+        .next()
+        .expect("the namespace's sh");
+    let lintel = children_of(sh)
+        .into_iter()
+        .find(|(_, c)| c == "lintel")
+        .map(|(p, _)| p)
+        .expect("lintel in the namespace");
+    std::thread::sleep(Duration::from_millis(500));
+    unsafe { libc::kill(lintel as i32, libc::SIGINT) };
+    let status = wait_exit(&mut child, Duration::from_secs(30));
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(130), "{err}");
+    assert!(!err.contains("timed out"), "{err}");
+    assert!(shm_files_of(pid).is_empty());
+}
+
 #[test]
 fn a_killed_launcher_takes_its_children_and_the_next_run_cleans_up() {
     let (mut child, kids) = start_endless_replay("kill9", Stdio::null());

@@ -166,7 +166,8 @@ pub fn new_run_id() -> String {
     )
 }
 
-/// Remove shared memory of runs whose launcher is gone; report what was removed.
+/// Remove shared memory of runs whose launcher is gone (its lock is free);
+/// report what was removed.
 pub fn clean_stale_runs(verbose: bool) -> usize {
     let mut total = 0;
     for prefix in bus::ipc::stale_run_prefixes() {
@@ -220,10 +221,27 @@ pub fn run_graph(manifest: &Manifest, opts: &RunOptions) -> Result<RunResult> {
     let latest = opts.out_root.join("latest");
     let _ = std::fs::remove_file(&latest);
     let _ = std::os::unix::fs::symlink(&run_id, &latest);
-    let prefix = bus::ipc::run_prefix(
-        std::process::id(),
-        &run_id.replace('-', "").chars().take(14).collect::<String>(),
-    );
+    let stamp: String = run_id.replace('-', "").chars().take(14).collect();
+    let mut prefix = bus::ipc::run_prefix(std::process::id(), &stamp);
+    // The run is alive while its launcher holds this lock (see
+    // `bus::ipc::RunLock`); taken before any of its shared memory exists.
+    // Two runs with one prefix (the same pid in two PID namespaces, in the
+    // same second) cannot both take it: the second takes another tag.
+    let _lock = if opts.in_process {
+        None
+    } else {
+        let mut tries = 0;
+        loop {
+            match bus::ipc::RunLock::acquire(&prefix) {
+                Ok(l) => break Some(l),
+                Err(_) if tries < 8 && bus::ipc::lock_path(&prefix).exists() => {
+                    tries += 1;
+                    prefix = bus::ipc::run_prefix(std::process::id(), &format!("{stamp}x{tries}"));
+                }
+                Err(e) => return Err(e).context("taking the run's lock"),
+            }
+        }
+    };
     let transport = if opts.in_process {
         Transport::InProcess
     } else {

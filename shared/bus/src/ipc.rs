@@ -434,9 +434,86 @@ pub fn restrict_run_files(prefix: &str) -> Result<usize, BusError> {
     }
 }
 
-/// Prefixes of lintel runs whose launcher process is gone (killed with
-/// `kill -9`, or crashed), with files still on disk.
-pub fn stale_run_prefixes() -> Vec<String> {
+/// The name, after a run's prefix, of the file whose `flock` its launcher
+/// holds for as long as the run lives.
+pub const LOCK_NAME: &str = "launcher.lock";
+
+/// Where the lock file of run `prefix` is: in `/dev/shm`, next to the run's
+/// shared memory, so every process that shares the shared memory (another
+/// PID namespace, a container with `--ipc=host`) sees the same file.
+pub fn lock_path(prefix: &str) -> std::path::PathBuf {
+    std::path::Path::new("/dev/shm").join(format!("{prefix}{LOCK_NAME}"))
+}
+
+/// A run's liveness, held by its launcher: an exclusive `flock` on
+/// [`lock_path`]. The kernel drops the lock when the launcher ends, however
+/// it ends (`kill -9` too), and a lock is the same lock in every PID
+/// namespace. A pid says nothing across namespaces: a run started in a
+/// container or under `unshare -p` has a pid that means another process, or
+/// none, outside it.
+pub struct RunLock {
+    _file: std::fs::File,
+}
+
+impl RunLock {
+    /// Take the lock of a new run `prefix`. The file is made and locked under
+    /// a temporary name, then linked to its final name, which fails if it
+    /// exists: no other process ever sees the final name unlocked, and two
+    /// runs never share a prefix.
+    pub fn acquire(prefix: &str) -> Result<RunLock, BusError> {
+        use std::os::fd::AsRawFd;
+        use std::os::unix::fs::OpenOptionsExt;
+        let path = lock_path(prefix);
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.subsec_nanos());
+        let tmp = std::path::Path::new("/dev/shm")
+            .join(format!(".lintel-lock-{}-{nanos:09}", std::process::id()));
+        let io = |what: &str, e: std::io::Error| BusError::Ipc(format!("{what}: {e}"));
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create_new(true)
+            .mode(0o600)
+            .custom_flags(libc::O_NOFOLLOW)
+            .open(&tmp)
+            .map_err(|e| io(&format!("creating {}", tmp.display()), e))?;
+        // SAFETY: flock on a descriptor this function owns.
+        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+            let e = std::io::Error::last_os_error();
+            let _ = std::fs::remove_file(&tmp);
+            return Err(io(&format!("locking {}", tmp.display()), e));
+        }
+        let linked = std::fs::hard_link(&tmp, &path);
+        let _ = std::fs::remove_file(&tmp);
+        linked.map_err(|e| io(&format!("making the run lock {}", path.display()), e))?;
+        Ok(RunLock { _file: file })
+    }
+}
+
+/// Whether run `prefix` is alive, as far as its lock tells: `Some(true)` if
+/// a process holds the lock, `Some(false)` if the lock file is there and
+/// nobody holds it (its launcher ended), `None` without a lock file (a run
+/// of a lintel from before the lock, or files of something else): then
+/// nothing can tell, and it is not treated as dead.
+pub fn run_is_alive(prefix: &str) -> Option<bool> {
+    use std::os::fd::AsRawFd;
+    use std::os::unix::fs::OpenOptionsExt;
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NOFOLLOW)
+        .open(lock_path(prefix))
+        .ok()?;
+    // A shared lock only tests: it never blocks the launcher, and is
+    // released when `file` is closed.
+    // SAFETY: flock on a descriptor this function owns.
+    let free = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_SH | libc::LOCK_NB) } == 0;
+    Some(!free)
+}
+
+/// Prefixes of lintel runs with files on disk, each with its liveness
+/// ([`run_is_alive`]).
+pub fn run_prefixes() -> Vec<(String, Option<bool>)> {
     let mut found = std::collections::BTreeSet::new();
     walk_resources(
         &mut |_, name| {
@@ -445,18 +522,29 @@ pub fn stale_run_prefixes() -> Vec<String> {
                 if let (Some(pid), Some(tag), Some(_)) = (parts.next(), parts.next(), parts.next())
                 {
                     if let Ok(pid) = pid.parse::<u32>() {
-                        if !process_alive(pid) {
-                            found.insert(run_prefix(pid, tag));
-                        }
+                        found.insert(run_prefix(pid, tag));
                     }
                 }
             }
         },
         &mut |_, _| {},
     );
-    found.into_iter().collect()
+    found
+        .into_iter()
+        .map(|p| {
+            let alive = run_is_alive(&p);
+            (p, alive)
+        })
+        .collect()
 }
 
-fn process_alive(pid: u32) -> bool {
-    std::path::Path::new(&format!("/proc/{pid}")).exists()
+/// Prefixes of lintel runs that are dead: their lock file is there and no
+/// process holds its lock (the launcher was killed with `kill -9`, or
+/// crashed). Never decided by a pid: see [`RunLock`].
+pub fn stale_run_prefixes() -> Vec<String> {
+    run_prefixes()
+        .into_iter()
+        .filter(|(_, alive)| *alive == Some(false))
+        .map(|(p, _)| p)
+        .collect()
 }
