@@ -739,6 +739,80 @@ fn scan_with_zero_or_nan_angle_increment() {
     );
 }
 
+/// Issue 20, defect 10: these passed without a word.
+#[test]
+fn scan_with_an_absurd_angle_increment_or_a_nan_range_max() {
+    let mut raw = Raw::unchunked();
+    room_recording(&mut raw, 8, |i, scan, _, _| {
+        let t = SECOND + i * SECOND / 10;
+        match i {
+            1 => *scan = scan_payload(t, room_ranges(), 1e-30),
+            3 => *scan = scan_payload(t, room_ranges(), 1e30),
+            5 => {
+                let mut msg: LaserScanMsg = ros2::from_cdr(scan).unwrap();
+                msg.range_max = f32::NAN;
+                *scan = ros2::to_cdr(&msg, 1024).unwrap();
+            }
+            _ => {}
+        }
+    });
+    let d = Dir::new();
+    let f = d.file("geometry.mcap", raw.finish());
+    let o = lintel(&["segment", s(&f), "--out", s(&d.path("out"))]);
+    assert_fails(
+        &o,
+        3,
+        &[
+            "geometry.mcap",
+            "message #1",
+            "angle_increment is 0.000000000000000000000000000001 rad, finer than",
+            "message #3",
+            "more than a full turn",
+            "message #5",
+            "range_max NaN: a range limit is NaN",
+        ],
+    );
+    require_services();
+    let o = lintel(&[
+        "run",
+        "-q",
+        "--recording",
+        s(&f),
+        "--out",
+        s(&d.path("runs")),
+    ]);
+    assert_fails(&o, 3, &["geometry.mcap", "message #1", "angle_increment"]);
+}
+
+#[test]
+fn pose_with_a_zero_quaternion() {
+    let mut raw = Raw::unchunked();
+    room_recording(&mut raw, 6, |i, _, pose, _| {
+        if i == 2 {
+            let mut msg: PoseStampedMsg = ros2::from_cdr(pose).unwrap();
+            msg.pose.orientation = ros2::Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 0.0,
+            };
+            *pose = ros2::to_cdr(&msg, 128).unwrap();
+        }
+    });
+    let d = Dir::new();
+    let f = d.file("zeroq.mcap", raw.finish());
+    let o = lintel(&["segment", s(&f), "--out", s(&d.path("out"))]);
+    assert_fails(
+        &o,
+        3,
+        &[
+            "zeroq.mcap",
+            "topic `/pose` message #2",
+            "orientation (0, 0, 0, 0) has squared norm 0, not 1",
+        ],
+    );
+}
+
 #[test]
 fn pose_with_nan() {
     let mut raw = Raw::unchunked();
@@ -796,6 +870,71 @@ fn timestamps_going_backwards() {
         "{}",
         o.all()
     );
+}
+
+/// The counters of node `node` in the newest run under `runs`.
+fn run_stats(runs: &Path, node: &str) -> serde_json::Value {
+    let p = runs.join("latest").join(format!("{node}.stats.json"));
+    serde_json::from_slice(&std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())))
+        .unwrap()
+}
+
+/// Issue 20, defect 4: `lintel run` kept only the scans stamped at or after
+/// the first one (350 of 700 after a clock reset, 1 of 700 when every stamp
+/// goes back), with exit 0 and no word. Now every scan is replayed in log
+/// order, with one warning and a counter.
+#[test]
+fn run_replays_every_scan_when_stamps_go_backwards() {
+    require_services();
+    for (name, back, stamp) in [
+        (
+            "reset.mcap",
+            1,
+            (|i: u64| SECOND + (i % 350) * SECOND / 10) as fn(u64) -> u64,
+        ),
+        (
+            "reversed.mcap",
+            699,
+            (|i: u64| SECOND + (700 - i) * SECOND / 10) as fn(u64) -> u64,
+        ),
+    ] {
+        let mut raw = Raw::unchunked();
+        room_recording(&mut raw, 700, |i, scan, pose, t| {
+            // Log time and header stamp alike.
+            *t = stamp(i);
+            *scan = scan_payload(*t, room_ranges(), ONE_DEGREE);
+            *pose = pose_payload(*t, 0.0, 0.0, 0.0);
+        });
+        let d = Dir::new();
+        let f = d.file(name, raw.finish());
+        let runs = d.path("runs");
+        let o = lintel(&["run", "-q", "--recording", s(&f), "--out", s(&runs)]);
+        no_panic(&o);
+        assert_eq!(o.code, Some(0), "{}", o.all());
+        assert!(
+            o.stderr.contains(&format!(
+                "{name}: {back} scan(s) with a time before the previous scan's: replayed in log order"
+            )),
+            "{}",
+            o.all()
+        );
+        assert_eq!(
+            o.stderr.matches("before the previous scan's").count(),
+            1,
+            "warned once\n{}",
+            o.all()
+        );
+        let reader = run_stats(&runs, "scan-reader");
+        assert_eq!(reader["counters"]["scans"], 700, "{reader}");
+        assert_eq!(reader["counters"]["backward_scan_times"], back, "{reader}");
+        let seg = run_stats(&runs, "segmenter");
+        assert_eq!(
+            seg["inputs"]["scans"]["items"].as_u64().map(|_| ()),
+            Some(()),
+            "{seg}"
+        );
+        assert_eq!(seg["inputs"]["scans"]["batches"], 700, "{seg}");
+    }
 }
 
 #[test]
@@ -1463,6 +1602,96 @@ fn manifest_not_toml() {
     );
 }
 
+/// Issue 20, defect 2: a loader variable in a node's `env` would run any
+/// library in a workspace service; it needs `allow_external_binaries`.
+#[test]
+fn manifest_env_with_a_loader_variable() {
+    let d = Dir::new();
+    let m = d.file(
+        "preload.toml",
+        GOOD_MANIFEST.replace(
+            "service = \"scan-reader\"\n",
+            "service = \"scan-reader\"\nenv = { RUST_LOG = \"info\", LD_PRELOAD = \"/tmp/evil.so\" }\n",
+        ),
+    );
+    let o = lintel(&["validate", s(&m)]);
+    assert_fails(
+        &o,
+        1,
+        &[
+            "preload.toml:7:41",
+            "node 'scan-reader', field 'env.LD_PRELOAD'",
+            "makes the process load code",
+            "allow_external_binaries = true",
+        ],
+    );
+    let o = run_manifest(&d, &m);
+    assert_fails(&o, 1, &["preload.toml:7:41", "env.LD_PRELOAD"]);
+    assert!(
+        !d.path("runs").exists(),
+        "nothing runs for a manifest that does not load"
+    );
+    // A key holding '=' would reach the process as another variable.
+    let m = d.file(
+        "equals.toml",
+        GOOD_MANIFEST
+            .replace(
+                "name = \"t\"",
+                "name = \"t\"\nallow_external_binaries = true",
+            )
+            .replace(
+                "service = \"scan-reader\"\n",
+                "service = \"scan-reader\"\nenv = { \"LD_PRELOAD=/tmp/evil.so\" = \"\" }\n",
+            ),
+    );
+    let o = lintel(&["validate", s(&m)]);
+    assert_fails(
+        &o,
+        1,
+        &["equals.toml:8:", "is not an environment variable name"],
+    );
+}
+
+/// Issue 20, defect 8: more replicas than the bus sets each edge up for
+/// failed at run time (`ExceedsMaxSupportedPublishers`, restarts, exit 0).
+#[test]
+fn manifest_with_more_replicas_than_the_bus_allows() {
+    let d = Dir::new();
+    let text = std::fs::read_to_string(root().join("launch/default.toml")).unwrap();
+    let line = text
+        .lines()
+        .position(|l| l.starts_with("replicas = \"auto\""))
+        .unwrap()
+        + 1;
+    let m = d.file(
+        "many.toml",
+        text.replacen("replicas = \"auto\"", "replicas = 10000", 1),
+    );
+    let o = lintel(&["validate", s(&m)]);
+    assert_fails(
+        &o,
+        1,
+        &[
+            &format!("many.toml:{line}:12"),
+            "field 'replicas'",
+            "replicas = 10000 is more than the bus allows: at most 64",
+        ],
+    );
+    let o = run_manifest(&d, &m);
+    assert_fails(&o, 1, &[&format!("many.toml:{line}:12"), "at most 64"]);
+    // `--workers` is the same count.
+    let o = lintel(&["run", "--workers", "100", "--out", s(&d.path("runs"))]);
+    assert_fails(
+        &o,
+        2,
+        &[
+            "--workers",
+            "100 workers is more than the bus allows: at most 64",
+        ],
+    );
+    assert!(!d.path("runs").exists(), "nothing runs");
+}
+
 #[test]
 fn manifest_that_does_not_exist() {
     let o = lintel(&["validate", "no/such/manifest.toml"]);
@@ -1485,6 +1714,62 @@ fn ontology_cycle() {
         "sort S\nconcept A, B : S\nrole r : S -> S\nP(r) = 0.5\nP(A | B) = 0.3\nB == some r.A\n",
         &["cycle.cralc:", "cyclic", "A → B"],
     );
+}
+
+/// Issue 20, defect 10: `include "/dev/zero"` read 2 GB; a device, a FIFO
+/// or a directory is refused, and a file's size is bounded.
+#[test]
+fn ontology_include_of_a_device_a_directory_or_a_huge_file() {
+    let d = Dir::new();
+    let f = d.file("zero.cralc", "sort S\ninclude \"/dev/zero\"\n");
+    let o = lintel_with(&["model", "check", s(&f)], Some(SMALL_MEMORY));
+    assert_fails(
+        &o,
+        1,
+        &[
+            "zero.cralc:2:",
+            "/dev/zero",
+            "it is a device, not a regular file",
+        ],
+    );
+    let f = d.file("dir.cralc", "sort S\ninclude \".\"\n");
+    let o = lintel(&["model", "check", s(&f)]);
+    assert_fails(
+        &o,
+        1,
+        &["dir.cralc:2:", "it is a directory, not a regular file"],
+    );
+    // A sparse file of 17 MiB (the limit is 16 MiB).
+    let big = std::fs::File::create(d.path("big.cralc")).unwrap();
+    big.set_len(17 << 20).unwrap();
+    let f = d.file("includes-big.cralc", "include \"big.cralc\"\n");
+    let o = lintel_with(&["model", "check", s(&f)], Some(SMALL_MEMORY));
+    assert_fails(&o, 1, &["includes-big.cralc:1:", "larger than 16 MiB"]);
+    // The top-level file too.
+    let o = lintel(&["model", "check", "/dev/zero"]);
+    assert_fails(&o, 1, &["/dev/zero", "not a regular file"]);
+}
+
+/// Issue 20, defect 10: an include chain of 10,000 files overflowed the
+/// stack (SIGSEGV); includes are now followed on an explicit stack.
+#[test]
+fn ontology_include_chain_of_ten_thousand_files() {
+    let d = Dir::new();
+    let n = 10_000;
+    for i in 0..n {
+        let next = if i + 1 < n {
+            format!("include \"c{}.cralc\"\n", i + 1)
+        } else {
+            "sort S\n".to_string()
+        };
+        d.file(
+            &format!("c{i}.cralc"),
+            format!("{next}concept A{i} : S\nP(A{i}) = 0.5\n"),
+        );
+    }
+    let o = lintel(&["model", "check", s(&d.path("c0.cralc"))]);
+    no_panic(&o);
+    assert_eq!(o.code, Some(0), "{}", o.all());
 }
 
 #[test]
@@ -1635,13 +1920,50 @@ fn uai_table_size_overflowing_usize() {
 
 #[test]
 fn uai_huge_table_size_is_not_allocated() {
-    // One variable of cardinality 2^37 and a factor over it that claims all
-    // its 2^37 entries, with one present: an error, not a 1 TiB allocation.
-    let text = "MARKOV\n1\n137438953472\n1\n1 0\n137438953472\n1.0\n";
+    // Three variables of cardinality 2^16 and a factor over them that claims
+    // all its 2^48 entries, with one present: an error, not a 2 PiB
+    // allocation. (A cardinality of 2^37 is now refused on its own: see
+    // `uai_huge_cardinality_is_refused`.)
+    let text = "MARKOV\n3\n65536 65536 65536\n1\n3 0 1 2\n281474976710656\n1.0\n";
     let d = Dir::new();
     let f = d.file("huge.uai", text);
     let o = lintel_with(&["solve", s(&f)], Some(SMALL_MEMORY));
     assert_fails(&o, 1, &["huge.uai", "factor 0", "more than"]);
+}
+
+/// Issue 20, defect 10: `MARKOV 1 4294967296 0` (22 bytes) aborted with a
+/// 34 GB allocation; 2^20 took three minutes to solve.
+#[test]
+fn uai_huge_cardinality_is_refused() {
+    let d = Dir::new();
+    let f = d.file("card.uai", "MARKOV 1 4294967296 0");
+    let o = lintel_with(&["solve", s(&f)], Some(SMALL_MEMORY));
+    assert_fails(
+        &o,
+        1,
+        &[
+            "card.uai:1: token 3",
+            "variable 0 has cardinality 4294967296, more than 65536",
+        ],
+    );
+    // Many variables, each allowed: their sum is bounded.
+    let f = d.file(
+        "many.uai",
+        format!("MARKOV\n2000\n{}\n0\n", "65536 ".repeat(2000)),
+    );
+    let o = lintel_with(&["solve", s(&f)], Some(SMALL_MEMORY));
+    assert_fails(
+        &o,
+        1,
+        &[
+            "many.uai:3:",
+            "add up to more than 67108864 values (at variable 1024)",
+        ],
+    );
+    // At the bound it solves.
+    let f = d.file("ok.uai", "MARKOV 1 65536 0");
+    let o = lintel_with(&["solve", s(&f)], Some(SMALL_MEMORY));
+    assert_eq!(o.code, Some(0), "{}", o.all());
 }
 
 // ---------------------------------------------------------------- usage

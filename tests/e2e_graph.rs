@@ -402,6 +402,189 @@ fn interrupting_the_launcher_stops_everything_and_cleans_up() {
     );
 }
 
+/// Issue 20, defect 10: SIGHUP (the terminal closed) ended the launcher at
+/// once and left the run's shared memory (71 files); it is a stop like SIGTERM.
+#[test]
+fn a_hangup_stops_the_run_like_sigterm_and_cleans_up() {
+    let (mut child, kids) = start_endless_replay("sighup", Stdio::piped());
+    let launcher = child.id();
+    unsafe { libc::kill(launcher as i32, libc::SIGHUP) };
+    let status = wait_exit(&mut child, Duration::from_secs(30));
+    assert_eq!(status.code(), Some(130), "a hangup is an interruption");
+    for k in kids {
+        assert!(!alive(k), "child {k} survived the hangup");
+    }
+    assert!(
+        shm_files_of(launcher).is_empty(),
+        "shared memory left: {:?}",
+        shm_files_of(launcher)
+    );
+}
+
+/// Issue 20, defect 10: at `--rate 1e-300` the scan reader slept for
+/// centuries before its second scan, deaf to the stop and to SIGTERM.
+#[test]
+fn a_tiny_rate_does_not_make_the_scan_reader_deaf() {
+    let out = tmp("tiny-rate");
+    let mut child = lintel()
+        .args([
+            "run",
+            "-q",
+            "--recording",
+            "recordings/corridor.mcap",
+            "--rate",
+            "1e-300",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let launcher = child.id();
+    let start = Instant::now();
+    while children_of(launcher).len() < 7 {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the graph did not start"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(600));
+    // SIGTERM to the scan reader itself: it stops within its pacing slice.
+    let reader = children_of(launcher)
+        .into_iter()
+        .find(|(_, c)| c.starts_with("scan-reader"))
+        .map(|(p, _)| p)
+        .expect("a scan reader");
+    let t = Instant::now();
+    unsafe { libc::kill(reader as i32, libc::SIGTERM) };
+    while alive(reader) {
+        assert!(
+            t.elapsed() < Duration::from_secs(2),
+            "the scan reader ignored SIGTERM"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // And the launcher's stop ends the rest without SIGTERM or SIGKILL.
+    unsafe { libc::kill(launcher as i32, libc::SIGINT) };
+    wait_exit(&mut child, Duration::from_secs(30));
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert!(!err.contains("SIGKILL"), "{err}");
+    assert!(shm_files_of(launcher).is_empty());
+}
+
+/// Whether this test may make PID namespaces (`unshare -p`, as root).
+fn can_unshare() -> bool {
+    // SAFETY: geteuid has no preconditions.
+    let root = unsafe { libc::geteuid() } == 0;
+    root && Command::new("unshare")
+        .args(["-p", "-f", "--mount-proc", "true"])
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// Issue 20, defect 1: liveness was a pid in /proc, which means nothing in
+/// another PID namespace. A `lintel clean` inside `unshare -p` removed the
+/// files of a live run outside it.
+#[test]
+fn a_clean_in_another_pid_namespace_leaves_a_live_run_alone() {
+    if !can_unshare() {
+        eprintln!("skipped: needs root and unshare -p");
+        return;
+    }
+    let (mut child, _kids) = start_endless_replay("pidns-clean", Stdio::piped());
+    let launcher = child.id();
+    let before = shm_files_of(launcher);
+    assert!(!before.is_empty());
+    let o = Command::new("unshare")
+        .args(["-p", "-f", "--mount-proc"])
+        .arg(env!("CARGO_BIN_EXE_lintel"))
+        .arg("clean")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let after = shm_files_of(launcher);
+    let gone: Vec<&String> = before.iter().filter(|f| !after.contains(f)).collect();
+    assert!(
+        gone.is_empty(),
+        "a clean in another PID namespace removed {gone:?}"
+    );
+    // The run still works, and stops as asked.
+    std::thread::sleep(Duration::from_millis(500));
+    unsafe { libc::kill(launcher as i32, libc::SIGINT) };
+    let status = wait_exit(&mut child, Duration::from_secs(30));
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(130), "{err}");
+    assert!(shm_files_of(launcher).is_empty());
+}
+
+/// Issue 20, defect 1, the other way: a run inside a PID namespace, whose
+/// launcher's pid there is no process outside, is left alone by a
+/// `lintel clean` outside (it failed after 30 s: "timed out ... waiting for
+/// 1 subscriber(s)").
+#[test]
+fn a_clean_outside_leaves_a_live_run_in_a_pid_namespace_alone() {
+    if !can_unshare() {
+        eprintln!("skipped: needs root and unshare -p");
+        return;
+    }
+    let out = tmp("pidns-inside");
+    // The launcher's pid inside: one that no process has outside.
+    let pid = (20_000..32_000)
+        .find(|p| !Path::new(&format!("/proc/{p}")).exists())
+        .unwrap();
+    let script = format!(
+        "echo {} > /proc/sys/kernel/ns_last_pid; {} run -q --recording recordings/corridor.mcap --rate 1 --loop --out {}",
+        pid - 1,
+        env!("CARGO_BIN_EXE_lintel"),
+        out.display()
+    );
+    let mut child = Command::new("unshare")
+        .args(["-p", "-f", "--mount-proc", "sh", "-c", &script])
+        .current_dir(root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while shm_files_of(pid).len() < 20 {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the run in the namespace did not start (pid {pid} there)"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(800));
+    let before = shm_files_of(pid);
+    let o = run(&["clean"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let after = shm_files_of(pid);
+    let gone: Vec<&String> = before.iter().filter(|f| !after.contains(f)).collect();
+    assert!(gone.is_empty(), "a clean outside removed {gone:?}");
+    // Stop it: the launcher is the namespace's sh's child.
+    let sh = children_of(child.id())
+        .into_iter()
+        .map(|(p, _)| p)
+        .next()
+        .expect("the namespace's sh");
+    let lintel = children_of(sh)
+        .into_iter()
+        .find(|(_, c)| c == "lintel")
+        .map(|(p, _)| p)
+        .expect("lintel in the namespace");
+    std::thread::sleep(Duration::from_millis(500));
+    unsafe { libc::kill(lintel as i32, libc::SIGINT) };
+    let status = wait_exit(&mut child, Duration::from_secs(30));
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(130), "{err}");
+    assert!(!err.contains("timed out"), "{err}");
+    assert!(shm_files_of(pid).is_empty());
+}
+
 #[test]
 fn a_killed_launcher_takes_its_children_and_the_next_run_cleans_up() {
     let (mut child, kids) = start_endless_replay("kill9", Stdio::null());
@@ -505,6 +688,34 @@ fn killing_a_node_stops_the_run_cleanly(name: &str, comm: &str) {
         "shared memory left: {:?}",
         shm_files_of(launcher)
     );
+    // Issue 20, defect 9: the summary calls it a failure, not an
+    // interruption, and names the node.
+    let out = std::env::temp_dir().join(format!("lintel-e2e-{}-{name}", std::process::id()));
+    let p = latest(&out).join("summary.json");
+    let summary: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
+    )
+    .unwrap();
+    assert_eq!(summary["status"], "failed", "{summary}");
+    assert_eq!(summary["interrupted"], false, "{summary}");
+    assert_eq!(summary["failed_node"], comm, "{summary}");
+    assert!(
+        summary["failure"]
+            .as_str()
+            .unwrap_or("")
+            .contains("SIGKILL"),
+        "{summary}"
+    );
+}
+
+#[test]
+fn a_killed_segmenter_is_a_failure_not_an_interruption() {
+    killing_a_node_stops_the_run_cleanly("kill-segmenter", "segmenter");
+}
+
+#[test]
+fn a_killed_partitioner_is_a_failure_not_an_interruption() {
+    killing_a_node_stops_the_run_cleanly("kill-partitioner", "partitioner");
 }
 
 #[test]
@@ -534,6 +745,8 @@ fn an_interrupted_run_leaves_complete_outputs_and_says_so() {
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(run.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["interrupted"], serde_json::Value::Bool(true));
+    assert_eq!(summary["status"], "interrupted");
+    assert!(summary.get("failed_node").is_none(), "{summary}");
     let csv = std::fs::read_to_string(run.join("labels.csv")).unwrap();
     assert!(csv.starts_with("id,x1,y1,x2,y2,label"));
     let scene = recordings::mcap_io::read_json_channel(&run.join("labels.mcap"), "/labels")

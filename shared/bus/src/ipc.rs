@@ -176,7 +176,7 @@ impl RunServices {
         let node = create_node(prefix, "lintel-launcher")?;
         // The first node of a prefix creates its management files; every
         // process of the run is this user's, so nobody else needs them.
-        restrict_run_files(prefix);
+        restrict_run_files(prefix)?;
         Ok(RunServices {
             node,
             pubsub: Vec::new(),
@@ -351,26 +351,169 @@ pub fn remove_run_files(prefix: &str) -> usize {
 /// Make every file of a run (names starting with `prefix`) readable and
 /// writable by its user only: iceoryx2 opens a few of them (the per-prefix
 /// `global_mgmt` file) to everyone. Returns the number of files changed.
-pub fn restrict_run_files(prefix: &str) -> usize {
-    use std::os::unix::fs::PermissionsExt;
+///
+/// A name under the prefix that is a symbolic link, not a regular file, or
+/// another user's file was planted, not made by this run: it is refused
+/// (an error naming each) and never followed, so root's run cannot be made
+/// to chmod another file. Each file is opened with `O_PATH | O_NOFOLLOW`
+/// (a link opens as itself), checked on its descriptor and changed through
+/// that descriptor (`/proc/self/fd/N`: `fchmod` refuses an `O_PATH`
+/// descriptor), so it cannot be swapped for a link between the check and the
+/// change. Not a plain `open`: closing any descriptor of a file drops this
+/// process's POSIX locks on it, and iceoryx2 tells live nodes by such locks
+/// (the launcher's node then looked dead, and its services were removed).
+pub fn restrict_run_files(prefix: &str) -> Result<usize, BusError> {
+    use std::os::unix::fs::{MetadataExt, OpenOptionsExt, PermissionsExt};
+    // SAFETY: geteuid has no preconditions.
+    let me = unsafe { libc::geteuid() };
     let mut changed = 0;
+    let mut problems = Vec::new();
+    let foreign = |m: &std::fs::Metadata| -> Option<String> {
+        let t = m.file_type();
+        if t.is_symlink() {
+            Some("a symbolic link".into())
+        } else if !t.is_file() {
+            Some("not a regular file".into())
+        } else if m.uid() != me {
+            Some(format!("owned by uid {}, not by this user ({me})", m.uid()))
+        } else {
+            None
+        }
+    };
     for path in run_files(prefix) {
-        if let Ok(m) = std::fs::symlink_metadata(&path) {
-            let mode = m.permissions().mode() & 0o777;
-            if mode & 0o077 != 0
-                && std::fs::set_permissions(&path, std::fs::Permissions::from_mode(mode & 0o700))
-                    .is_ok()
-            {
-                changed += 1;
+        // Before opening (a FIFO or a device is not opened at all) ...
+        match std::fs::symlink_metadata(&path) {
+            Ok(m) => {
+                if let Some(p) = foreign(&m) {
+                    problems.push(format!("{} is {p}", path.display()));
+                    continue;
+                }
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => {
+                problems.push(format!("{}: {e}", path.display()));
+                continue;
             }
         }
+        // ... and on the descriptor, opened without following a link.
+        let file = match std::fs::OpenOptions::new()
+            .read(true)
+            .custom_flags(libc::O_PATH | libc::O_NOFOLLOW)
+            .open(&path)
+        {
+            Ok(f) => f,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => {
+                problems.push(format!("{}: {e}", path.display()));
+                continue;
+            }
+        };
+        let m = file
+            .metadata()
+            .map_err(|e| BusError::Ipc(format!("{}: {e}", path.display())))?;
+        if let Some(p) = foreign(&m) {
+            problems.push(format!("{} is {p}", path.display()));
+            continue;
+        }
+        let mode = m.mode() & 0o777;
+        if mode & 0o077 != 0 {
+            use std::os::fd::AsRawFd;
+            let by_fd = format!("/proc/self/fd/{}", file.as_raw_fd());
+            std::fs::set_permissions(&by_fd, std::fs::Permissions::from_mode(mode & 0o700))
+                .map_err(|e| BusError::Ipc(format!("{} (through {by_fd}): {e}", path.display())))?;
+            changed += 1;
+        }
     }
-    changed
+    if problems.is_empty() {
+        Ok(changed)
+    } else {
+        Err(BusError::ForeignRunFiles {
+            prefix: prefix.to_string(),
+            problems,
+        })
+    }
 }
 
-/// Prefixes of lintel runs whose launcher process is gone (killed with
-/// `kill -9`, or crashed), with files still on disk.
-pub fn stale_run_prefixes() -> Vec<String> {
+/// The name, after a run's prefix, of the file whose `flock` its launcher
+/// holds for as long as the run lives.
+pub const LOCK_NAME: &str = "launcher.lock";
+
+/// Where the lock file of run `prefix` is: in `/dev/shm`, next to the run's
+/// shared memory, so every process that shares the shared memory (another
+/// PID namespace, a container with `--ipc=host`) sees the same file.
+pub fn lock_path(prefix: &str) -> std::path::PathBuf {
+    std::path::Path::new("/dev/shm").join(format!("{prefix}{LOCK_NAME}"))
+}
+
+/// A run's liveness, held by its launcher: an exclusive `flock` on
+/// [`lock_path`]. The kernel drops the lock when the launcher ends, however
+/// it ends (`kill -9` too), and a lock is the same lock in every PID
+/// namespace. A pid says nothing across namespaces: a run started in a
+/// container or under `unshare -p` has a pid that means another process, or
+/// none, outside it.
+pub struct RunLock {
+    _file: std::fs::File,
+}
+
+impl RunLock {
+    /// Take the lock of a new run `prefix`. The file is made and locked under
+    /// a temporary name, then linked to its final name, which fails if it
+    /// exists: no other process ever sees the final name unlocked, and two
+    /// runs never share a prefix.
+    pub fn acquire(prefix: &str) -> Result<RunLock, BusError> {
+        use std::os::fd::AsRawFd;
+        use std::os::unix::fs::OpenOptionsExt;
+        let path = lock_path(prefix);
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.subsec_nanos());
+        let tmp = std::path::Path::new("/dev/shm")
+            .join(format!(".lintel-lock-{}-{nanos:09}", std::process::id()));
+        let io = |what: &str, e: std::io::Error| BusError::Ipc(format!("{what}: {e}"));
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create_new(true)
+            .mode(0o600)
+            .custom_flags(libc::O_NOFOLLOW)
+            .open(&tmp)
+            .map_err(|e| io(&format!("creating {}", tmp.display()), e))?;
+        // SAFETY: flock on a descriptor this function owns.
+        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+            let e = std::io::Error::last_os_error();
+            let _ = std::fs::remove_file(&tmp);
+            return Err(io(&format!("locking {}", tmp.display()), e));
+        }
+        let linked = std::fs::hard_link(&tmp, &path);
+        let _ = std::fs::remove_file(&tmp);
+        linked.map_err(|e| io(&format!("making the run lock {}", path.display()), e))?;
+        Ok(RunLock { _file: file })
+    }
+}
+
+/// Whether run `prefix` is alive, as far as its lock tells: `Some(true)` if
+/// a process holds the lock, `Some(false)` if the lock file is there and
+/// nobody holds it (its launcher ended), `None` without a lock file (a run
+/// of a lintel from before the lock, or files of something else): then
+/// nothing can tell, and it is not treated as dead.
+pub fn run_is_alive(prefix: &str) -> Option<bool> {
+    use std::os::fd::AsRawFd;
+    use std::os::unix::fs::OpenOptionsExt;
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NOFOLLOW)
+        .open(lock_path(prefix))
+        .ok()?;
+    // A shared lock only tests: it never blocks the launcher, and is
+    // released when `file` is closed.
+    // SAFETY: flock on a descriptor this function owns.
+    let free = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_SH | libc::LOCK_NB) } == 0;
+    Some(!free)
+}
+
+/// Prefixes of lintel runs with files on disk, each with its liveness
+/// ([`run_is_alive`]).
+pub fn run_prefixes() -> Vec<(String, Option<bool>)> {
     let mut found = std::collections::BTreeSet::new();
     walk_resources(
         &mut |_, name| {
@@ -379,18 +522,29 @@ pub fn stale_run_prefixes() -> Vec<String> {
                 if let (Some(pid), Some(tag), Some(_)) = (parts.next(), parts.next(), parts.next())
                 {
                     if let Ok(pid) = pid.parse::<u32>() {
-                        if !process_alive(pid) {
-                            found.insert(run_prefix(pid, tag));
-                        }
+                        found.insert(run_prefix(pid, tag));
                     }
                 }
             }
         },
         &mut |_, _| {},
     );
-    found.into_iter().collect()
+    found
+        .into_iter()
+        .map(|p| {
+            let alive = run_is_alive(&p);
+            (p, alive)
+        })
+        .collect()
 }
 
-fn process_alive(pid: u32) -> bool {
-    std::path::Path::new(&format!("/proc/{pid}")).exists()
+/// Prefixes of lintel runs that are dead: their lock file is there and no
+/// process holds its lock (the launcher was killed with `kill -9`, or
+/// crashed). Never decided by a pid: see [`RunLock`].
+pub fn stale_run_prefixes() -> Vec<String> {
+    run_prefixes()
+        .into_iter()
+        .filter(|(_, alive)| *alive == Some(false))
+        .map(|(p, _)| p)
+        .collect()
 }

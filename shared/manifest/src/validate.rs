@@ -10,7 +10,8 @@ use std::path::Path;
 /// duplicate or badly formed ids, unknown services, external binaries that
 /// are not allowed, inputs from unknown nodes or outputs, payload type
 /// mismatches, missing required inputs, cycles, restart fields without
-/// `restart = "on-failure"`, zero replicas.
+/// `restart = "on-failure"`, zero replicas, `env` variables that load code
+/// (see [`loader_variable`]) without `allow_external_binaries`.
 pub fn validate(manifest: &Manifest) -> Vec<Problem> {
     validate_except(manifest, &HashSet::new())
 }
@@ -49,6 +50,31 @@ pub fn check_binaries(manifest: &Manifest, exe_dir: &Path) -> Vec<Problem> {
         }
     }
     problems
+}
+
+/// Nodes with more replicas than `cpus`, the CPUs a run may use: not an
+/// error (the processes take turns), but no faster than `cpus` of them, and
+/// each costs memory. Separate from [`validate`] because it depends on the
+/// machine. `"auto"` is one per CPU and never reported.
+pub fn check_replicas(manifest: &Manifest, cpus: usize) -> Vec<Problem> {
+    manifest
+        .nodes
+        .iter()
+        .filter_map(|node| match node.replicas {
+            Replicas::Count(n) if n as usize > cpus.max(1) => Some(Problem {
+                file: manifest.file.clone(),
+                location: node.locations.of("replicas"),
+                node: Some(node.id.clone()),
+                field: Some("replicas".into()),
+                kind: ProblemKind::BadReplicas,
+                message: format!(
+                    "{n} replicas on {cpus} CPU{}: they take turns on them (\"auto\" is one per CPU)",
+                    if cpus == 1 { "" } else { "s" }
+                ),
+            }),
+            _ => None,
+        })
+        .collect()
 }
 
 /// As [`validate`], but references to `dropped` ids (nodes that had parse
@@ -138,6 +164,31 @@ pub(crate) fn validate_except(manifest: &Manifest, dropped: &HashSet<String>) ->
                 None
             }
         };
+
+        // The environment: no variable that loads code, unless the manifest
+        // may run any code anyway.
+        for name in node.env.keys() {
+            let field = format!("env.{name}");
+            if name.is_empty() || name.contains('=') || name.contains('\0') {
+                push(
+                    node,
+                    &field,
+                    ProblemKind::BadEnvName,
+                    format!("{name:?} is not an environment variable name (it is empty or holds '=' or NUL)"),
+                );
+            } else if let Some(why) = loader_variable(name) {
+                if !manifest.graph.allow_external_binaries {
+                    push(
+                        node,
+                        &field,
+                        ProblemKind::LoaderVariableNotAllowed,
+                        format!(
+                            "{name} makes the process load code ({why}): it needs [graph] allow_external_binaries = true"
+                        ),
+                    );
+                }
+            }
+        }
 
         // Declared outputs of a known service must be the catalogue's.
         if let Some(info) = info {
@@ -262,13 +313,40 @@ pub(crate) fn validate_except(manifest: &Manifest, dropped: &HashSet<String>) ->
         }
 
         // Replicas and restarts.
-        if node.replicas == Replicas::Count(0) {
-            push(
+        match node.replicas {
+            Replicas::Count(0) => push(
                 node,
                 "replicas",
                 ProblemKind::BadReplicas,
                 "replicas must be at least 1 (or \"auto\")".into(),
-            );
+            ),
+            Replicas::Count(n) if n > MAX_REPLICAS => push(
+                node,
+                "replicas",
+                ProblemKind::BadReplicas,
+                crate::parse::too_many_replicas(n.into()),
+            ),
+            _ => {}
+        }
+        // One process reads what many write, or many read what one writes:
+        // a replicated node feeding a replicated node has no edge layout.
+        for (port, source) in &node.inputs {
+            if let Some(producer) = by_id.get(source.node.as_str()) {
+                if producer.replicas != Replicas::Count(1)
+                    && node.replicas != Replicas::Count(1)
+                    && producer.id != node.id
+                {
+                    push(
+                        node,
+                        &format!("inputs.{port}"),
+                        ProblemKind::BadReplicas,
+                        format!(
+                            "replicated node '{}' cannot feed replicated node '{}': give one of them replicas = 1",
+                            producer.id, node.id
+                        ),
+                    );
+                }
+            }
         }
         if node.restart != RestartPolicy::OnFailure {
             if node.locations.has("max_restarts") || node.max_restarts != DEFAULT_MAX_RESTARTS {
@@ -314,6 +392,37 @@ pub(crate) fn validate_except(manifest: &Manifest, dropped: &HashSet<String>) ->
         );
     }
     problems
+}
+
+/// Why environment variable `name` makes a process load code or choose which
+/// code it loads, if it does; `None` for an ordinary variable.
+///
+/// The list is glibc's own: the variables its dynamic loader removes from the
+/// environment of set-user-ID programs (`UNSECURE_ENVVARS` in
+/// `sysdeps/generic/unsecvars.h`), because they let whoever sets them change
+/// what a program it does not control loads or reads. Every `LD_*` name is
+/// refused, not only the ones glibc lists today, since the loader reads that
+/// family alone (`ld.so(8)`). `TMPDIR` is on glibc's list but is left out: it
+/// chooses where temporary files go and loads nothing. Names are compared
+/// without regard to case. The services spawn no program, so `PATH` is not
+/// on the list.
+pub fn loader_variable(name: &str) -> Option<&'static str> {
+    let upper = name.to_ascii_uppercase();
+    if upper.starts_with("LD_") {
+        return Some("read by the dynamic loader (ld.so), e.g. LD_PRELOAD and LD_AUDIT load any shared library into the process");
+    }
+    Some(match upper.as_str() {
+        "GLIBC_TUNABLES" => "parsed by the dynamic loader before the program starts, and chooses the libraries' hardware variants",
+        "GCONV_PATH" => "iconv loads its conversion modules (shared libraries) from it",
+        "GETCONF_DIR" => "getconf runs the programs found there",
+        "LOCPATH" | "NLSPATH" => "libc loads locale data and message catalogues from it",
+        "MALLOC_TRACE" => "malloc writes its trace to the file it names",
+        "HOSTALIASES" | "LOCALDOMAIN" | "RES_OPTIONS" | "RESOLV_HOST_CONF" | "NIS_PATH" => {
+            "it redirects libc's name resolution"
+        }
+        "TZDIR" => "libc loads time-zone files from it",
+        _ => return None,
+    })
 }
 
 fn port_list(ports: &[crate::catalogue::Port]) -> String {

@@ -442,3 +442,95 @@ fn bad_cpu_lists() {
     let m = parse_manifest(&text, Path::new(FILE)).expect("loads");
     assert_eq!(m.nodes[0].cpus, vec![0, 1023]);
 }
+
+#[test]
+fn loader_variables_need_allow_external_binaries() {
+    let text = format!(
+        "{SOURCE}env = {{ RUST_LOG = \"info\", LD_PRELOAD = \"/tmp/evil.so\", ld_audit = \"/tmp/a.so\", GCONV_PATH = \"/tmp\", GLIBC_TUNABLES = \"x\" }}\n"
+    );
+    assert_eq!(
+        problems(&text),
+        vec![
+            "launch/x.toml:4:41: node 'segment-source', field 'env.LD_PRELOAD': LD_PRELOAD makes the process load code (read by the dynamic loader (ld.so), e.g. LD_PRELOAD and LD_AUDIT load any shared library into the process): it needs [graph] allow_external_binaries = true",
+            "launch/x.toml:4:68: node 'segment-source', field 'env.ld_audit': ld_audit makes the process load code (read by the dynamic loader (ld.so), e.g. LD_PRELOAD and LD_AUDIT load any shared library into the process): it needs [graph] allow_external_binaries = true",
+            "launch/x.toml:4:94: node 'segment-source', field 'env.GCONV_PATH': GCONV_PATH makes the process load code (iconv loads its conversion modules (shared libraries) from it): it needs [graph] allow_external_binaries = true",
+            "launch/x.toml:4:119: node 'segment-source', field 'env.GLIBC_TUNABLES': GLIBC_TUNABLES makes the process load code (parsed by the dynamic loader before the program starts, and chooses the libraries' hardware variants): it needs [graph] allow_external_binaries = true",
+        ]
+    );
+    assert_eq!(kinds(&text), vec![ProblemKind::LoaderVariableNotAllowed; 4]);
+    // Allowed when the manifest may run any binary anyway.
+    assert_eq!(
+        problems(&format!(
+            "[graph]\nallow_external_binaries = true\n\n{text}"
+        )),
+        Vec::<String>::new()
+    );
+    // An ordinary variable, and TMPDIR (it loads nothing), pass.
+    assert_eq!(
+        problems(&format!(
+            "{SOURCE}env = {{ RUST_LOG = \"info\", TMPDIR = \"/tmp\" }}\n"
+        )),
+        Vec::<String>::new()
+    );
+}
+
+#[test]
+fn env_names_with_an_equals_sign_are_refused() {
+    // "LD_PRELOAD=/tmp/evil.so" = "" would reach the process as LD_PRELOAD.
+    let text = format!(
+        "[graph]\nallow_external_binaries = true\n{SOURCE}env = {{ \"LD_PRELOAD=/tmp/evil.so\" = \"\", \"\" = \"x\" }}\n"
+    );
+    assert_eq!(
+        kinds(&text),
+        vec![ProblemKind::BadEnvName, ProblemKind::BadEnvName]
+    );
+    assert!(
+        problems(&text)[0].contains("field 'env.LD_PRELOAD=/tmp/evil.so'"),
+        "{:?}",
+        problems(&text)
+    );
+}
+
+#[test]
+fn replicas_beyond_what_the_bus_sets_up() {
+    for value in ["65", "10000", "4294967296"] {
+        let text = format!("{SOURCE}replicas = {value}\n");
+        assert_eq!(
+            problems(&text),
+            vec![format!(
+                "launch/x.toml:4:12: node 'segment-source', field 'replicas': replicas = {value} is more than the bus allows: at most 64 processes of one node (each edge is set up for 64 publishers)"
+            )]
+        );
+    }
+    assert_eq!(
+        problems(&format!("{SOURCE}replicas = 64\n")),
+        Vec::<String>::new()
+    );
+    // "auto" is one per core, at most the same limit.
+    assert_eq!(manifest::Replicas::Auto.count(1000), 64);
+    assert_eq!(manifest::Replicas::Auto.count(0), 1);
+}
+
+#[test]
+fn a_replicated_node_cannot_feed_a_replicated_node() {
+    let text = "[[node]]\nid = \"src\"\nservice = \"segment-source\"\nreplicas = 2\n\n[[node]]\nid = \"features\"\nservice = \"feature-builder\"\ninputs = { segments = \"src/segments\" }\nreplicas = \"auto\"\n";
+    assert_eq!(
+        problems(text),
+        vec!["launch/x.toml:9:23: node 'features', field 'inputs.segments': replicated node 'src' cannot feed replicated node 'features': give one of them replicas = 1"]
+    );
+}
+
+#[test]
+fn more_replicas_than_cpus_is_a_warning() {
+    let text = format!("{SOURCE}replicas = 8\n");
+    let m = manifest::parse_manifest(&text, Path::new(FILE)).unwrap();
+    let w: Vec<String> = manifest::check_replicas(&m, 2)
+        .iter()
+        .map(|p| p.to_string())
+        .collect();
+    assert_eq!(
+        w,
+        vec!["launch/x.toml:4:12: node 'segment-source', field 'replicas': 8 replicas on 2 CPUs: they take turns on them (\"auto\" is one per CPU)"]
+    );
+    assert!(manifest::check_replicas(&m, 8).is_empty());
+}
