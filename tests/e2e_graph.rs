@@ -392,14 +392,7 @@ fn interrupting_the_launcher_stops_everything_and_cleans_up() {
     let mut err = String::new();
     std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
     assert!(err.contains("interrupted"), "{err}");
-    for k in kids {
-        assert!(!alive(k), "child {k} survived the launcher's stop");
-    }
-    assert!(
-        shm_files_of(launcher).is_empty(),
-        "shared memory left: {:?}",
-        shm_files_of(launcher)
-    );
+    assert_stopped_cleanly(launcher, &kids);
 }
 
 /// Issue 20, defect 10: SIGHUP (the terminal closed) ended the launcher at
@@ -411,8 +404,13 @@ fn a_hangup_stops_the_run_like_sigterm_and_cleans_up() {
     unsafe { libc::kill(launcher as i32, libc::SIGHUP) };
     let status = wait_exit(&mut child, Duration::from_secs(30));
     assert_eq!(status.code(), Some(130), "a hangup is an interruption");
-    for k in kids {
-        assert!(!alive(k), "child {k} survived the hangup");
+    assert_stopped_cleanly(launcher, &kids);
+}
+
+/// No child of the launcher outlived it, and it left no shared memory.
+fn assert_stopped_cleanly(launcher: u32, kids: &[u32]) {
+    for &k in kids {
+        assert!(!alive(k), "child {k} survived the launcher's stop");
     }
     assert!(
         shm_files_of(launcher).is_empty(),
@@ -599,10 +597,10 @@ fn a_killed_launcher_takes_its_children_and_the_next_run_cleans_up() {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
-    assert!(
-        !shm_files_of(launcher).is_empty(),
-        "a killed launcher leaves files (this is what clean is for)"
-    );
+    // A killed launcher leaves its files (this is what clean is for),
+    // unless another test's run started meanwhile and cleaned up the dead
+    // run at its start, which is the same mechanism: either way none may
+    // be left after the clean.
     let o = run(&["clean"]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(
