@@ -530,10 +530,25 @@ fn a_clean_outside_leaves_a_live_run_in_a_pid_namespace_alone() {
         return;
     }
     let out = tmp("pidns-inside");
-    // The launcher's pid inside: one that no process has outside.
-    let pid = (20_000..32_000)
-        .find(|p| !Path::new(&format!("/proc/{p}")).exists())
-        .unwrap();
+    // The launcher's pid inside: one that no process has outside, and that
+    // the outer pid counter will not reach while the test runs (other
+    // tests start processes meanwhile): free, and behind the counter.
+    let read = |f: &str| -> u32 {
+        std::fs::read_to_string(f)
+            .ok()
+            .and_then(|t| t.trim().parse().ok())
+            .unwrap_or(32_768)
+    };
+    let (last, max) = (
+        read("/proc/sys/kernel/ns_last_pid"),
+        read("/proc/sys/kernel/pid_max"),
+    );
+    let free = |p: &u32| !Path::new(&format!("/proc/{p}")).exists();
+    let pid = (1_000..last.saturating_sub(2_000))
+        .rev()
+        .find(free)
+        .or_else(|| (last + 20_000..max).rev().find(free))
+        .expect("a free pid behind the pid counter");
     let script = format!(
         "echo {} > /proc/sys/kernel/ns_last_pid; {} run -q --recording recordings/corridor.mcap --rate 1 --loop --out {}",
         pid - 1,
