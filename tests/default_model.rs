@@ -44,9 +44,9 @@ fn the_default_model_is_complete_and_says_how_it_was_made() {
     assert!(!made_by.contains("recordings/office"), "{made_by}");
     assert!(!made_by.contains("recordings/corridor"), "{made_by}");
     assert!(!made_by.contains("eval-simulated"), "{made_by}");
-    // No path of the machine it was made on.
+    // No absolute path: the command runs from any clone's root.
     assert!(
-        !made_by.contains("/work/") && !made_by.contains("/tmp/"),
+        !made_by.split_whitespace().any(|w| w.starts_with('/')),
         "{made_by}"
     );
 }
