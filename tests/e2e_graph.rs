@@ -345,6 +345,20 @@ fn a_killed_worker_is_restarted_and_the_labels_are_the_same() {
     assert!(shm_files_of(launcher).is_empty());
 }
 
+/// Waits until all seven processes of the launcher's graph are up, and a
+/// little more for them to connect.
+fn wait_for_graph(launcher: u32) {
+    let start = Instant::now();
+    while children_of(launcher).len() < 7 {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the graph did not start"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(600));
+}
+
 /// A looped real-time replay, once all seven of its processes are up:
 /// the launcher and the pids of its children.
 fn start_endless_replay(name: &str, stderr: Stdio) -> (Child, Vec<u32>) {
@@ -366,15 +380,7 @@ fn start_endless_replay(name: &str, stderr: Stdio) -> (Child, Vec<u32>) {
         .spawn()
         .unwrap();
     let launcher = child.id();
-    let start = Instant::now();
-    while children_of(launcher).len() < 7 {
-        assert!(
-            start.elapsed() < Duration::from_secs(30),
-            "the graph did not start"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    std::thread::sleep(Duration::from_millis(600));
+    wait_for_graph(launcher);
     let kids = children_of(launcher).into_iter().map(|(p, _)| p).collect();
     (child, kids)
 }
@@ -440,15 +446,7 @@ fn a_tiny_rate_does_not_make_the_scan_reader_deaf() {
         .spawn()
         .unwrap();
     let launcher = child.id();
-    let start = Instant::now();
-    while children_of(launcher).len() < 7 {
-        assert!(
-            start.elapsed() < Duration::from_secs(30),
-            "the graph did not start"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    std::thread::sleep(Duration::from_millis(600));
+    wait_for_graph(launcher);
     // SIGTERM to the scan reader itself: it stops within its pacing slice.
     let reader = children_of(launcher)
         .into_iter()
