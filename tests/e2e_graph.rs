@@ -345,6 +345,223 @@ fn a_killed_worker_is_restarted_and_the_labels_are_the_same() {
     assert!(shm_files_of(launcher).is_empty());
 }
 
+/// A segment-map manifest whose map workers get `extra` arguments (testing aids).
+fn worker_aid_manifest(dir: &Path, name: &str, extra: &[&str]) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("launch/segments.toml")).unwrap();
+    assert!(
+        text.contains(WORKER_ARGS),
+        "the manifest's map worker args changed"
+    );
+    let mut args = vec![
+        "--model".to_string(),
+        root()
+            .join("launch/models/default.cralc")
+            .display()
+            .to_string(),
+    ];
+    args.extend(extra.iter().map(|a| a.to_string()));
+    let text = text.replace(WORKER_ARGS, &format!("args = {args:?}"));
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// The labels of a fault-free run of `l.map` with 2 workers (under
+/// `manifest`, or the shipped segment-map manifest).
+fn reference_labels_of_l(work: &Path, manifest: Option<&Path>) -> Vec<u8> {
+    let out = work.join("reference");
+    let default = root().join("launch/segments.toml");
+    let o = run(&[
+        "run",
+        "--manifest",
+        manifest.unwrap_or(&default).to_str().unwrap(),
+        "-q",
+        "--segments",
+        "../shared/datasets/radish-rm/l.map",
+        "--scale",
+        "10",
+        "--workers",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    std::fs::read(latest(&out).join("labels.json")).unwrap()
+}
+
+/// Runs `l.map` with 2 workers under `manifest`; the run must succeed within
+/// `limit` with the reference labels. Returns its stderr and wall time.
+fn run_l_expecting(
+    manifest: &Path,
+    out: &Path,
+    reference: &[u8],
+    limit: Duration,
+) -> (String, Duration) {
+    let t = Instant::now();
+    let o = run(&[
+        "run",
+        "-q",
+        "--manifest",
+        manifest.to_str().unwrap(),
+        "--segments",
+        "../shared/datasets/radish-rm/l.map",
+        "--scale",
+        "10",
+        "--workers",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let wall = t.elapsed();
+    let err = text(&o);
+    assert!(o.status.success(), "the run failed: {err}");
+    assert!(
+        wall < limit,
+        "the run took {wall:?} (limit {limit:?}): {err}"
+    );
+    let got = std::fs::read(latest(out).join("labels.json")).unwrap();
+    assert!(
+        got == reference,
+        "labels differ from the fault-free run: {err}"
+    );
+    (err, wall)
+}
+
+#[test]
+fn a_worker_hung_mid_run_loses_its_partitions_and_is_restarted_with_the_same_labels() {
+    let work = tmp("hang-worker");
+    let manifest = slow_manifest(&work, 300);
+    let reference = reference_labels_of_l(&work, Some(&manifest));
+    let out = work.join("hung");
+    let t = Instant::now();
+    let mut child = lintel()
+        .args([
+            "run",
+            "-q",
+            "--manifest",
+            manifest.to_str().unwrap(),
+            "--segments",
+            "../shared/datasets/radish-rm/l.map",
+            "--scale",
+            "10",
+            "--workers",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let launcher = child.id();
+    let mut pipe = child.stderr.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = std::io::Read::read_to_string(&mut pipe, &mut s);
+        s
+    });
+    // Once both workers are at work (each partition takes 300 ms), stop one.
+    let victim = loop {
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "no map worker appeared"
+        );
+        let workers: Vec<u32> = children_of(launcher)
+            .into_iter()
+            .filter(|(_, c)| c.starts_with("map-worker"))
+            .map(|(p, _)| p)
+            .collect();
+        if workers.len() == 2 && out.join("latest").exists() {
+            std::thread::sleep(Duration::from_millis(700));
+            break workers[0];
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    unsafe { libc::kill(victim as i32, libc::SIGSTOP) };
+    let status = wait_exit(&mut child, Duration::from_secs(60));
+    let wall = t.elapsed();
+    let err = reader.join().unwrap();
+    assert!(status.success(), "the run with a hung worker failed: {err}");
+    assert!(
+        err.contains("past their deadline"),
+        "its partitions went to the other worker: {err}"
+    );
+    assert!(
+        err.contains("reporting it as stalled"),
+        "the hung worker was reported: {err}"
+    );
+    assert!(
+        err.contains("restarting it now"),
+        "the launcher restarted it: {err}"
+    );
+    assert!(!alive(victim), "the hung worker is gone");
+    let got = std::fs::read(latest(&out).join("labels.json")).unwrap();
+    assert!(got == reference, "labels differ after a worker hung: {err}");
+    let p = stats(&latest(&out), "partitioner");
+    assert!(
+        p["counters"]["deadline_redispatched"].as_u64().unwrap() >= 1,
+        "{p}"
+    );
+    assert_eq!(p["counters"]["stalled_workers"].as_u64(), Some(1), "{p}");
+    // Bounded: a few deadlines of a 300 ms partition, not a stall.
+    assert!(
+        wall < Duration::from_secs(40),
+        "the run took {wall:?}: {err}"
+    );
+    assert!(shm_files_of(launcher).is_empty());
+}
+
+#[test]
+fn a_worker_hung_at_start_does_not_hold_up_the_run() {
+    let work = tmp("hang-at-start");
+    let reference = reference_labels_of_l(&work, None);
+    let marker = work.join("stopped-once");
+    let manifest = worker_aid_manifest(
+        &work,
+        "hang-start.toml",
+        &["--stop-once-at-start", marker.to_str().unwrap()],
+    );
+    let (err, _) = run_l_expecting(
+        &manifest,
+        &work.join("run"),
+        &reference,
+        Duration::from_secs(28),
+    );
+    assert!(marker.exists(), "a worker stopped itself");
+    assert!(
+        err.contains("has not greeted"),
+        "the silent worker was reported: {err}"
+    );
+    assert!(err.contains("restarting it now"), "and restarted: {err}");
+}
+
+#[test]
+fn a_worker_hung_at_the_end_is_restarted_and_the_run_ends() {
+    let work = tmp("hang-at-end");
+    let reference = reference_labels_of_l(&work, None);
+    let marker = work.join("stopped-once");
+    let manifest = worker_aid_manifest(
+        &work,
+        "hang-end.toml",
+        &["--stop-once-at-end", marker.to_str().unwrap()],
+    );
+    let (err, _) = run_l_expecting(
+        &manifest,
+        &work.join("run"),
+        &reference,
+        Duration::from_secs(28),
+    );
+    assert!(marker.exists(), "a worker stopped itself");
+    assert!(
+        err.contains("has not ended its stream"),
+        "the silent worker was reported: {err}"
+    );
+    assert!(
+        err.contains("ending its stream again"),
+        "its new incarnation got the end: {err}"
+    );
+}
+
 /// Waits until all seven processes of the launcher's graph are up, and a
 /// little more for them to connect.
 fn wait_for_graph(launcher: u32) {

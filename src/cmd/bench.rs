@@ -40,6 +40,8 @@ pub enum Which {
     Scale(ScaleArgs),
     /// A long looped replay: memory and shared memory over time, drops at the end.
     Soak(SoakArgs),
+    /// A map worker hung (SIGSTOP) mid-run against the fault-free run.
+    Hang(super::bench_hang::HangArgs),
 }
 
 #[derive(clap::Args)]
@@ -162,6 +164,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Which::Stitch(a) => run_stitch(a),
         Which::Scale(a) => run_scale(a),
         Which::Soak(a) => run_soak(a),
+        Which::Hang(a) => super::bench_hang::run_hang(a),
     }
 }
 
@@ -451,7 +454,7 @@ fn summarise<T: Copy + Into<i128>>(v: &[T]) -> Summary {
     }
 }
 
-fn load_average() -> String {
+pub(crate) fn load_average() -> String {
     std::fs::read_to_string("/proc/loadavg")
         .map(|s| s.trim().to_string())
         .unwrap_or_else(|_| "unknown".into())
@@ -581,7 +584,7 @@ fn replay(a: &IpcArgs, graphs: &[(String, PathBuf)]) -> anyhow::Result<Vec<Repla
     Ok(rows)
 }
 
-fn tempdir() -> anyhow::Result<PathBuf> {
+pub(crate) fn tempdir() -> anyhow::Result<PathBuf> {
     let dir = std::env::temp_dir().join(format!("lintel-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     Ok(dir)
@@ -896,7 +899,7 @@ struct ScaleRow {
     code: i32,
 }
 
-fn read_run_stats(dir: &Path) -> anyhow::Result<Vec<bus::NodeStats>> {
+pub(crate) fn read_run_stats(dir: &Path) -> anyhow::Result<Vec<bus::NodeStats>> {
     let mut v = Vec::new();
     for e in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
         let p = e?.path();
@@ -905,6 +908,39 @@ fn read_run_stats(dir: &Path) -> anyhow::Result<Vec<bus::NodeStats>> {
         }
     }
     Ok(v)
+}
+
+/// The simulated campus of about `target` segments in `maps_dir` (made
+/// with `lintel simulate` unless it is there already).
+pub(crate) fn simulated_campus(
+    exe: &Path,
+    maps_dir: &Path,
+    target: usize,
+) -> anyhow::Result<PathBuf> {
+    let corridors = target.div_ceil(CAMPUS_SEGMENTS_PER_CORRIDOR).max(1);
+    let map = maps_dir.join(format!("campus-{corridors}.csv"));
+    if !map.exists() {
+        eprintln!("bench: simulating a campus of {corridors} corridors...");
+        let st = Command::new(&exe)
+            .args([
+                "simulate",
+                "--layout",
+                "campus",
+                "--seed",
+                "1",
+                "--corridors",
+            ])
+            .arg(corridors.to_string())
+            .arg("--segments-out")
+            .arg(&map)
+            .stdout(Stdio::null())
+            .status()
+            .context("running lintel simulate")?;
+        if !st.success() {
+            bail!("lintel simulate failed with {st}");
+        }
+    }
+    Ok(map)
 }
 
 fn run_scale(a: ScaleArgs) -> anyhow::Result<ExitCode> {
@@ -917,28 +953,7 @@ fn run_scale(a: ScaleArgs) -> anyhow::Result<ExitCode> {
     let load_before = load_average();
     for &target in &a.segments {
         let corridors = target.div_ceil(CAMPUS_SEGMENTS_PER_CORRIDOR).max(1);
-        let map = maps_dir.join(format!("campus-{corridors}.csv"));
-        if !map.exists() {
-            eprintln!("scale: simulating a campus of {corridors} corridors...");
-            let st = Command::new(&exe)
-                .args([
-                    "simulate",
-                    "--layout",
-                    "campus",
-                    "--seed",
-                    "1",
-                    "--corridors",
-                ])
-                .arg(corridors.to_string())
-                .arg("--segments-out")
-                .arg(&map)
-                .stdout(Stdio::null())
-                .status()
-                .context("running lintel simulate")?;
-            if !st.success() {
-                bail!("lintel simulate failed with {st}");
-            }
-        }
+        let map = simulated_campus(&exe, &maps_dir, target)?;
         let mut counts: Vec<usize> = a.workers.clone();
         if target > a.all_workers_up_to {
             counts = counts.iter().copied().max().into_iter().collect();

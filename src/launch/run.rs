@@ -417,6 +417,10 @@ fn run_processes(
     let mut stopping: Option<(Instant, u8)> = None;
     let mut interrupted = false;
     let mut memory = super::supervisor::MemorySampler::default();
+    let mut stalled_kills = 0u64;
+    // Killed because they stalled: restarted without the crash-loop delay
+    // (a stall is not a crash loop; its deadline already took its time).
+    let mut stall_killed: std::collections::BTreeSet<String> = Default::default();
     while !sup.is_empty() {
         memory.sample(&sup.pids());
         if bus::signal::stop_requested() && stopping.is_none() {
@@ -443,6 +447,18 @@ fn run_processes(
                 }
             }
         }
+        if stopping.is_none() {
+            for r in sup.stall_reports() {
+                if let Some(pid) = sup.kill_stalled(&r.instance, r.pid) {
+                    eprintln!(
+                        "lintel: node '{}' (pid {pid}) stalled, as '{}' reports: killing it (its restart policy applies)",
+                        r.instance, r.by
+                    );
+                    stalled_kills += 1;
+                    stall_killed.insert(r.instance.clone());
+                }
+            }
+        }
         let Some((end, spec)) = sup.next_exit(Duration::from_millis(100)) else {
             continue;
         };
@@ -466,6 +482,17 @@ fn run_processes(
             }
         }
         let restart_ok = matches!(spec.restart, Restart::OnFailure { max_restarts, .. } if end.restarts < max_restarts);
+        let was_stalled = stall_killed.remove(&end.instance_id);
+        if !ok && restart_ok && stopping.is_none() && was_stalled {
+            eprintln!(
+                "lintel: node '{}' killed after it stalled; restarting it now",
+                end.instance_id
+            );
+            let id = end.instance_id.clone();
+            sup.restart(spec, end.restarts + 1)
+                .with_context(|| format!("restarting '{id}'"))?;
+            continue;
+        }
         if !ok && restart_ok && stopping.is_none() {
             if let Restart::OnFailure { delay, .. } = spec.restart {
                 eprintln!(
@@ -539,7 +566,11 @@ fn run_processes(
         }
         let launcher = bus::NodeStats {
             instance_id: "lintel-launcher".into(),
-            counters: [("run_peak_pss_kib".to_string(), memory.peak_kib)].into(),
+            counters: [
+                ("run_peak_pss_kib".to_string(), memory.peak_kib),
+                ("stalled_kills".to_string(), stalled_kills),
+            ]
+            .into(),
             ..Default::default()
         };
         let _ = launcher.write(&run_dir.join("lintel-launcher.stats.json"));

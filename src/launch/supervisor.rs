@@ -93,6 +93,18 @@ pub struct Supervisor {
     colour: bool,
     order: Vec<String>,
     progress: Option<indicatif::ProgressBar>,
+    stalls_tx: Sender<StallReport>,
+    stalls_rx: Receiver<StallReport>,
+}
+
+/// A node's report that another node of the run has stalled
+/// ([`bus::stall_report`]).
+#[derive(Debug, Clone)]
+pub struct StallReport {
+    /// The node that reported it.
+    pub by: String,
+    pub instance: String,
+    pub pid: Option<u32>,
 }
 
 /// The replay progress bar on the launcher's terminal (fed by the scan
@@ -141,7 +153,10 @@ pub fn allowed_cpus() -> Vec<usize> {
 impl Supervisor {
     pub fn new(log_dir: &Path, quiet: bool) -> Supervisor {
         let (exits_tx, exits_rx) = crossbeam_channel::unbounded();
+        let (stalls_tx, stalls_rx) = crossbeam_channel::unbounded();
         Supervisor {
+            stalls_tx,
+            stalls_rx,
             log_dir: log_dir.to_path_buf(),
             running: BTreeMap::new(),
             exits_tx,
@@ -240,9 +255,11 @@ impl Supervisor {
             let use_colour = self.colour;
             let colour = colour.to_string();
             let progress = self.progress.clone();
+            let stalls = self.stalls_tx.clone();
             std::thread::spawn(move || {
                 pump_lines(
                     stream, &id, is_err, &log, &terminal, quiet, use_colour, &colour, progress,
+                    &stalls,
                 )
             });
         }
@@ -300,6 +317,27 @@ impl Supervisor {
         self.start_with_restarts(spec, restarts)
     }
 
+    /// Stall reports that arrived since the last call.
+    pub fn stall_reports(&self) -> Vec<StallReport> {
+        self.stalls_rx.try_iter().collect()
+    }
+
+    /// Kill a stalled child's process group with SIGKILL (its restart policy
+    /// then applies, as for a crash). Only a running child of this run, and
+    /// only the incarnation reported when the report names a pid: a report
+    /// that arrives after a restart never kills the new process.
+    pub fn kill_stalled(&self, instance: &str, pid: Option<u32>) -> Option<u32> {
+        let r = self.running.get(instance)?;
+        if pid.is_some_and(|p| p != r.pid) {
+            return None;
+        }
+        // SAFETY: plain syscall; the pgid equals the child's pid (setpgid(0, 0)).
+        unsafe {
+            libc::kill(-(r.pid as i32), libc::SIGKILL);
+        }
+        Some(r.pid)
+    }
+
     /// Signal every running child's process group.
     pub fn signal_all(&self, sig: i32) {
         for r in self.running.values() {
@@ -322,6 +360,7 @@ fn pump_lines(
     use_colour: bool,
     colour: &str,
     progress: Option<indicatif::ProgressBar>,
+    stalls: &Sender<StallReport>,
 ) {
     let reader = BufReader::new(stream);
     for line in reader.split(b'\n') {
@@ -338,6 +377,13 @@ fn pump_lines(
                 pb.set_position(done);
             }
             continue;
+        }
+        if let Some((instance, pid)) = bus::parse_stall_report(&text) {
+            let _ = stalls.send(StallReport {
+                by: id.to_string(),
+                instance,
+                pid,
+            });
         }
         if let Ok(mut f) = log.lock() {
             let _ = writeln!(f, "{text}");

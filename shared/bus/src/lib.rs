@@ -204,3 +204,41 @@ impl Node {
         Ok(stats)
     }
 }
+
+/// The line a node writes on stderr to tell the launcher that another node
+/// of the run (`instance`, process `pid` if known) has stalled: the launcher
+/// owns the processes, so it kills that one and its restart policy applies.
+pub fn stall_report(instance: &str, pid: Option<u32>) -> String {
+    format!("@stalled {instance} {}", pid.unwrap_or(0))
+}
+
+/// The instance and pid of a [`stall_report`] line.
+pub fn parse_stall_report(line: &str) -> Option<(String, Option<u32>)> {
+    let rest = line.strip_prefix("@stalled ")?;
+    let mut it = rest.split_whitespace();
+    let instance = it.next()?.to_string();
+    let pid: u32 = it.next()?.parse().ok()?;
+    if it.next().is_some() {
+        return None;
+    }
+    Some((instance, (pid != 0).then_some(pid)))
+}
+
+#[cfg(test)]
+mod stall_report_tests {
+    #[test]
+    fn a_stall_report_reads_back() {
+        let l = super::stall_report("map-worker.1", Some(42));
+        assert_eq!(
+            super::parse_stall_report(&l),
+            Some(("map-worker.1".to_string(), Some(42)))
+        );
+        let l = super::stall_report("map-worker.0", None);
+        assert_eq!(
+            super::parse_stall_report(&l),
+            Some(("map-worker.0".to_string(), None))
+        );
+        assert_eq!(super::parse_stall_report("@stalled x y"), None);
+        assert_eq!(super::parse_stall_report("stalled x 1"), None);
+    }
+}

@@ -206,6 +206,12 @@ impl<P: Payload> Input<P> {
         self.ended.len() as u32 >= self.spec.publishers
     }
 
+    /// Whether publisher `index` (a replica of the producing node) has
+    /// ended its stream.
+    pub fn has_ended(&self, index: u32) -> bool {
+        self.ended.contains(&index)
+    }
+
     /// Block until the next event.
     pub fn recv(&mut self) -> Result<Event<P>, BusError> {
         loop {
@@ -470,6 +476,15 @@ impl<P: Payload> Output<P> {
     /// Number of downstream services (replicas this output fans out to).
     pub fn targets(&self) -> usize {
         self.targets.len()
+    }
+
+    /// The instance id of target `k`'s consumer, if the run named it.
+    pub fn target_instance(&self, k: usize) -> Option<&str> {
+        self.spec
+            .wake
+            .get(k)
+            .map(String::as_str)
+            .filter(|s| !s.is_empty())
     }
 
     /// Forget target `k`'s handshake: its consumer was restarted, so the next
@@ -845,39 +860,66 @@ impl<P: Payload> Output<P> {
         }
         for k in 0..self.targets.len() {
             self.connect_pumping(k, pump)?;
-            let seq = self.seq[k];
-            let env = Envelope {
-                kind: EnvelopeKind::End as u32,
-                publisher: self.publisher_index,
-                seq,
-                checksum: 0,
-            };
-            match &mut self.targets[k] {
-                Target::Ipc {
-                    publisher, waker, ..
-                } => {
-                    let mut h = P::Header::default();
-                    *h.envelope_mut() = env;
-                    let s = publisher.loan_slice_uninit(0).map_err(ipc_err)?;
-                    let mut s = s.write_from_fn(|_| P::Item::default());
-                    *s.user_header_mut() = h;
-                    s.send().map_err(ipc_err)?;
-                    if let Some(w) = waker {
-                        let _ = w.notify();
-                    }
-                }
-                Target::Local { tx, wake } => {
-                    let _ = tx.send(LocalMsg::End {
-                        publisher: self.publisher_index,
-                        batches: seq,
-                    });
-                    let _ = wake.try_send(());
-                }
-            }
+            self.send_end(k)?;
         }
         self.closed = true;
         let _ = &self.node_ipc;
         Ok(())
+    }
+}
+
+impl<P: Payload> Output<P> {
+    fn send_end(&mut self, k: usize) -> Result<(), BusError> {
+        let seq = self.seq[k];
+        let env = Envelope {
+            kind: EnvelopeKind::End as u32,
+            publisher: self.publisher_index,
+            seq,
+            checksum: 0,
+        };
+        match &mut self.targets[k] {
+            Target::Ipc {
+                publisher, waker, ..
+            } => {
+                let mut h = P::Header::default();
+                *h.envelope_mut() = env;
+                let s = publisher.loan_slice_uninit(0).map_err(ipc_err)?;
+                let mut s = s.write_from_fn(|_| P::Item::default());
+                *s.user_header_mut() = h;
+                s.send().map_err(ipc_err)?;
+                if let Some(w) = waker {
+                    let _ = w.notify();
+                }
+            }
+            Target::Local { tx, wake } => {
+                let _ = tx.send(LocalMsg::End {
+                    publisher: self.publisher_index,
+                    batches: seq,
+                });
+                let _ = wake.try_send(());
+            }
+        }
+        Ok(())
+    }
+
+    /// After the stream was closed, end it once more on target `k` alone:
+    /// its consumer was restarted after the close (or greeted only then)
+    /// and has not seen the end. Greets the new consumer first, calling
+    /// `pump` while it answers (as [`Output::send_to_pumping`]).
+    pub fn end_again_pumping(
+        &mut self,
+        k: usize,
+        pump: &mut dyn FnMut() -> Result<(), BusError>,
+    ) -> Result<(), BusError> {
+        if k >= self.targets.len() {
+            return Err(BusError::Port {
+                port: self.port.clone(),
+                problem: format!("no target {k} (the output has {})", self.targets.len()),
+            });
+        }
+        self.reconnect(k);
+        self.connect_pumping(k, pump)?;
+        self.send_end(k)
     }
 }
 

@@ -74,19 +74,34 @@ pub struct Stitcher {
     partitions: BTreeMap<u64, (u32, Vec<WireLabel>)>,
     workers: std::collections::BTreeSet<u32>,
     batches: u64,
+    late_answers: u64,
 }
 
 impl Stitcher {
+    /// One partition's answer. A second answer of the same partition and
+    /// revision (a partition sent again after a deadline) is a late one: the
+    /// first stands, and the late one is counted.
     pub fn add(&mut self, partition: u64, revision: u32, worker: u32, labels: &[WireLabel]) {
         self.batches += 1;
         self.workers.insert(worker);
-        let e = self
-            .partitions
-            .entry(partition)
-            .or_insert((revision, Vec::new()));
-        if revision >= e.0 {
-            *e = (revision, labels.to_vec());
+        match self.partitions.entry(partition) {
+            std::collections::btree_map::Entry::Vacant(v) => {
+                v.insert((revision, labels.to_vec()));
+            }
+            std::collections::btree_map::Entry::Occupied(mut o) => {
+                let e = o.get_mut();
+                if revision > e.0 {
+                    *e = (revision, labels.to_vec());
+                } else if revision == e.0 {
+                    self.late_answers += 1;
+                }
+            }
         }
+    }
+
+    /// Answers that came after the first of the same partition and revision.
+    pub fn late_answers(&self) -> u64 {
+        self.late_answers
     }
 
     pub fn partitions(&self) -> usize {
@@ -108,6 +123,7 @@ impl Stitcher {
             partitions: BTreeMap::new(),
             workers: self.workers.clone(),
             batches: self.batches,
+            late_answers: self.late_answers,
         };
         let mut missing = Vec::new();
         for p in plan {
@@ -330,6 +346,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     node.count("segments", out.len() as u64);
     node.count("partitions", stitcher.partitions() as u64);
     node.count("solve_ns", solve_ns);
+    node.count("late_answers", stitcher.late_answers());
     print!("{}", summary.render());
     Ok(())
 }
@@ -515,6 +532,16 @@ mod tests {
         assert_eq!(label_from_wire(s.stitch()[0].2.label), Some(Label::Wall));
         s.add(0, 2, 0, &[label(1, Label::Other, true, 1.0)]);
         assert_eq!(label_from_wire(s.stitch()[0].2.label), Some(Label::Other));
+        assert_eq!(s.late_answers(), 0);
+    }
+
+    #[test]
+    fn a_late_answer_of_the_same_revision_is_counted_and_the_first_stands() {
+        let mut s = Stitcher::default();
+        s.add(7, 1, 0, &[label(1, Label::Wall, true, 1.0)]);
+        s.add(7, 1, 1, &[label(1, Label::Door, true, 1.0)]);
+        assert_eq!(label_from_wire(s.stitch()[0].2.label), Some(Label::Wall));
+        assert_eq!(s.late_answers(), 1);
     }
 
     #[test]

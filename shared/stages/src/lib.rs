@@ -14,6 +14,7 @@ use clap::Parser;
 
 pub mod classify;
 pub mod convert;
+pub mod dispatch;
 pub mod feature_builder;
 pub mod features_wire;
 pub mod label_aggregator;

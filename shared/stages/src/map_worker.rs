@@ -31,6 +31,29 @@ pub struct Args {
     /// Testing aid: sleep this many milliseconds per partition (a slow worker).
     #[arg(long, default_value_t = 0)]
     pub delay_ms: u64,
+    /// Testing aid: the first worker to create this file stops itself
+    /// (SIGSTOP) before it greets the partitioner (a worker hung at start).
+    #[arg(long)]
+    pub stop_once_at_start: Option<PathBuf>,
+    /// Testing aid: the first worker to create this file stops itself
+    /// (SIGSTOP) when its input ends, before it ends its own streams.
+    #[arg(long)]
+    pub stop_once_at_end: Option<PathBuf>,
+}
+
+/// The testing aids' self-stop: only the first worker to create `marker`.
+fn stop_once(marker: Option<&PathBuf>, when: &str) {
+    let Some(marker) = marker else { return };
+    let first = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(marker)
+        .is_ok();
+    if first {
+        eprintln!("map-worker: testing aid: stopping myself {when}");
+        // SAFETY: plain syscall.
+        unsafe { libc::raise(libc::SIGSTOP) };
+    }
 }
 
 /// The wire labels of one classified partition: every core and halo segment,
@@ -81,6 +104,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         max_induced_width: args.max_width,
         ..Default::default()
     };
+    stop_once(args.stop_once_at_start.as_ref(), "before greeting");
     acks.send(
         Default::default(),
         &[WorkAck {
@@ -137,6 +161,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
             Event::Stop => return Err(bus::BusError::Stopped.into()),
         }
     }
+    stop_once(args.stop_once_at_end.as_ref(), "at the end of my input");
     out.close()?;
     acks.close()?;
     Ok(())

@@ -2,7 +2,8 @@
 //! workers — each worker gets only its own partitions, the least-loaded worker
 //! first; unanswered partitions of a worker that died go out again.
 
-use std::collections::{BTreeMap, HashSet, VecDeque};
+use std::collections::{HashSet, VecDeque};
+use std::time::{Duration, Instant};
 
 use rustc_hash::FxHashMap as HashMap;
 
@@ -13,6 +14,7 @@ use wire::{
     PlanHeader, PlannedPartition, Plans,
 };
 
+use crate::dispatch::{Answer, Deadlines, Dispatcher, Greeting, Queued};
 use crate::features_wire::{decode, SegmentIndex};
 use crate::map_worker::READY;
 
@@ -28,6 +30,33 @@ pub struct Args {
     /// Partitions a worker may hold unanswered before it counts as busy.
     #[arg(long, default_value_t = 2)]
     pub max_in_flight: usize,
+    /// A partition unanswered for this many times the slowest time per
+    /// segment measured so far goes to another worker.
+    #[arg(long, default_value_t = Deadlines::default().factor)]
+    pub deadline_factor: f64,
+    /// No partition's deadline is shorter than this (milliseconds).
+    #[arg(long, default_value_t = Deadlines::default().floor.as_millis() as u64)]
+    pub deadline_floor_ms: u64,
+    /// A worker that has not greeted this long after the first one did is
+    /// reported as stalled (milliseconds).
+    #[arg(long, default_value_t = Deadlines::default().greeting.as_millis() as u64)]
+    pub greeting_deadline_ms: u64,
+    /// A worker past its deadline is reported as stalled (and restarted by
+    /// the launcher) once it has been silent this long (milliseconds).
+    #[arg(long, default_value_t = Deadlines::default().stall.as_millis() as u64)]
+    pub stall_ms: u64,
+}
+
+impl Args {
+    fn deadlines(&self) -> Deadlines {
+        Deadlines {
+            floor: Duration::from_millis(self.deadline_floor_ms),
+            factor: self.deadline_factor,
+            greeting: Duration::from_millis(self.greeting_deadline_ms),
+            stall: Duration::from_millis(self.stall_ms),
+            ..Default::default()
+        }
+    }
 }
 
 /// The records of one partition: its core (flagged) and halo segments, the
@@ -173,37 +202,6 @@ impl RecordIndex {
     }
 }
 
-/// Who holds what: unanswered partitions per worker.
-#[derive(Default)]
-pub struct Dispatcher {
-    in_flight: Vec<BTreeMap<u64, (u32, Vec<FeatureRecord>, PartitionHeader)>>,
-    incarnation: Vec<Option<u32>>,
-}
-
-impl Dispatcher {
-    pub fn new(workers: usize) -> Dispatcher {
-        Dispatcher {
-            in_flight: vec![BTreeMap::new(); workers],
-            incarnation: vec![None; workers],
-        }
-    }
-
-    /// The worker with the fewest unanswered partitions (lowest index on ties).
-    pub fn least_loaded(&self) -> usize {
-        (0..self.in_flight.len())
-            .min_by_key(|&w| (self.in_flight[w].len(), w))
-            .unwrap_or(0)
-    }
-
-    pub fn load(&self, w: usize) -> usize {
-        self.in_flight[w].len()
-    }
-
-    pub fn outstanding(&self) -> usize {
-        self.in_flight.iter().map(BTreeMap::len).sum()
-    }
-}
-
 /// A complete epoch of the feature map and its plan, dispatched partition
 /// by partition.
 struct EpochPlan {
@@ -274,8 +272,6 @@ impl EpochPlan {
     }
 }
 
-type Queued = (u64, Vec<FeatureRecord>, PartitionHeader);
-
 /// A partition's name: a hash of its records (core flags included). The
 /// same segments, revisions, features and relations give the same name in
 /// every epoch, so an unchanged partition is not classified again; any
@@ -287,6 +283,64 @@ pub fn partition_name(records: &[FeatureRecord]) -> u64 {
         h ^ 1
     } else {
         h
+    }
+}
+
+/// After the end of stream went out: read the acks to their end (each worker
+/// closes them once it has our end of stream), so a late worker's greeting
+/// is read, not left behind in the channel, where the run's accounting
+/// rightly counts it as lost. A worker that does not close them in time is
+/// stopped or hung: it is reported as stalled (the launcher restarts it), and
+/// its new incarnation is greeted and given the end of stream again.
+fn finish_workers(
+    node: &Node,
+    d: &mut Dispatcher,
+    out: &mut bus::Output<Partitions>,
+    acks: &mut bus::Input<Acks>,
+    patience: Duration,
+) -> Result<u64> {
+    let mut reported = 0u64;
+    // When each worker is due to have closed its acks; None once reported.
+    let mut due: Vec<Option<Instant>> = vec![Some(Instant::now() + patience); d.workers()];
+    loop {
+        match acks.try_recv()? {
+            Some(Event::Input(b)) => {
+                let greeted: Vec<(usize, u32)> = b
+                    .items()
+                    .iter()
+                    .filter(|a| a.partition == READY && (a.worker as usize) < d.workers())
+                    .map(|a| (a.worker as usize, a.revision))
+                    .collect();
+                drop(b);
+                for (w, pid) in greeted {
+                    let (kind, _) = d.greet(w, pid, Instant::now());
+                    if kind != Greeting::Again {
+                        eprintln!("partitioner: worker {w} greeted after the end: ending its stream again");
+                        out.end_again_pumping(w, &mut || acks.pump())?;
+                        due[w] = Some(Instant::now() + patience);
+                    }
+                }
+            }
+            Some(Event::InputClosed) => return Ok(reported),
+            Some(Event::Stop) => return Err(bus::BusError::Stopped.into()),
+            None => {
+                let now = Instant::now();
+                for (w, when) in due.iter_mut().enumerate() {
+                    if when.is_none_or(|t| now < t) || acks.has_ended(w as u32) {
+                        continue;
+                    }
+                    *when = None;
+                    reported += 1;
+                    let who = out.target_instance(w).unwrap_or("?").to_string();
+                    eprintln!(
+                        "partitioner: worker {w} ({who}) has not ended its stream {:.1} s after ours: reporting it as stalled",
+                        patience.as_secs_f64()
+                    );
+                    eprintln!("{}", bus::stall_report(&who, d.incarnation(w)));
+                }
+                node.wait(Duration::from_millis(100))?;
+            }
+        }
     }
 }
 
@@ -327,7 +381,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     let mut acks = node.input::<Acks>("acks")?;
     let mut plans = node.output::<Plans>("plans")?;
     let workers = out.targets().max(1);
-    let mut d = Dispatcher::new(workers);
+    let mut d = Dispatcher::new(workers, args.deadlines());
     let params = partition::PartitionParams {
         max_segments: args.max_segments,
         ..Default::default()
@@ -339,8 +393,6 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     let mut waiting: Option<(u32, Vec<FeatureRecord>)> = None;
     let mut planned = 0u64;
     let mut features_closed = false;
-    // Names of partitions answered (pruned to the latest plan's).
-    let mut answered: HashSet<u64> = HashSet::new();
     let mut queue: VecDeque<Queued> = VecDeque::new();
     let (mut redispatched, mut dispatched, mut reused, mut epochs) = (0u64, 0u64, 0u64, 0u64);
     let mut plan_ns = 0u64;
@@ -376,32 +428,66 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         loop {
             match acks.try_recv()? {
                 Some(Event::Input(b)) => {
+                    let now = Instant::now();
                     for a in b.items() {
                         let w = a.worker as usize;
                         if w >= workers {
                             continue;
                         }
                         if a.partition == READY {
-                            let previous = d.incarnation[w].replace(a.revision);
-                            if previous.is_some() && previous != Some(a.revision) {
-                                // A new incarnation: what the old one held is lost with it.
-                                eprintln!("partitioner: worker {w} restarted; re-sending its {} partitions", d.in_flight[w].len());
+                            let (kind, lost) = d.greet(w, a.revision, now);
+                            if kind == Greeting::Restarted {
+                                eprintln!(
+                                    "partitioner: worker {w} restarted; re-sending {} of its partitions",
+                                    lost.len()
+                                );
                                 out.reconnect(w);
-                                let lost: Vec<_> =
-                                    std::mem::take(&mut d.in_flight[w]).into_iter().collect();
-                                for (id, (_, recs, h)) in lost.into_iter().rev() {
+                                for q in lost.into_iter().rev() {
                                     redispatched += 1;
-                                    queue.push_front((id, recs, h));
+                                    queue.push_front(q);
                                 }
                             }
-                        } else if d.in_flight[w].remove(&a.partition).is_some() {
-                            answered.insert(a.partition);
+                        } else if d.answer(w, a.partition, now) == Answer::Late {
+                            // Another worker answered it first, after a deadline.
+                            eprintln!(
+                                "partitioner: worker {w} answered partition {:016x} late; the first answer stands",
+                                a.partition
+                            );
                         }
                     }
                 }
                 Some(Event::InputClosed) => break,
                 Some(Event::Stop) => return Err(bus::BusError::Stopped.into()),
                 None => break,
+            }
+        }
+        // Deadlines: a silent worker's partitions go to the others, and a
+        // worker that stays silent is reported (the launcher restarts it).
+        let (redo, stalled) = d.check(Instant::now());
+        for s in &stalled {
+            let who = out.target_instance(s.worker).unwrap_or("?").to_string();
+            match s.pid {
+                Some(pid) => eprintln!(
+                    "partitioner: worker {} ({who}, pid {pid}) has answered nothing for {:.1} s: reporting it as stalled",
+                    s.worker,
+                    s.silent_for.as_secs_f64()
+                ),
+                None => eprintln!(
+                    "partitioner: worker {} ({who}) has not greeted {:.1} s after the first worker did: reporting it as stalled",
+                    s.worker,
+                    s.silent_for.as_secs_f64()
+                ),
+            }
+            // For the launcher, which owns the processes: kill and restart it.
+            eprintln!("{}", bus::stall_report(&who, s.pid));
+        }
+        if !redo.is_empty() {
+            eprintln!(
+                "partitioner: {} partition(s) unanswered past their deadline: sending them to other workers",
+                redo.len()
+            );
+            for q in redo.into_iter().rev() {
+                queue.push_front(q);
             }
         }
         // A plan is finished (every partition built and the plan announced)
@@ -419,9 +505,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         if queue.is_empty() {
             if let Some(ep) = current.as_mut() {
                 while let Some(q) = ep.build_next() {
-                    let known =
-                        answered.contains(&q.0) || d.in_flight.iter().any(|m| m.contains_key(&q.0));
-                    if known {
+                    if d.known(q.0) {
                         reused += 1;
                     } else {
                         queue.push_back(q);
@@ -432,23 +516,30 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                     announce(&mut plans, &mut acks, ep.epoch, &ep.named)?;
                     ep.announced = true;
                     let live: HashSet<u64> = ep.named.iter().map(|p| p.partition).collect();
-                    answered.retain(|k| live.contains(k));
+                    d.retain_answered(&live);
                 }
             }
         }
         let plan_done = current.as_ref().is_none_or(|e| e.announced) && waiting.is_none();
-        if features_closed && plan_done && queue.is_empty() && d.outstanding() == 0 {
+        // Done when every partition is answered and every worker is there
+        // to hear the end of the stream (a stalled one is restarted first).
+        if features_closed
+            && plan_done
+            && queue.is_empty()
+            && d.outstanding() == 0
+            && d.all_healthy()
+        {
             break;
         }
-        let w = d.least_loaded();
-        if !queue.is_empty() && d.load(w) < args.max_in_flight {
-            let (id, recs, mut h) = queue.pop_front().unwrap();
-            h.worker = w as u32;
-            // The worker may be greeting us on its acks while we greet it.
-            out.send_to_pumping(w, h, &recs, &mut || acks.pump())?;
-            d.in_flight[w].insert(id, (h.revision, recs, h));
-            dispatched += 1;
-            continue;
+        if let Some(w) = d.least_loaded().filter(|&w| d.load(w) < args.max_in_flight) {
+            if let Some((id, recs, mut h)) = queue.pop_front() {
+                h.worker = w as u32;
+                // The worker may be greeting us on its acks while we greet it.
+                out.send_to_pumping(w, h, &recs, &mut || acks.pump())?;
+                d.sent(w, (id, recs, h), Instant::now());
+                dispatched += 1;
+                continue;
+            }
         }
         crate::stopped(node)?;
         // Nothing to do until an answer, a feature chunk or a stop arrives.
@@ -464,19 +555,14 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     node.count("dispatched", dispatched);
     node.count("reused", reused);
     node.count("redispatched", redispatched);
+    node.count("deadline_redispatched", d.deadline_redispatched);
+    node.count("late_answers", d.late_answers);
+    node.count("stalled_workers", d.stalled_reported);
     // A worker that started late (and got no partition) is still greeting
     // us on the acks: answer it while its end of stream is delivered.
     out.close_pumping(&mut || acks.pump())?;
     plans.close_pumping(&mut || acks.pump())?;
-    // Then read the acks to their end (each worker closes them once it has
-    // our end of stream): a late worker's greeting is read, not left behind
-    // in the channel, where the run's accounting rightly counts it as lost.
-    loop {
-        match acks.recv()? {
-            Event::Input(_) => {}
-            Event::InputClosed => break,
-            Event::Stop => return Err(bus::BusError::Stopped.into()),
-        }
-    }
+    let late = finish_workers(node, &mut d, &mut out, &mut acks, args.deadlines().stall)?;
+    node.count("stalled_workers", late);
     Ok(())
 }
