@@ -562,6 +562,123 @@ fn a_worker_hung_at_the_end_is_restarted_and_the_run_ends() {
     );
 }
 
+/// A tmpfs of `size` mounted at `dir` for the life of the value.
+struct SmallDisk(PathBuf);
+
+impl SmallDisk {
+    /// None (the test says why) when this user cannot mount.
+    fn mount(dir: &Path, size: &str) -> Option<SmallDisk> {
+        std::fs::create_dir_all(dir).unwrap();
+        let ok = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(dir)
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        ok.then(|| SmallDisk(dir.to_path_buf()))
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
+}
+
+/// Whether an output file is whole, by what each format ends with.
+fn output_is_whole(path: &Path) -> Result<(), String> {
+    let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
+    let name = path.file_name().unwrap().to_string_lossy().to_string();
+    let whole = if name.ends_with(".json") {
+        serde_json::from_slice::<serde_json::Value>(&bytes).is_ok()
+    } else if name.ends_with(".csv") {
+        bytes.ends_with(b"\n") && bytes.starts_with(b"id,")
+    } else if name.ends_with(".svg") {
+        String::from_utf8_lossy(&bytes)
+            .trim_end()
+            .ends_with("</svg>")
+    } else if name.ends_with(".png") {
+        bytes.len() > 12 && &bytes[bytes.len() - 8..bytes.len() - 4] == b"IEND"
+    } else if name.ends_with(".mcap") {
+        let magic = b"\x89MCAP0\r\n";
+        bytes.starts_with(magic) && bytes.ends_with(magic)
+    } else {
+        true
+    };
+    if whole {
+        Ok(())
+    } else {
+        Err(format!(
+            "{} is not whole ({} bytes)",
+            path.display(),
+            bytes.len()
+        ))
+    }
+}
+
+#[test]
+fn a_full_disk_leaves_only_whole_outputs_and_says_which() {
+    let work = tmp("full-disk");
+    let outputs = [
+        "labels.json",
+        "summary.json",
+        "labels.csv",
+        "map.svg",
+        "map.png",
+        "labels.mcap",
+    ];
+    // Sizes that cut the run's writing at different places, up to one that holds it all.
+    for size in ["24k", "48k", "64k", "96k", "128k", "4m"] {
+        let dir = work.join(size);
+        let Some(_disk) = SmallDisk::mount(&dir, size) else {
+            eprintln!("skipped: mounting a tmpfs needs root (CI runs as root)");
+            return;
+        };
+        let o = run(&[
+            "run",
+            "-q",
+            "--segments",
+            "../shared/datasets/radish-rm/l.map",
+            "--scale",
+            "10",
+            "--workers",
+            "2",
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        let err = text(&o);
+        let run_dir = latest(&dir);
+        let mut missing = Vec::new();
+        for e in std::fs::read_dir(&run_dir).unwrap() {
+            let p = e.unwrap().path();
+            let name = p.file_name().unwrap().to_string_lossy().to_string();
+            assert!(
+                !name.contains("partial"),
+                "{size}: a leftover {name}: {err}"
+            );
+            if let Err(why) = output_is_whole(&p) {
+                panic!("{size}: {why}: {err}");
+            }
+        }
+        for out in outputs {
+            if !run_dir.join(out).exists() {
+                missing.push(out);
+                assert!(
+                    err.contains(&format!("{out} not written")),
+                    "{size}: the run says {out} is missing: {err}"
+                );
+            }
+        }
+        if missing.is_empty() {
+            assert!(o.status.success(), "{size}: everything fitted: {err}");
+        } else {
+            assert_eq!(o.status.code(), Some(1), "{size}: {err}");
+            assert!(err.contains("could not be written"), "{size}: {err}");
+        }
+        eprintln!("{size}: exit {:?}, missing {missing:?}", o.status.code());
+    }
+}
+
 /// Waits until all seven processes of the launcher's graph are up, and a
 /// little more for them to connect.
 fn wait_for_graph(launcher: u32) {

@@ -9,7 +9,6 @@ use anyhow::{bail, Context};
 use geometry::{
     latest_revisions, point_coverage, MapSegment, Point2, Segment, Segmenter, SegmenterParams,
 };
-use stages::outputs::write_whole_file;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -139,8 +138,9 @@ fn write_pictures(dir: &Path, title: &str, segments: &[MapSegment]) -> anyhow::R
         pic.add_segment(m.segment, render::Paint::Unlabelled);
     }
     pic.subtitle(format!("{} fused segments", segments.len()));
-    write_whole_file(&dir.join("map.svg"), |tmp| Ok(pic.write_svg(tmp)?))?;
-    write_whole_file(&dir.join("map.png"), |tmp| Ok(pic.write_png(tmp, 1600)?))?;
+    // Each whole or absent (render writes through `whole_file`).
+    pic.write_svg(&dir.join("map.svg"))?;
+    pic.write_png(&dir.join("map.png"), 1600)?;
     Ok(())
 }
 
@@ -208,7 +208,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let labels = dir.join("labels.json");
         let text = serde_json::to_string_pretty(&labels_json(&run.segments))?;
-        write_whole_file(&labels, |tmp| Ok(std::fs::write(tmp, &text)?))?;
+        whole_file::write(&labels, text.as_bytes())?;
         write_pictures(&dir, &name, &run.segments)?;
         let (near, near_long) = if args.coverage {
             let segs: Vec<Segment> = run.segments.iter().map(|m| m.segment).collect();

@@ -128,15 +128,8 @@ pub fn record_run_status(result: &RunResult) -> Result<()> {
             .collect::<Vec<_>>()
             .into(),
     );
-    let tmp = result.run_dir.join("summary.json.partial");
-    let write = || -> std::io::Result<()> {
-        std::fs::write(&tmp, serde_json::to_vec_pretty(&summary)?)?;
-        std::fs::rename(&tmp, &path)
-    };
-    write().map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        anyhow!("writing {}: {e}", path.display())
-    })
+    let bytes = serde_json::to_vec_pretty(&summary).context("encoding summary.json")?;
+    Ok(whole_file::write(&path, &bytes)?)
 }
 
 /// A run id that sorts by time: `20261213-231500-12345`.
@@ -275,7 +268,7 @@ pub fn run_graph(manifest: &Manifest, opts: &RunOptions) -> Result<RunResult> {
             );
         }
         let result = run_in_process(&plan, opts, &run_dir)?;
-        record_run_status(&result)?;
+        warn_unrecorded(record_run_status(&result));
         Ok(result)
     } else {
         clean_stale_runs(false);
@@ -283,8 +276,16 @@ pub fn run_graph(manifest: &Manifest, opts: &RunOptions) -> Result<RunResult> {
         // Every child is gone now: nothing of the run may stay in shared memory.
         bus::ipc::remove_run_files(&prefix);
         let result = result?;
-        record_run_status(&result)?;
+        warn_unrecorded(record_run_status(&result));
         Ok(result)
+    }
+}
+
+/// The run's status could not be added to `summary.json` (a full disk): the
+/// run's own outcome still decides the exit code, and the terminal says it.
+fn warn_unrecorded(r: Result<()>) {
+    if let Err(e) = r {
+        eprintln!("lintel: warning: the run's status is not in summary.json: {e:#}");
     }
 }
 

@@ -41,12 +41,11 @@ pub struct NodeStats {
 
 impl NodeStats {
     pub fn write(&self, path: &Path) -> std::io::Result<()> {
-        let tmp = path.with_extension("json.partial");
-        std::fs::write(
-            &tmp,
-            serde_json::to_vec_pretty(self).expect("stats serialise"),
-        )?;
-        std::fs::rename(&tmp, path)
+        whole_file::write(
+            path,
+            &serde_json::to_vec_pretty(self).expect("stats serialise"),
+        )
+        .map_err(|e| e.error)
     }
 
     pub fn read(path: &Path) -> std::io::Result<NodeStats> {

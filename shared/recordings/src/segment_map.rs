@@ -24,7 +24,6 @@
 use geometry::{Label, Segment};
 use std::collections::HashMap;
 use std::fmt;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// One segment of a map, with its id, optional label and optional group.
@@ -846,29 +845,10 @@ pub fn write_segment_map(path: &Path, segments: &[SegmentRecord]) -> Result<(), 
 }
 
 fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), SegmentMapError> {
-    let io = |error| SegmentMapError::Io {
+    whole_file::write(path, bytes).map_err(|e| SegmentMapError::Io {
         path: path.to_path_buf(),
-        error,
-    };
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.map_err(io)
+        error: e.error,
+    })
 }
 
 #[cfg(test)]

@@ -117,10 +117,10 @@ impl Paint {
 /// Why a picture could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
-    #[error("cannot write {}: {source}", path.display())]
+    #[error("cannot write {}: {error}", path.display())]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("a PNG must be {min} to {max} pixels wide, not {width}")]
     BadWidth { width: u32, min: u32, max: u32 },
@@ -210,9 +210,10 @@ impl MapPicture {
     }
 
     pub fn write_svg(&self, path: &Path) -> Result<(), RenderError> {
-        std::fs::write(path, self.to_svg()).map_err(|source| RenderError::Io {
+        // Whole or absent: a full disk never leaves half a picture.
+        whole_file::write(path, self.to_svg().as_bytes()).map_err(|e| RenderError::Io {
             path: path.to_path_buf(),
-            source,
+            error: e.error,
         })
     }
 
@@ -226,9 +227,9 @@ impl MapPicture {
             },
             other => other,
         })?;
-        std::fs::write(path, bytes).map_err(|source| RenderError::Io {
+        whole_file::write(path, &bytes).map_err(|e| RenderError::Io {
             path: path.to_path_buf(),
-            source,
+            error: e.error,
         })
     }
 

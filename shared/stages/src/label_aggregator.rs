@@ -332,15 +332,26 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
             let pictures =
                 scope.spawn(|| crate::outputs::write_pictures(&dir, &title, &out, &summary));
             let scene = scope.spawn(|| crate::outputs::write_scene_mcap(&dir, &out));
-            let tables = write_outputs(&dir, &out, &summary)
-                .with_context(|| format!("writing outputs to {}", dir.display()));
-            let pictures = pictures
-                .join()
-                .unwrap_or_else(|_| Err(anyhow::anyhow!("writing map.svg/map.png panicked")));
-            let scene = scene
-                .join()
-                .unwrap_or_else(|_| Err(anyhow::anyhow!("writing labels.mcap panicked")));
-            tables.and(pictures).and(scene)
+            let mut results = write_outputs(&dir, &out, &summary);
+            results.extend(pictures.join().unwrap_or_else(|_| {
+                vec![
+                    (
+                        "map.svg",
+                        Err(anyhow::anyhow!("the picture writer panicked")),
+                    ),
+                    (
+                        "map.png",
+                        Err(anyhow::anyhow!("the picture writer panicked")),
+                    ),
+                ]
+            }));
+            results.push((
+                "labels.mcap",
+                scene
+                    .join()
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("the scene writer panicked"))),
+            ));
+            report_outputs(&dir, results)
         })?;
     }
     node.count("segments", out.len() as u64);
@@ -443,13 +454,20 @@ pub fn summarise(segments: &[LabelledSegment], partitions: usize, workers: usize
     }
 }
 
-/// Write `labels.json`, `labels.csv` (atomically: temp file, then rename).
+/// Write `labels.json`, `summary.json` and `labels.csv`, each whole or not
+/// at all, and say how each went (one failing does not stop the others).
 pub fn write_outputs(
     dir: &std::path::Path,
     segments: &[LabelledSegment],
     summary: &MapSummary,
-) -> Result<()> {
-    std::fs::create_dir_all(dir)?;
+) -> Vec<(&'static str, Result<()>)> {
+    if let Err(e) = std::fs::create_dir_all(dir) {
+        let why = format!("creating {}: {e}", dir.display());
+        return ["labels.json", "summary.json", "labels.csv"]
+            .map(|n| (n, Err(anyhow::anyhow!("{why}"))))
+            .into();
+    }
+    let mut results = Vec::new();
     // labels.json depends only on the input and the model (not on workers or
     // timing), so runs can be compared byte for byte; the run's shape goes to summary.json.
     #[derive(Serialize)]
@@ -457,15 +475,17 @@ pub fn write_outputs(
         segments: &'a [LabelledSegment],
     }
     // Streamed to the file: a million segments never sit in memory as text.
-    write_whole(&dir.join("labels.json"), |w| {
+    let labels = write_whole(&dir.join("labels.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &LabelsFile { segments })?;
         Ok(())
-    })?;
-    write_whole(&dir.join("summary.json"), |w| {
+    });
+    results.push(("labels.json", labels));
+    let summary = write_whole(&dir.join("summary.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, summary)?;
         Ok(())
-    })?;
-    write_whole(&dir.join("labels.csv"), |w| {
+    });
+    results.push(("summary.json", summary));
+    let csv = write_whole(&dir.join("labels.csv"), |w| {
         use std::io::Write;
         w.write_all(b"id,x1,y1,x2,y2,label,confidence,partition,truth\n")?;
         for s in segments {
@@ -484,8 +504,44 @@ pub fn write_outputs(
             )?;
         }
         Ok(())
-    })?;
-    Ok(())
+    });
+    results.push(("labels.csv", csv));
+    results
+}
+
+/// Says which outputs are whole and which could not be written; an error
+/// naming the missing ones if any is.
+pub fn report_outputs(
+    dir: &std::path::Path,
+    results: Vec<(&'static str, Result<()>)>,
+) -> Result<()> {
+    let whole: Vec<&str> = results
+        .iter()
+        .filter(|r| r.1.is_ok())
+        .map(|r| r.0)
+        .collect();
+    let failed: Vec<(&str, anyhow::Error)> = results
+        .into_iter()
+        .filter_map(|(n, r)| r.err().map(|e| (n, e)))
+        .collect();
+    if failed.is_empty() {
+        return Ok(());
+    }
+    for (name, e) in &failed {
+        eprintln!("label-aggregator: {name} not written: {e:#}");
+    }
+    anyhow::bail!(
+        "{} of {} outputs in {} could not be written ({}); whole: {}",
+        failed.len(),
+        failed.len() + whole.len(),
+        dir.display(),
+        failed.iter().map(|f| f.0).collect::<Vec<_>>().join(", "),
+        if whole.is_empty() {
+            "none".to_string()
+        } else {
+            whole.join(", ")
+        }
+    )
 }
 
 #[cfg(test)]

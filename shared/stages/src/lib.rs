@@ -90,8 +90,11 @@ pub fn service_main(service: &str) -> ExitCode {
             ExitCode::from(1)
         }
         (Ok(()), Err(e)) => {
-            eprintln!("{service}: {e}");
-            ExitCode::from(1)
+            // The work is done and its outputs went downstream: a stats file
+            // that cannot be written (a full disk) is the launcher's loss of
+            // a report, not a failure of this node.
+            eprintln!("{service}: warning: {e}");
+            ExitCode::SUCCESS
         }
         (Ok(()), Ok(stats)) if stats.dropped() > 0 => {
             eprintln!(

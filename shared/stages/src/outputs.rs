@@ -10,42 +10,27 @@ use serde::Serialize;
 
 use crate::label_aggregator::{LabelledSegment, MapSummary};
 
-/// Write `path` through `write`, which fills a temporary file beside it
-/// (`<path>.partial`, given by path); renamed over `path` once complete and
-/// removed on error, so an existing file is never left half-written.
-pub fn write_whole_file(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".partial");
-    let tmp = std::path::PathBuf::from(tmp);
-    let result = write(&tmp).and_then(|()| Ok(std::fs::rename(&tmp, path)?));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.with_context(|| format!("writing {}", path.display()))
-}
-
-/// [`write_whole_file`] through a buffered writer.
+/// Write `path` through `fill`, whole or not at all ([`whole_file`]: a
+/// temporary file beside it, synced and renamed; removed on any error, so an
+/// existing file is never left half-written).
 pub fn write_whole(
     path: &Path,
-    fill: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<()>,
+    fill: impl FnOnce(&mut whole_file::WholeFile) -> Result<()>,
 ) -> Result<()> {
-    write_whole_file(path, |tmp| {
-        let f =
-            std::fs::File::create(tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
-        fill(&mut w)?;
-        w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
-        Ok(())
+    // The file's own errors name it already; the filler's get its name.
+    whole_file::write_with(path, |f| {
+        fill(f).with_context(|| format!("writing {}", path.display()))
     })
 }
 
-/// `map.svg` and `map.png` of the labelled map.
+/// `map.svg` and `map.png` of the labelled map, each whole or not at all,
+/// and how each went.
 pub fn write_pictures(
     dir: &Path,
     title: &str,
     segments: &[LabelledSegment],
     summary: &MapSummary,
-) -> Result<()> {
+) -> Vec<(&'static str, Result<()>)> {
     let mut pic = MapPicture::new(title);
     for s in segments {
         let paint = if s.indeterminate {
@@ -63,11 +48,17 @@ pub fn write_pictures(
         sub.push_str(&format!(" · {:.1}% correct", 100.0 * a));
     }
     pic.subtitle(sub);
-    pic.write_svg(&dir.join("map.svg"))
-        .context("writing map.svg")?;
-    pic.write_png(&dir.join("map.png"), 1600)
-        .context("writing map.png")?;
-    Ok(())
+    vec![
+        (
+            "map.svg",
+            pic.write_svg(&dir.join("map.svg")).map_err(Into::into),
+        ),
+        (
+            "map.png",
+            pic.write_png(&dir.join("map.png"), 1600)
+                .map_err(Into::into),
+        ),
+    ]
 }
 
 /// Colours of the scene (same palette as the pictures).

@@ -282,8 +282,18 @@ impl McapRecordingWriter {
         self.write_message(Channel::Json(topic.to_string()), stamp_ns, &payload)
     }
 
-    /// Writes the summary, flushes to disk and renames `<path>.partial` to `path`.
+    /// Writes the summary, flushes to disk and renames `<path>.partial` to
+    /// `path`. On failure (a full disk) the partial file is removed: there
+    /// is a whole recording under `path`, or nothing.
     pub fn finish(mut self) -> Result<(), RecordingError> {
+        let result = self.finish_and_rename();
+        if result.is_err() {
+            let _ = std::fs::remove_file(&self.partial_path);
+        }
+        result
+    }
+
+    fn finish_and_rename(&mut self) -> Result<(), RecordingError> {
         let mut writer = self.writer.take().expect("writer present until finish");
         writer.finish().map_err(|e| self.write_error(e))?;
         let buffered = writer.into_inner();
