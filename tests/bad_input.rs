@@ -1220,6 +1220,64 @@ fn carmen_log_without_any_scan() {
     assert!(!out.exists());
 }
 
+/// Issue 20, defect 7: a 4.7 MB `.gz` holding one 1 GiB line took `convert`
+/// to 1.03 GiB and, under a 768 MiB limit, aborted (rc 134) leaving
+/// `bomb.mcap.partial`. Lines are now read with a bound (1 MiB).
+#[test]
+fn carmen_gzip_bomb_of_one_long_line() {
+    use std::io::Write;
+    let d = Dir::new();
+    let bomb = d.path("bomb.log.gz");
+    {
+        let f = std::fs::File::create(&bomb).unwrap();
+        let mut gz = flate2::write::GzEncoder::new(f, flate2::Compression::fast());
+        gz.write_all(three_beams(1.0).as_bytes()).unwrap();
+        gz.write_all(b"FLASER 3 ").unwrap();
+        let chunk = vec![b'9'; 1 << 20];
+        for _ in 0..1024 {
+            gz.write_all(&chunk).unwrap();
+        }
+        gz.write_all(b"\n").unwrap();
+        gz.finish().unwrap();
+    }
+    let out = d.path("bomb.mcap");
+    let o = lintel_with(
+        &["convert", "carmen", s(&bomb), s(&out)],
+        Some(SMALL_MEMORY),
+    );
+    assert_fails(&o, 1, &["bomb.log.gz:2:", "longer than 1048576 bytes"]);
+    let left: Vec<_> = std::fs::read_dir(d.path("."))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .filter(|n| n.contains("mcap"))
+        .collect();
+    assert!(left.is_empty(), "nothing of the output is left: {left:?}");
+    let o = lintel_with(
+        &["segment", s(&bomb), "--out", s(&d.path("seg"))],
+        Some(SMALL_MEMORY),
+    );
+    assert_fails(&o, 1, &["bomb.log.gz:2:", "longer than"]);
+    // The graph's scan reader reads it the same way, before sending anything.
+    let o = lintel_with(
+        &[
+            "run",
+            "-q",
+            "--recording",
+            s(&bomb),
+            "--out",
+            s(&d.path("runs")),
+        ],
+        Some(SMALL_MEMORY),
+    );
+    no_panic(&o);
+    assert_ne!(o.code, Some(0), "{}", o.all());
+    assert!(
+        o.stderr.contains("bomb.log.gz:2:") && o.stderr.contains("longer than"),
+        "{}",
+        o.all()
+    );
+}
+
 #[test]
 fn carmen_segment_names_the_line() {
     let d = Dir::new();

@@ -42,6 +42,8 @@ pub enum Which {
     Soak(SoakArgs),
     /// A map worker hung (SIGSTOP) mid-run against the fault-free run.
     Hang(super::bench_hang::HangArgs),
+    /// The scan reader's peak memory on CARMEN logs of growing length.
+    Reader(super::bench_reader::ReaderArgs),
 }
 
 #[derive(clap::Args)]
@@ -165,6 +167,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Which::Scale(a) => run_scale(a),
         Which::Soak(a) => run_soak(a),
         Which::Hang(a) => super::bench_hang::run_hang(a),
+        Which::Reader(a) => super::bench_reader::run_reader(a),
     }
 }
 

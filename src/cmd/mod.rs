@@ -1,6 +1,7 @@
 //! One module per subcommand; each has `Args` and `run(Args) -> anyhow::Result<ExitCode>`.
 pub mod bench;
 pub mod bench_hang;
+pub mod bench_reader;
 pub mod clean;
 pub mod convert;
 pub mod eval;

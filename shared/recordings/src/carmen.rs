@@ -36,6 +36,10 @@ pub const CARMEN_RANGE_MAX: f32 = 80.0;
 pub const CARMEN_RANGE_MIN: f32 = 0.01;
 /// Spacing given to scans whose log time does not increase (a 10 Hz laser).
 pub const REPAIR_PERIOD_NS: u64 = 100_000_000;
+/// The longest line a log may have. A `FLASER` line of 1,081 beams is about
+/// 10 KiB; a longer line is not a CARMEN message (a gzip bomb of one 1 GiB
+/// line took the reader to 1 GiB of memory before this bound).
+pub const MAX_LINE_BYTES: usize = 1 << 20;
 
 /// Laser geometry stated by `PARAM` lines of the log.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -274,8 +278,21 @@ impl Iterator for CarmenReader {
         loop {
             self.buf.clear();
             self.line_no += 1;
-            match self.lines.read_line(&mut self.buf) {
+            // At most one byte past the bound is read: memory stays bounded
+            // whatever the file holds.
+            let bounded = (&mut *self.lines).take(MAX_LINE_BYTES as u64 + 1);
+            match { bounded }.read_line(&mut self.buf) {
                 Ok(0) => return None,
+                Ok(n) if n > MAX_LINE_BYTES => {
+                    self.failed = true;
+                    return Some(Err(self.line_error(
+                        "line",
+                        format!(
+                            "longer than {} bytes: not a CARMEN message (is this a log?)",
+                            MAX_LINE_BYTES
+                        ),
+                    )));
+                }
                 Ok(_) => {}
                 Err(e) => {
                     self.failed = true;
@@ -331,6 +348,28 @@ mod tests {
             "FLASER {n} {} 1.5 -2.0 0.25 0 0 0 {t} host {t}\n",
             ranges.join(" ")
         )
+    }
+
+    #[test]
+    fn a_line_longer_than_the_bound_is_an_error_not_an_allocation() {
+        let mut text = flaser(3, 1.0);
+        text.push_str(&"9".repeat(MAX_LINE_BYTES + 10));
+        text.push('\n');
+        text.push_str(&flaser(3, 2.0));
+        let mut r = CarmenReader::from_reader(Path::new("long.log"), std::io::Cursor::new(text));
+        assert!(r.next().unwrap().is_ok());
+        let e = r.next().unwrap().unwrap_err().to_string();
+        assert!(
+            e.contains("long.log:2:") && e.contains("longer than 1048576 bytes"),
+            "{e}"
+        );
+        assert!(r.next().is_none(), "the iteration ends at the error");
+        // A line of exactly the bound (newline included) is still read.
+        let mut ok = flaser(3, 1.0);
+        ok.push_str(&"#".repeat(MAX_LINE_BYTES - 1));
+        ok.push('\n');
+        ok.push_str(&flaser(3, 2.0));
+        assert_eq!(read_str(&ok).unwrap().len(), 2);
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! `scan-reader`: replays a recording into the graph, with the flags robotics
 //! users know from `ros2 bag play`.
 
+use std::borrow::Cow;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -53,35 +54,113 @@ fn parse_rate(s: &str) -> Result<f64, String> {
 /// (the launcher's event, SIGTERM) is seen within this long, at any rate.
 pub const PACING_SLICE: Duration = Duration::from_millis(100);
 
-/// Recording time of each scan, in log order, from 0: the stamps' steps,
-/// with a step that goes back (a clock reset, a merged log) taken as the
-/// recording's typical step (the median of the forward steps) instead, so
-/// that every scan is replayed in log order and paced. Returns the times and
-/// the number of steps that went back.
-pub fn replay_times(stamps: &[u64]) -> (Vec<u64>, usize) {
-    let mut forward: Vec<u64> = stamps
-        .windows(2)
-        .filter(|w| w[1] >= w[0])
-        .map(|w| w[1] - w[0])
-        .collect();
-    forward.sort_unstable();
-    let typical = forward.get(forward.len() / 2).copied().unwrap_or(0);
-    let mut times = Vec::with_capacity(stamps.len());
-    let (mut t, mut backward) = (0u64, 0usize);
-    for (i, &s) in stamps.iter().enumerate() {
-        if i > 0 {
-            let prev = stamps[i - 1];
-            let step = if s >= prev {
-                s - prev
-            } else {
-                backward += 1;
-                typical
-            };
-            t = t.saturating_add(step);
-        }
-        times.push(t);
+/// The typical step between two scans' stamps: the median of the forward
+/// steps, read in one pass with memory that does not grow with the log.
+/// Steps are counted in buckets 1/64 of a power of two wide (exact below 64
+/// ns), and the median's bucket gives its smallest step seen, so the typical
+/// step is always one the log has.
+#[derive(Default)]
+pub struct StepSurvey {
+    /// Bucket → (steps in it, smallest step).
+    buckets: std::collections::BTreeMap<u32, (u64, u64)>,
+    forward: u64,
+    prev: Option<u64>,
+    /// Scans seen.
+    pub scans: u64,
+    /// Steps that went back.
+    pub backward: u64,
+    /// The first scan's stamp.
+    pub first_stamp: Option<u64>,
+}
+
+fn step_bucket(step: u64) -> u32 {
+    if step < 64 {
+        return step as u32;
     }
-    (times, backward)
+    let e = 63 - step.leading_zeros(); // floor(log2), at least 6
+    let mantissa = (step >> (e - 6)) & 63;
+    64 + (e - 6) * 64 + mantissa as u32
+}
+
+impl StepSurvey {
+    pub fn add(&mut self, stamp: u64) {
+        self.scans += 1;
+        self.first_stamp.get_or_insert(stamp);
+        if let Some(prev) = self.prev {
+            if stamp >= prev {
+                let step = stamp - prev;
+                let b = self.buckets.entry(step_bucket(step)).or_insert((0, step));
+                b.0 += 1;
+                b.1 = b.1.min(step);
+                self.forward += 1;
+            } else {
+                self.backward += 1;
+            }
+        }
+        self.prev = Some(stamp);
+    }
+
+    /// Buckets in use: at most 64 per power of two, whatever the log's length.
+    pub fn buckets(&self) -> usize {
+        self.buckets.len()
+    }
+
+    /// The median forward step (0 when no step goes forward).
+    pub fn typical(&self) -> u64 {
+        let rank = self.forward / 2;
+        let mut below = 0;
+        for &(count, smallest) in self.buckets.values() {
+            if below + count > rank {
+                return smallest;
+            }
+            below += count;
+        }
+        0
+    }
+}
+
+/// Recording time of each scan as it comes, in log order, from 0: the
+/// stamps' steps, with a step that goes back (a clock reset, a merged log)
+/// taken as the recording's typical step instead, so that every scan is
+/// replayed in log order and paced.
+pub struct ReplayClock {
+    typical: u64,
+    prev: Option<u64>,
+    t: u64,
+}
+
+impl ReplayClock {
+    pub fn new(typical: u64) -> ReplayClock {
+        ReplayClock {
+            typical,
+            prev: None,
+            t: 0,
+        }
+    }
+
+    /// The recording time of the next scan, stamped `stamp`.
+    pub fn next(&mut self, stamp: u64) -> u64 {
+        if let Some(prev) = self.prev {
+            let step = if stamp >= prev {
+                stamp - prev
+            } else {
+                self.typical
+            };
+            self.t = self.t.saturating_add(step);
+        }
+        self.prev = Some(stamp);
+        self.t
+    }
+}
+
+/// [`ReplayClock`] over a whole list of stamps: the times, and the number
+/// of steps that went back.
+pub fn replay_times(stamps: &[u64]) -> (Vec<u64>, usize) {
+    let mut survey = StepSurvey::default();
+    stamps.iter().for_each(|&s| survey.add(s));
+    let mut clock = ReplayClock::new(survey.typical());
+    let times = stamps.iter().map(|&s| clock.next(s)).collect();
+    (times, survey.backward as usize)
 }
 
 /// Sleep until `due` (since `start`) at most [`PACING_SLICE`] at a time,
@@ -99,17 +178,55 @@ fn pace(node: &Node, start: Instant, due_secs: f64) -> Result<()> {
     }
 }
 
-/// The scans of a recording, in time order, and the error that cut it short
-/// (a truncated file still yields the scans before the cut).
-pub fn load_scans(args: &Args) -> Result<(Vec<LaserScan>, Option<String>)> {
-    let path = &args.recording;
-    let name = path.to_string_lossy();
-    if name.ends_with(".mcap") {
-        load_mcap(args)
-    } else {
-        let rec = recordings::carmen::read_carmen_log(path)
-            .with_context(|| format!("reading {}", path.display()))?;
-        Ok((rec.scans, None))
+/// Where the scans come from. An MCAP recording is read into memory once
+/// (its reader pairs scans with poses over the whole file); a CARMEN log is
+/// read line by line on every pass, so the scan reader's memory does not
+/// grow with the log.
+pub enum ScanSource {
+    InMemory(Vec<LaserScan>),
+    Carmen(PathBuf),
+}
+
+impl ScanSource {
+    /// The recording's source, and the error that cut an MCAP short (a
+    /// truncated file still yields the scans before the cut).
+    pub fn open(args: &Args) -> Result<(ScanSource, Option<String>)> {
+        let path = &args.recording;
+        if path.to_string_lossy().ends_with(".mcap") {
+            let (scans, cut) = load_mcap(args)?;
+            Ok((ScanSource::InMemory(scans), cut))
+        } else {
+            // Opened once here so a missing file is an error before anything starts.
+            recordings::CarmenReader::open(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            Ok((ScanSource::Carmen(path.clone()), None))
+        }
+    }
+
+    /// One pass over the scans, in log order.
+    pub fn pass(&self) -> Result<Box<dyn Iterator<Item = Result<Cow<'_, LaserScan>>> + '_>> {
+        Ok(match self {
+            ScanSource::InMemory(v) => Box::new(v.iter().map(|s| Ok(Cow::Borrowed(s)))),
+            ScanSource::Carmen(path) => {
+                let reader = recordings::CarmenReader::open(path)
+                    .with_context(|| format!("reading {}", path.display()))?;
+                let shown = path.display().to_string();
+                Box::new(reader.map(move |r| {
+                    r.map(Cow::Owned)
+                        .with_context(|| format!("reading {shown}"))
+                }))
+            }
+        })
+    }
+
+    /// A first pass: how many scans, and their steps. A log that cannot be
+    /// read to its end fails here, before any scan is sent.
+    pub fn survey(&self) -> Result<StepSurvey> {
+        let mut survey = StepSurvey::default();
+        for scan in self.pass()? {
+            survey.add(scan?.stamp_ns);
+        }
+        Ok(survey)
     }
 }
 
@@ -201,66 +318,78 @@ fn scan_header(scan: &LaserScan, index: u64, stamp_ns: u64) -> ScanHeader {
 }
 
 pub fn run(node: &Node, args: Args) -> Result<()> {
-    let (scans, cut) = load_scans(&args)?;
+    let (source, cut) = ScanSource::open(&args)?;
+    let survey = source.survey()?;
+    let scans = survey.scans;
     if let Some(e) = &cut {
         // Replay what was readable; the run completes "with data loss" (exit 3).
-        eprintln!(
-            "warning: {e}; replaying the {} scans that could be read",
-            scans.len()
-        );
+        eprintln!("warning: {e}; replaying the {scans} scans that could be read");
         node.count(bus::DATA_LOSS_COUNTER, 1);
     }
     let mut out = node.output::<Scans>("scans")?;
     // Every scan in log order, on a recording clock that never goes back.
-    let stamps: Vec<u64> = scans.iter().map(|s| s.stamp_ns).collect();
-    let (times, backward) = replay_times(&stamps);
+    let typical = survey.typical();
+    let backward = survey.backward;
     if backward > 0 {
         eprintln!(
             "warning: {}: {backward} scan(s) with a time before the previous scan's: replayed in log order, {} after the previous one",
             args.recording.display(),
-            if times.len() > 1 { "a typical scan period" } else { "at once" }
+            if scans > 1 { "a typical scan period" } else { "at once" }
         );
     }
-    node.count("backward_scan_times", backward as u64);
-    let first = scans.first().map(|s| s.stamp_ns).unwrap_or(0);
-    let last = times.last().copied().unwrap_or(0);
+    node.count("backward_scan_times", backward);
+    let first = survey.first_stamp.unwrap_or(0);
     let start_ns = (args.start_offset.max(0.0) * 1e9) as u64;
     let end_ns = args
         .duration
         .map(|d| start_ns.saturating_add((d.max(0.0) * 1e9) as u64))
         .unwrap_or(u64::MAX);
-    // (scan, its recording time): `--start-offset` and `--duration` select
-    // on this clock, so they choose a stretch of the log, never scans out of it.
-    let selected: Vec<(&LaserScan, u64)> = scans
-        .iter()
-        .zip(times.iter().copied())
-        .filter(|(_, t)| *t >= start_ns && *t <= end_ns)
-        .collect();
-    if selected.len() < scans.len() {
-        node.count(
-            "scans_outside_the_time_range",
-            (scans.len() - selected.len()) as u64,
-        );
+    let in_range = |t: u64| t >= start_ns && t <= end_ns;
+    // `--start-offset` and `--duration` select on the replay clock, so they
+    // choose a stretch of the log, never scans out of it. With a range, one
+    // more pass counts the scans in it (for the progress bar).
+    let total = if start_ns == 0 && end_ns == u64::MAX {
+        scans
+    } else {
+        let mut clock = ReplayClock::new(typical);
+        let mut n = 0u64;
+        for scan in source.pass()? {
+            n += u64::from(in_range(clock.next(scan?.stamp_ns)));
+        }
+        n
+    };
+    if total < scans {
+        node.count("scans_outside_the_time_range", scans - total);
     }
     node.note("recording", args.recording.display().to_string());
-    if selected.is_empty() {
+    if total == 0 {
         eprintln!(
             "warning: {}: no scans to replay in the selected time range",
             args.recording.display()
         );
         node.count("empty_recordings", 1);
     }
-    let t0 = selected.first().map(|s| s.1).unwrap_or(0);
-    let span_ns = selected.last().map(|s| s.1).unwrap_or(0).saturating_sub(t0);
-    let loop_period = span_ns + (last / scans.len().max(1) as u64).max(1);
-    let total = selected.len() as u64;
     let mut index = 0u64;
     let mut last_progress = Instant::now();
     let wall_start = Instant::now();
     let mut round = 0u64;
+    // The first selected scan's time, and (after the first round) the time
+    // from one round's start to the next's.
+    let mut t0: Option<u64> = None;
+    let mut loop_period = 0u64;
     loop {
-        for &(scan, t) in &selected {
+        let mut clock = ReplayClock::new(typical);
+        let (mut last, mut last_selected) = (0u64, 0u64);
+        for scan in source.pass()? {
+            let scan = scan?;
+            let t = clock.next(scan.stamp_ns);
+            last = t;
+            if !in_range(t) {
+                continue;
+            }
             crate::stopped(node)?;
+            last_selected = t;
+            let t0 = *t0.get_or_insert(t);
             let rel_ns = (t - t0) as f64 + round as f64 * loop_period as f64;
             if args.rate > 0.0 {
                 // Real-time pacing is the one place a stage sleeps: the
@@ -271,21 +400,22 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
             let stamp = first
                 .saturating_add(t)
                 .saturating_add(round.saturating_mul(loop_period));
-            out.send(scan_header(scan, index, stamp), &scan.ranges)?;
+            out.send(scan_header(&scan, index, stamp), &scan.ranges)?;
             index += 1;
             if args.progress
-                && (last_progress.elapsed() > Duration::from_millis(100) || index == total)
+                && (last_progress.elapsed() > Duration::from_millis(100)
+                    || index == total * (round + 1))
             {
-                println!(
-                    "@progress {} {}",
-                    index.min(total * (round + 1)) - total * round,
-                    total
-                );
+                println!("@progress {} {}", index - total * round, total);
                 last_progress = Instant::now();
             }
         }
+        if round == 0 {
+            let span = last_selected.saturating_sub(t0.unwrap_or(0));
+            loop_period = span + (last / scans.max(1)).max(1);
+        }
         round += 1;
-        if !args.loop_playback || selected.is_empty() {
+        if !args.loop_playback || total == 0 {
             break;
         }
     }

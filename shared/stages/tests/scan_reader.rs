@@ -14,3 +14,28 @@ fn replay_times_keep_log_order_on_a_clock_that_never_goes_back() {
     assert_eq!(replay_times(&[]), (vec![], 0));
     assert_eq!(replay_times(&[u64::MAX, 0, u64::MAX]).0.len(), 3);
 }
+
+#[test]
+fn the_typical_step_is_within_two_percent_of_the_median_in_bounded_memory() {
+    use stages::scan_reader::StepSurvey;
+    // A 10 Hz laser with jitter of ±3 ms, and some long gaps.
+    let mut survey = StepSurvey::default();
+    let mut steps = Vec::new();
+    let mut t = 1_000_000_000u64;
+    let mut x = 12345u64;
+    for i in 0..200_000u64 {
+        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let jitter = (x >> 33) % 6_000_000;
+        let step = if i % 1000 == 999 { 5_000_000_000 } else { 97_000_000 + jitter };
+        t += step;
+        steps.push(step);
+        survey.add(t);
+    }
+    steps.sort_unstable();
+    let exact = steps[steps.len() / 2] as f64;
+    let typical = survey.typical() as f64;
+    assert!((typical - exact).abs() / exact < 0.02, "{typical} vs {exact}");
+    assert_eq!(survey.scans, 200_000);
+    assert_eq!(survey.backward, 0);
+    assert!(survey.buckets() <= 64 * 2, "{} buckets", survey.buckets());
+}
