@@ -815,6 +815,49 @@ fn can_unshare() -> bool {
         .is_ok_and(|s| s.success())
 }
 
+/// Issue 20, defect 10: a 300 KiB `/dev/shm` killed every node with SIGBUS
+/// and no word about shared memory. The launcher now checks the free space
+/// before it creates anything there. Run in a mount namespace of its own,
+/// whose `/dev/shm` is a 300 KiB tmpfs (root only, as in CI).
+#[test]
+fn a_small_dev_shm_is_refused_before_any_node_starts() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0
+        || !Command::new("unshare")
+            .args(["-m", "true"])
+            .status()
+            .is_ok_and(|s| s.success())
+    {
+        eprintln!("skipped: a mount namespace needs root (CI runs as root)");
+        return;
+    }
+    let work = tmp("small-shm");
+    let exe = PathBuf::from(env!("CARGO_BIN_EXE_lintel"));
+    let script = format!(
+        "mount -t tmpfs -o size=300k tmpfs /dev/shm && exec {} run -q --segments ../shared/datasets/radish-rm/l.map --scale 10 --workers 2 --out {}",
+        exe.display(),
+        work.join("runs").display()
+    );
+    let o = common::output_within(
+        Command::new("unshare")
+            .args(["-m", "sh", "-c", &script])
+            .current_dir(root()),
+        Duration::from_secs(60),
+        Duration::from_secs(5),
+    );
+    let err = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("/dev/shm has 0.3 MiB free; a run needs at least 32.0 MiB"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("killed by signal"),
+        "no node died of it: {err}"
+    );
+    assert!(!err.contains("[map-worker"), "no node started: {err}");
+}
+
 /// Issue 20, defect 1: liveness was a pid in /proc, which means nothing in
 /// another PID namespace. A `lintel clean` inside `unshare -p` removed the
 /// files of a live run outside it.

@@ -405,6 +405,15 @@ fn run_processes(
     // Before the shared memory exists: a signal from now on is a stop that
     // removes it, never the default action that leaves it behind.
     bus::signal::install_stop_handlers();
+    if let Some(free) = bus::ipc::shared_memory_free() {
+        if (bus::ipc::MIN_SHM_FREE..bus::ipc::SHM_COMFORTABLE).contains(&free) {
+            eprintln!(
+                "lintel: warning: {} has {:.0} MiB free: enough for small maps, but a map of a million segments may run out (its nodes would die of SIGBUS); Docker: --shm-size=512m",
+                bus::ipc::SHM_DIR,
+                free as f64 / (1u64 << 20) as f64
+            );
+        }
+    }
     let services = create_services(plan, prefix)?;
     let mut sup = Supervisor::new(run_dir, opts.quiet);
     let progress = opts.progress.then(super::supervisor::progress_bar);
@@ -523,6 +532,16 @@ fn run_processes(
                 end.instance_id,
                 describe_status(&end.status)
             );
+            if std::os::unix::process::ExitStatusExt::signal(&end.status) == Some(libc::SIGBUS) {
+                // What SIGBUS means here, nearly always: shared memory ran out.
+                let free = bus::ipc::shared_memory_free()
+                    .map(|f| format!("{:.1} MiB", f as f64 / (1u64 << 20) as f64))
+                    .unwrap_or_else(|| "an unknown amount".into());
+                eprintln!(
+                    "lintel: SIGBUS is what a node gets when {} runs out: it has {free} free now; enlarge it (Docker: --shm-size=512m)",
+                    bus::ipc::SHM_DIR
+                );
+            }
             failed.push(NodeFailure {
                 node: end.instance_id.clone(),
                 how: describe_status(&end.status),

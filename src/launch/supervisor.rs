@@ -68,6 +68,7 @@ fn signal_name(sig: i32) -> &'static str {
         libc::SIGINT => "SIGINT",
         libc::SIGSEGV => "SIGSEGV",
         libc::SIGABRT => "SIGABRT",
+        libc::SIGBUS => "SIGBUS",
         _ => "other",
     }
 }

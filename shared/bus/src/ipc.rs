@@ -173,6 +173,7 @@ pub struct RunServices {
 
 impl RunServices {
     pub fn new(prefix: &str) -> Result<RunServices, BusError> {
+        check_shared_memory_free(MIN_SHM_FREE)?;
         let node = create_node(prefix, "lintel-launcher")?;
         // The first node of a prefix creates its management files; every
         // process of the run is this user's, so nobody else needs them.
@@ -263,6 +264,43 @@ pub fn cleanup_dead_nodes(config: &Config) -> usize {
         CallbackProgression::Continue
     });
     cleaned
+}
+
+/// Where iceoryx2 keeps a run's shared memory.
+pub const SHM_DIR: &str = "/dev/shm";
+
+/// The free space a run needs in [`SHM_DIR`] at the least. Shared memory is
+/// reserved sparse and paid for as it is touched: a small map touches a few
+/// MiB, the 101,682-segment campus peaks at 17 MiB (its feature map's
+/// chunks). Below this no run is safe; above it, a large map may still need
+/// more ([`SHM_COMFORTABLE`]).
+pub const MIN_SHM_FREE: u64 = 32 << 20;
+
+/// Below this much free, the launcher warns that a large map may run out.
+pub const SHM_COMFORTABLE: u64 = 512 << 20;
+
+/// Free bytes in [`SHM_DIR`] (None if it cannot be asked).
+pub fn shared_memory_free() -> Option<u64> {
+    let dir = std::ffi::CString::new(SHM_DIR).ok()?;
+    // SAFETY: a zeroed statvfs is valid; statvfs fills it.
+    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+    if unsafe { libc::statvfs(dir.as_ptr(), &mut st) } != 0 {
+        return None;
+    }
+    Some(st.f_bavail as u64 * st.f_frsize as u64)
+}
+
+/// Refuses to start a run with less than `need` free in [`SHM_DIR`]: a node
+/// whose shared memory cannot be backed dies of SIGBUS with no word.
+pub fn check_shared_memory_free(need: u64) -> Result<(), BusError> {
+    match shared_memory_free() {
+        Some(free) if free < need => Err(BusError::SharedMemoryLow {
+            dir: SHM_DIR.to_string(),
+            free,
+            need,
+        }),
+        _ => Ok(()),
+    }
 }
 
 /// The prefix of a run launched by process `pid`: `lintel_<pid>_<tag>_`.

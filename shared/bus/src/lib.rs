@@ -33,6 +33,8 @@ use std::time::Instant;
 /// Errors of the bus.
 #[derive(Debug, thiserror::Error)]
 pub enum BusError {
+    #[error("{dir} has {} free; a run needs at least {} of shared memory (a node that runs out dies of SIGBUS): free some, or enlarge it (Docker: --shm-size=512m)", mib(*free), mib(*need))]
+    SharedMemoryLow { dir: String, free: u64, need: u64 },
     #[error("environment variable {NODE_CONFIG_ENV} is not set: this service is started by `lintel run`")]
     MissingConfig,
     #[error("node configuration in {NODE_CONFIG_ENV} is invalid: {0}")]
@@ -241,4 +243,9 @@ mod stall_report_tests {
         assert_eq!(super::parse_stall_report("@stalled x y"), None);
         assert_eq!(super::parse_stall_report("stalled x 1"), None);
     }
+}
+
+/// Bytes as MiB for messages (`0.3 MiB`).
+fn mib(bytes: u64) -> String {
+    format!("{:.1} MiB", bytes as f64 / (1u64 << 20) as f64)
 }

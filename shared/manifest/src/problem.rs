@@ -68,6 +68,8 @@ pub enum ProblemKind {
     /// A node's `env` name that is empty or holds `=` or NUL (which would set
     /// another variable than the one written).
     BadEnvName,
+    /// A label aggregator's `--out` in the manifest: outputs outside the run directory.
+    OutputOutsideRun,
     /// Neither or both of `service` and `path`.
     BinaryChoice,
     UnknownService,

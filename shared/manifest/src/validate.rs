@@ -165,6 +165,23 @@ pub(crate) fn validate_except(manifest: &Manifest, dropped: &HashSet<String>) ->
             }
         };
 
+        // The aggregator writes the run's outputs into the run directory
+        // (`lintel run --out ROOT` chooses where runs go): an `--out` of its
+        // own would put them outside it, beside nothing of the run.
+        if matches!(&node.binary, BinarySource::Service(s) if s == "label-aggregator")
+            && node
+                .args
+                .iter()
+                .any(|a| a == "--out" || a.starts_with("--out="))
+        {
+            push(
+                node,
+                "args",
+                ProblemKind::OutputOutsideRun,
+                "`--out` would write the run's outputs outside its run directory; choose where runs go with `lintel run --out DIR`".to_string(),
+            );
+        }
+
         // The environment: no variable that loads code, unless the manifest
         // may run any code anyway.
         for name in node.env.keys() {

@@ -534,3 +534,32 @@ fn more_replicas_than_cpus_is_a_warning() {
     );
     assert!(manifest::check_replicas(&m, 8).is_empty());
 }
+
+/// Issue 20, defect 10: an aggregator `--out` in a manifest wrote the run's
+/// outputs outside the run directory.
+#[test]
+fn an_aggregator_out_in_the_manifest_is_refused() {
+    let shipped = include_str!("../../../launch/segments.toml");
+    let anchor = "service = \"label-aggregator\"\n";
+    assert!(shipped.contains(anchor));
+    for args in [
+        "args = [\"--out\", \"/tmp/elsewhere\"]\n",
+        "args = [\"--out=../elsewhere\"]\n",
+    ] {
+        let text = shipped.replace(anchor, &format!("{anchor}{args}"));
+        let p = problems(&text);
+        assert_eq!(kinds(&text), vec![ProblemKind::OutputOutsideRun], "{p:?}");
+        assert!(
+            p[0].contains("node 'label-aggregator', field 'args'")
+                && p[0].contains("outside its run directory")
+                && p[0].contains("lintel run --out DIR"),
+            "{}",
+            p[0]
+        );
+        let line = shipped[..shipped.find(anchor).unwrap()].lines().count() + 2;
+        assert!(p[0].starts_with(&format!("launch/x.toml:{line}:")), "{}", p[0]);
+    }
+    // Its other arguments pass.
+    let text = shipped.replace(anchor, &format!("{anchor}args = [\"--scale\", \"10\"]\n"));
+    assert_eq!(problems(&text), Vec::<String>::new());
+}

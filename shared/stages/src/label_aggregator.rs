@@ -326,6 +326,9 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
             .and_then(|p| p.file_name())
             .map(|n| format!("lintel · {}", n.to_string_lossy()))
             .unwrap_or_else(|| "lintel labelled map".into());
+        // The directory first: the writers start together.
+        std::fs::create_dir_all(&dir)
+            .with_context(|| format!("creating the output directory {}", dir.display()))?;
         // The workers are done: the three writers share the cores (a
         // million-segment map takes seconds each).
         std::thread::scope(|scope| -> Result<()> {

@@ -24,9 +24,15 @@ fn the_typical_step_is_within_two_percent_of_the_median_in_bounded_memory() {
     let mut t = 1_000_000_000u64;
     let mut x = 12345u64;
     for i in 0..200_000u64 {
-        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         let jitter = (x >> 33) % 6_000_000;
-        let step = if i % 1000 == 999 { 5_000_000_000 } else { 97_000_000 + jitter };
+        let step = if i % 1000 == 999 {
+            5_000_000_000
+        } else {
+            97_000_000 + jitter
+        };
         t += step;
         steps.push(step);
         survey.add(t);
@@ -34,7 +40,10 @@ fn the_typical_step_is_within_two_percent_of_the_median_in_bounded_memory() {
     steps.sort_unstable();
     let exact = steps[steps.len() / 2] as f64;
     let typical = survey.typical() as f64;
-    assert!((typical - exact).abs() / exact < 0.02, "{typical} vs {exact}");
+    assert!(
+        (typical - exact).abs() / exact < 0.02,
+        "{typical} vs {exact}"
+    );
     assert_eq!(survey.scans, 200_000);
     assert_eq!(survey.backward, 0);
     assert!(survey.buckets() <= 64 * 2, "{} buckets", survey.buckets());
