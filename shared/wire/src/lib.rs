@@ -25,7 +25,7 @@ pub enum EnvelopeKind {
 
 /// The stream-protocol prefix of every header.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::NoUninit)]
 #[type_name("lintel::wire::Envelope")]
 pub struct Envelope {
     /// An [`EnvelopeKind`] as `u32`.
@@ -59,7 +59,8 @@ pub trait WireHeader: ZeroCopySend + Copy + Debug + Default + Send + 'static {
 /// A payload kind: which header and which item type one batch carries.
 pub trait Payload: Send + 'static {
     type Header: WireHeader;
-    type Item: ZeroCopySend + Copy + Debug + Default + Send + 'static;
+    /// `NoUninit`: no padding, so a batch's bytes can be hashed soundly.
+    type Item: ZeroCopySend + bytemuck::NoUninit + Copy + Debug + Default + Send + 'static;
     /// The manifest's name of this payload type.
     const NAME: &'static str;
     /// Items a batch of this payload holds at most without the publisher
@@ -83,7 +84,7 @@ macro_rules! wire_header {
 /// One laser scan: the header carries its geometry and pose, the items are
 /// its ranges in metres.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
 #[type_name("lintel::wire::ScanHeader")]
 pub struct ScanHeader {
     pub env: Envelope,
@@ -113,7 +114,7 @@ pub const NO_LABEL: u8 = u8::MAX;
 
 /// A settled map segment (or a revision of one).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
 #[type_name("lintel::wire::WireSegment")]
 pub struct WireSegment {
     pub id: u64,
@@ -161,7 +162,7 @@ pub mod segment_flag {
 }
 
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
 #[type_name("lintel::wire::SegmentBatchHeader")]
 pub struct SegmentBatchHeader {
     pub env: Envelope,
@@ -199,7 +200,7 @@ pub mod record_flag {
 /// One record of the feature map: a segment, a relation or a line, in one
 /// fixed-size layout so that a batch is one flat slice.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
 #[type_name("lintel::wire::FeatureRecord")]
 pub struct FeatureRecord {
     /// A [`record_tag`].
@@ -221,7 +222,7 @@ pub struct FeatureRecord {
 }
 
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
 #[type_name("lintel::wire::FeatureBatchHeader")]
 pub struct FeatureBatchHeader {
     pub env: Envelope,
@@ -244,7 +245,7 @@ impl Payload for Features {
 /// One partition to classify: its core and halo segments with the relations
 /// among them.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
 #[type_name("lintel::wire::PartitionHeader")]
 pub struct PartitionHeader {
     pub env: Envelope,
@@ -268,7 +269,7 @@ impl Payload for Partitions {
 
 /// The label of one segment as a worker decided it.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
 #[type_name("lintel::wire::WireLabel")]
 pub struct WireLabel {
     pub segment: u64,
@@ -292,7 +293,7 @@ pub struct WireLabel {
 }
 
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
 #[type_name("lintel::wire::LabelBatchHeader")]
 pub struct LabelBatchHeader {
     pub env: Envelope,
@@ -315,7 +316,7 @@ impl Payload for Labels {
 
 /// Acknowledgement from a worker that a partition is done (load balancing).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
 #[type_name("lintel::wire::AckHeader")]
 pub struct AckHeader {
     pub env: Envelope,
@@ -323,7 +324,7 @@ pub struct AckHeader {
 wire_header!(AckHeader);
 
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
 #[type_name("lintel::wire::WorkAck")]
 pub struct WorkAck {
     pub worker: u32,
@@ -344,7 +345,7 @@ impl Payload for Acks {
 /// by a hash of their records, so a partition that did not change between
 /// epochs keeps its name (and its answer) and a revised one gets a new name.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
 #[type_name("lintel::wire::PlanHeader")]
 pub struct PlanHeader {
     pub env: Envelope,
@@ -358,7 +359,7 @@ pub struct PlanHeader {
 wire_header!(PlanHeader);
 
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
 #[type_name("lintel::wire::PlannedPartition")]
 pub struct PlannedPartition {
     /// The name the partition was dispatched under (`PartitionHeader::partition`).
@@ -379,7 +380,19 @@ impl Payload for Plans {
 /// A cheap 64-bit hash of the bytes of a slice of plain-old-data items:
 /// enough to prove a batch arrived unchanged. Four independent multiply-xor
 /// lanes over 32-byte blocks, so it runs at memory speed on large batches.
-pub fn checksum<T: Copy>(items: &[T]) -> u64 {
+///
+/// `NoUninit` (checked when a type derives it) means the items have no
+/// padding: every byte read is initialised, so hashing them is sound, and
+/// equal items always hash equal (the hash is also a partition's name).
+/// A type with padding cannot be hashed:
+///
+/// ```compile_fail
+/// #[derive(Clone, Copy, bytemuck::NoUninit)]
+/// #[repr(C)]
+/// struct Padded { a: u8, b: u64 } // 7 bytes of padding after `a`
+/// wire::checksum(&[Padded { a: 1, b: 2 }]);
+/// ```
+pub fn checksum<T: bytemuck::NoUninit>(items: &[T]) -> u64 {
     let mut c = Checksum::new();
     c.update(items);
     c.finish()
@@ -429,12 +442,8 @@ impl Checksum {
     }
 
     /// Fold in more items (their bytes, in order).
-    pub fn update<T: Copy>(&mut self, items: &[T]) {
-        // SAFETY: `T: Copy` wire items are `#[repr(C)]` plain data; reading their
-        // bytes (padding included, which senders zero) is sound for hashing.
-        let mut bytes = unsafe {
-            std::slice::from_raw_parts(items.as_ptr() as *const u8, std::mem::size_of_val(items))
-        };
+    pub fn update<T: bytemuck::NoUninit>(&mut self, items: &[T]) {
+        let mut bytes: &[u8] = bytemuck::cast_slice(items);
         self.total += bytes.len() as u64;
         if self.pending_len > 0 {
             let take = (32 - self.pending_len).min(bytes.len());
@@ -484,7 +493,7 @@ mod tests {
 
     #[test]
     fn checksum_item_by_item_equals_whole_batch() {
-        #[derive(Clone, Copy)]
+        #[derive(Clone, Copy, bytemuck::NoUninit)]
         #[repr(C)]
         struct Odd {
             a: u64,
