@@ -1297,6 +1297,50 @@ L1_3:  (0.6,0.0) -- (1.2,0.0) W
 L2_1:  (0.0,0.2) -- (1.2,0.2) W
 ";
 
+/// Issue 21: `labels.csv` wrote ids unescaped, and CSV maps were split on
+/// every comma. Ids with commas, quotes and spaces go through a run and
+/// come back whole from both outputs.
+#[test]
+fn segment_map_ids_with_commas_and_quotes_survive_a_run() {
+    let d = Dir::new();
+    let map = d.file(
+        "quoted.csv",
+        "id,x1,y1,x2,y2,label\n\"wall, north\",0,0,2,0,wall\n\"the \"\"door\"\"\",2,0,2.9,0,door\nplain,2.9,0,5,0,wall\n",
+    );
+    let o = lintel(&[
+        "run",
+        "-q",
+        "--segments",
+        s(&map),
+        "--out",
+        s(&d.path("runs")),
+    ]);
+    no_panic(&o);
+    assert_eq!(o.code, Some(0), "{}", o.all());
+    let run = d.path("runs/latest");
+    let mut rows = csv::Reader::from_path(run.join("labels.csv")).unwrap();
+    let mut ids: Vec<String> = rows
+        .records()
+        .map(|r| {
+            let r = r.unwrap();
+            assert_eq!(r.len(), 9, "{r:?}");
+            r[0].to_string()
+        })
+        .collect();
+    ids.sort();
+    assert_eq!(ids, ["plain", "the \"door\"", "wall, north"]);
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("labels.json")).unwrap()).unwrap();
+    let mut json_ids: Vec<String> = json["segments"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["id"].as_str().unwrap().to_string())
+        .collect();
+    json_ids.sort();
+    assert_eq!(json_ids, ids);
+}
+
 /// `lintel model ground` over `map` fails with `needles`; an existing
 /// output network is left as it was.
 fn ground_fails(name: &str, map: &str, needles: &[&str]) {

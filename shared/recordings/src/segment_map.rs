@@ -478,26 +478,82 @@ fn parse_map_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
     Ok(out)
 }
 
+/// The column (in characters, from 1) where each of the first `n` fields of
+/// the CSV record at the start of `raw` begins, for error messages: a
+/// quoted field runs to its closing quote (`""` is a quote inside it).
+fn field_columns(raw: &str, n: usize) -> Vec<usize> {
+    let mut columns = Vec::with_capacity(n);
+    let mut chars = raw.chars().peekable();
+    let mut column = 1;
+    while columns.len() < n {
+        columns.push(column);
+        let mut quoted = false;
+        if chars.peek() == Some(&'"') {
+            quoted = true;
+            chars.next();
+            column += 1;
+        }
+        loop {
+            match chars.next() {
+                None => break,
+                Some('"') if quoted => {
+                    column += 1;
+                    if chars.peek() == Some(&'"') {
+                        chars.next();
+                        column += 1;
+                    } else {
+                        quoted = false;
+                    }
+                }
+                Some(',') if !quoted => {
+                    column += 1;
+                    break;
+                }
+                Some('\n') if !quoted => break,
+                Some(_) => column += 1,
+            }
+        }
+    }
+    columns
+}
+
 fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
     let mut out = Vec::new();
     let mut header: Option<HashMap<String, usize>> = None;
     // Field index of id, x1, y1, x2, y2, label, group, found once in the header.
     let mut at: [Option<usize>; 7] = [None; 7];
     let mut width = 0;
-    // Each field and its column (in characters, from 1), reused line after line.
-    let mut fields: Vec<(&str, usize)> = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let line_no = i + 1;
-        let trimmed = line.trim();
-        if trimmed.is_empty() || trimmed.starts_with('#') {
+    // RFC 4180 CSV (quoted fields, "" inside quotes) by the `csv` crate;
+    // `#` lines are comments.
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .comment(Some(b'#'))
+        .from_reader(text.as_bytes());
+    let mut record = csv::StringRecord::new();
+    loop {
+        match reader.read_record(&mut record) {
+            Ok(false) => break,
+            Ok(true) => {}
+            Err(e) => {
+                let line = e.position().map_or(1, |p| p.line() as usize);
+                let problem = match e.kind() {
+                    csv::ErrorKind::Utf8 { .. } => "a field is not UTF-8".to_string(),
+                    _ => e.to_string(),
+                };
+                return Err((Place::Line { line, column: 1 }, Problem::Malformed(problem)));
+            }
+        }
+        let Some(pos) = record.position() else {
+            continue;
+        };
+        let line_no = pos.line() as usize;
+        if record.iter().all(|f| f.trim().is_empty()) {
             continue;
         }
-        fields.clear();
-        let mut column = 1;
-        for part in line.split(',') {
-            fields.push((part, column));
-            column += part.chars().count() + 1;
-        }
+        // Each field and its column (in characters, from 1) in the source line.
+        let columns = field_columns(&text[pos.byte() as usize..], record.len());
+        let fields: Vec<(&str, usize)> = record.iter().zip(columns).collect();
         if header.is_none() {
             let mut map = HashMap::new();
             for (name, col) in &fields {
@@ -781,38 +837,47 @@ pub fn write_segment_map(path: &Path, segments: &[SegmentRecord]) -> Result<(), 
                 format!("id '{}' is empty or has outer spaces", r.id),
             ));
         }
-        if format == Format::Csv {
-            let bad = |s: &str| s.contains([',', '\n', '\r', '"']);
-            if bad(&r.id) || r.group.as_deref().is_some_and(bad) {
-                return Err(unwritable(
-                    index,
-                    format!("id or group of '{}' has a comma, quote or newline", r.id),
-                ));
-            }
+        // Commas, quotes and newlines are quoted in CSV; only a leading `#`
+        // would read back as a comment line.
+        if format == Format::Csv && r.id.starts_with('#') {
+            return Err(unwritable(
+                index,
+                format!(
+                    "id '{}' starts with '#', which reads as a comment in CSV",
+                    r.id
+                ),
+            ));
         }
     }
     let text = match format {
         Format::Csv => {
             let with_group = segments.iter().any(|r| r.group.is_some());
-            let mut s = String::from(if with_group {
-                "id,x1,y1,x2,y2,label,group\n"
-            } else {
-                "id,x1,y1,x2,y2,label\n"
-            });
+            let mut w = csv::WriterBuilder::new()
+                .flexible(false)
+                .from_writer(Vec::new());
+            let csv_error = |e: csv::Error| unwritable(0, e.to_string());
+            let mut header = vec!["id", "x1", "y1", "x2", "y2", "label"];
+            if with_group {
+                header.push("group");
+            }
+            w.write_record(&header).map_err(csv_error)?;
             for r in segments {
                 let g = &r.segment;
-                let label = r.label.map(Label::as_str).unwrap_or("");
-                s.push_str(&format!(
-                    "{},{},{},{},{},{}",
-                    r.id, g.a.x, g.a.y, g.b.x, g.b.y, label
-                ));
+                let mut row = vec![
+                    r.id.clone(),
+                    g.a.x.to_string(),
+                    g.a.y.to_string(),
+                    g.b.x.to_string(),
+                    g.b.y.to_string(),
+                    r.label.map(Label::as_str).unwrap_or("").to_string(),
+                ];
                 if with_group {
-                    s.push(',');
-                    s.push_str(r.group.as_deref().unwrap_or(""));
+                    row.push(r.group.clone().unwrap_or_default());
                 }
-                s.push('\n');
+                w.write_record(&row).map_err(csv_error)?;
             }
-            s
+            let bytes = w.into_inner().map_err(|e| unwritable(0, e.to_string()))?;
+            String::from_utf8(bytes).map_err(|e| unwritable(0, e.to_string()))?
         }
         _ => {
             let list: Vec<serde_json::Value> = segments
@@ -927,6 +992,50 @@ mod tests {
         assert!(matches!(problem(r).1, Problem::NonFinite { .. }));
         let r = parse_segment_map("", Path::new("a.map"), SegmentMapFormat::Map, 0.0);
         assert!(matches!(r, Err(SegmentMapError::BadScale { .. })));
+    }
+
+    #[test]
+    fn csv_ids_with_commas_quotes_and_newlines_round_trip() {
+        let ids = ["plain", "a,b", "say \"door\"", "two\nlines", "x y"];
+        let recs: Vec<SegmentRecord> = ids
+            .iter()
+            .enumerate()
+            .map(|(i, id)| SegmentRecord {
+                id: id.to_string(),
+                segment: Segment::from_coords(i as f64, 0.0, i as f64 + 1.0, 0.5),
+                label: Some(Label::Wall),
+                group: Some(format!("g,{i}")),
+            })
+            .collect();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("quoted.csv");
+        write_segment_map(&path, &recs).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            text.contains("\"a,b\"") && text.contains("\"say \"\"door\"\"\""),
+            "{text}"
+        );
+        let back = parse(&text, SegmentMapFormat::Csv).unwrap();
+        assert_eq!(back.iter().map(|r| r.id.as_str()).collect::<Vec<_>>(), ids);
+        assert_eq!(back[1].group.as_deref(), Some("g,1"));
+        // A number after a quoted field is found at its own column.
+        let (place, p) = problem(parse(
+            "id,x1,y1,x2,y2\n\"a,b\",0,0,1,zz\n",
+            SegmentMapFormat::Csv,
+        ));
+        assert_eq!(
+            place,
+            Place::Line {
+                line: 2,
+                column: 13
+            }
+        );
+        assert!(matches!(p, Problem::NotANumber { .. }));
+        // A leading '#' would read back as a comment: refused.
+        let mut hash = recs[0].clone();
+        hash.id = "#1".into();
+        let e = write_segment_map(&path, &[hash]).unwrap_err().to_string();
+        assert!(e.contains("starts with '#'"), "{e}");
     }
 
     #[test]

@@ -488,24 +488,35 @@ pub fn write_outputs(
         Ok(())
     });
     results.push(("summary.json", summary));
+    // Through the `csv` crate: an id with a comma, quote or newline (a
+    // segment map's ids are the user's) is quoted, not a broken row.
     let csv = write_whole(&dir.join("labels.csv"), |w| {
-        use std::io::Write;
-        w.write_all(b"id,x1,y1,x2,y2,label,confidence,partition,truth\n")?;
+        let mut out = csv::Writer::from_writer(w);
+        out.write_record([
+            "id",
+            "x1",
+            "y1",
+            "x2",
+            "y2",
+            "label",
+            "confidence",
+            "partition",
+            "truth",
+        ])?;
         for s in segments {
-            writeln!(
-                w,
-                "{},{},{},{},{},{},{:.4},{},{}",
-                s.id,
-                s.x1,
-                s.y1,
-                s.x2,
-                s.y2,
-                s.label,
-                s.confidence,
-                s.partition,
-                s.truth.map(|t| t.as_str()).unwrap_or("")
-            )?;
+            out.write_record([
+                s.id.as_str(),
+                &s.x1.to_string(),
+                &s.y1.to_string(),
+                &s.x2.to_string(),
+                &s.y2.to_string(),
+                s.label.as_str(),
+                &format!("{:.4}", s.confidence),
+                &s.partition.to_string(),
+                s.truth.map(|t| t.as_str()).unwrap_or(""),
+            ])?;
         }
+        out.flush()?;
         Ok(())
     });
     results.push(("labels.csv", csv));
