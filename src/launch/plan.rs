@@ -64,9 +64,6 @@ pub struct PlanSettings {
 // Every replica of a node publishes on the edge its consumer reads.
 const _: () = assert!(manifest::MAX_REPLICAS as usize <= bus::ipc::MAX_PUBLISHERS);
 
-pub const ACKS_PORT: &str = "acks";
-pub const PLANS_PORT: &str = "plans";
-
 /// `producer`'s output `port` also publishes on `service`, read by `consumer`
 /// (woken on every batch).
 fn add_output(
@@ -172,23 +169,29 @@ pub fn plan_run(m: &Manifest, s: &PlanSettings) -> Result<RunPlan> {
                 add_output(&mut configs, p, &e.output, &name, consumer);
             }
         }
-        // Map workers acknowledge finished partitions to their partitioner,
-        // which balances load on what is still in flight.
-        let from_service = m.node(&e.from).and_then(NodeSpec::service);
-        let to_service = m.node(&e.to).and_then(NodeSpec::service);
-        if from_service == Some("partitioner") && to_service == Some("map-worker") {
-            let name = format!("{}/{ACKS_PORT}", e.to);
+        // The consumers of an answered output (the map workers) answer
+        // their producer (the partitioner), which balances load on what is
+        // still in flight: the catalogue declares it.
+        let answered = m
+            .node(&e.from)
+            .and_then(NodeSpec::service)
+            .and_then(manifest::service_info)
+            .and_then(|info| info.channels.answered)
+            .filter(|a| a.output == e.output);
+        if let Some(a) = answered {
+            let port = a.answers;
+            let name = format!("{}/{port}", e.to);
             edges.push(EdgeService {
                 name: name.clone(),
                 payload: EdgePayload::Acks,
                 from_node: e.to.clone(),
-                output: ACKS_PORT.into(),
+                output: port.into(),
                 to_node: e.from.clone(),
-                input: ACKS_PORT.into(),
+                input: port.into(),
             });
             for p in &producers {
                 configs.get_mut(p).unwrap().inputs.insert(
-                    ACKS_PORT.into(),
+                    port.into(),
                     InputSpec {
                         service: name.clone(),
                         publishers: nc as u32,
@@ -197,7 +200,7 @@ pub fn plan_run(m: &Manifest, s: &PlanSettings) -> Result<RunPlan> {
             }
             for c in &consumers {
                 configs.get_mut(c).unwrap().outputs.insert(
-                    ACKS_PORT.into(),
+                    port.into(),
                     OutputSpec {
                         services: vec![name.clone()],
                         wake: producers.clone(),
@@ -210,34 +213,37 @@ pub fn plan_run(m: &Manifest, s: &PlanSettings) -> Result<RunPlan> {
     // The partitioner tells the label aggregator which partitions make up
     // each epoch's map, so answers for partitions a later epoch replaced
     // are left out of the stitched labels.
-    let with_service = |svc: &str| -> Vec<&NodeSpec> {
-        m.nodes
-            .iter()
-            .filter(|n| n.service() == Some(svc))
-            .collect()
+    let channels = |n: &NodeSpec| {
+        n.service()
+            .and_then(manifest::service_info)
+            .map(|i| i.channels)
+            .unwrap_or_default()
     };
-    for p in with_service("partitioner") {
-        for a in with_service("label-aggregator") {
+    for p in m.nodes.iter() {
+        let Some(port) = channels(p).announces else {
+            continue;
+        };
+        for a in m.nodes.iter().filter(|a| channels(a).reads == Some(port)) {
             let (producers, consumers) = (ids_of(&p.id), ids_of(&a.id));
             // One aggregator instance reads one service (it is never replicated).
             let [consumer] = consumers.as_slice() else {
                 continue;
             };
-            let name = format!("{}/{PLANS_PORT}@{}", p.id, a.id);
+            let name = format!("{}/{port}@{}", p.id, a.id);
             edges.push(EdgeService {
                 name: name.clone(),
                 payload: EdgePayload::Plans,
                 from_node: p.id.clone(),
-                output: PLANS_PORT.into(),
+                output: port.into(),
                 to_node: a.id.clone(),
-                input: PLANS_PORT.into(),
+                input: port.into(),
             });
             for pi in &producers {
-                add_output(&mut configs, pi, PLANS_PORT, &name, consumer);
+                add_output(&mut configs, pi, port, &name, consumer);
             }
             {
                 configs.get_mut(consumer).unwrap().inputs.insert(
-                    PLANS_PORT.into(),
+                    port.into(),
                     InputSpec {
                         service: name.clone(),
                         publishers: producers.len() as u32,
@@ -324,7 +330,7 @@ mod tests {
             .find(|i| i.node_id == "partitioner")
             .unwrap();
         assert_eq!(part.config.outputs["partitions"].services.len(), 3);
-        assert_eq!(part.config.inputs[ACKS_PORT].publishers, 3);
+        assert_eq!(part.config.inputs["acks"].publishers, 3);
         let agg = plan
             .instances
             .iter()
@@ -347,6 +353,53 @@ mod tests {
                 .count(),
             1
         );
+    }
+
+    /// The acks and plans channels come from the catalogue's declared
+    /// channels: they follow the services, whatever the nodes are called.
+    #[test]
+    fn the_declared_channels_connect_nodes_of_any_id() {
+        let text = include_str!("../../launch/segments.toml")
+            .replace("id = \"partitioner\"", "id = \"split\"")
+            .replace("\"partitioner/", "\"split/")
+            .replace("id = \"label-aggregator\"", "id = \"stitch\"")
+            .replace("id = \"map-worker\"", "id = \"solve\"")
+            .replace("\"map-worker/", "\"solve/");
+        let m = manifest(&text);
+        let s = PlanSettings {
+            cores: 2,
+            transport: Transport::InProcess,
+            out_dir: None,
+            backpressure_timeout: Duration::from_secs(1),
+            connect_timeout: Duration::from_secs(1),
+        };
+        let plan = plan_run(&m, &s).unwrap();
+        let acks: Vec<_> = plan
+            .edges
+            .iter()
+            .filter(|e| e.payload == EdgePayload::Acks)
+            .collect();
+        assert_eq!(acks.len(), 1);
+        assert_eq!(
+            (acks[0].from_node.as_str(), acks[0].to_node.as_str()),
+            ("solve", "split")
+        );
+        let plans: Vec<_> = plan
+            .edges
+            .iter()
+            .filter(|e| e.payload == EdgePayload::Plans)
+            .collect();
+        assert_eq!(plans.len(), 1);
+        assert_eq!(
+            (plans[0].from_node.as_str(), plans[0].to_node.as_str()),
+            ("split", "stitch")
+        );
+        let split = plan
+            .instances
+            .iter()
+            .find(|i| i.node_id == "split")
+            .unwrap();
+        assert_eq!(split.config.inputs["acks"].publishers, 2);
     }
 
     #[test]

@@ -67,8 +67,38 @@ pub struct ServiceInfo {
     /// Every input is required.
     pub inputs: &'static [Port],
     pub outputs: &'static [Port],
+    /// Channels the launcher adds beside the manifest's edges, declared here
+    /// rather than inferred from service names.
+    pub channels: Channels,
     pub summary: &'static str,
 }
+
+/// A service's channels that the manifest does not spell out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Channels {
+    /// The consumers of this output answer on a port of the same name as
+    /// `answers`: their output, this service's input (the map workers' acks
+    /// to the partitioner, which balances load on what is in flight).
+    pub answered: Option<Answered>,
+    /// This service publishes on this port to every node whose service
+    /// reads it ([`Channels::reads`]): the partitioner's plans.
+    pub announces: Option<&'static str>,
+    /// This service reads what others announce on this port.
+    pub reads: Option<&'static str>,
+}
+
+/// See [`Channels::answered`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Answered {
+    pub output: &'static str,
+    pub answers: &'static str,
+}
+
+const NO_CHANNELS: Channels = Channels {
+    answered: None,
+    announces: None,
+    reads: None,
+};
 
 impl ServiceInfo {
     pub fn input(&self, name: &str) -> Option<&Port> {
@@ -90,42 +120,60 @@ pub const CATALOGUE: &[ServiceInfo] = &[
         name: "scan-reader",
         inputs: &[],
         outputs: &[port("scans", PayloadType::Scans)],
+        channels: NO_CHANNELS,
         summary: "replays the laser scans of an MCAP recording",
     },
     ServiceInfo {
         name: "segment-source",
         inputs: &[],
         outputs: &[port("segments", PayloadType::Segments)],
+        channels: NO_CHANNELS,
         summary: "reads a segment map file and publishes its segments",
     },
     ServiceInfo {
         name: "segmenter",
         inputs: &[port("scans", PayloadType::Scans)],
         outputs: &[port("segments", PayloadType::Segments)],
+        channels: NO_CHANNELS,
         summary: "extracts line segments from scans and fuses them into a map",
     },
     ServiceInfo {
         name: "feature-builder",
         inputs: &[port("segments", PayloadType::Segments)],
         outputs: &[port("features", PayloadType::Features)],
+        channels: NO_CHANNELS,
         summary: "computes segment features and spatial relations",
     },
     ServiceInfo {
         name: "partitioner",
         inputs: &[port("features", PayloadType::Features)],
         outputs: &[port("partitions", PayloadType::Partitions)],
+        channels: Channels {
+            answered: Some(Answered {
+                output: "partitions",
+                answers: "acks",
+            }),
+            announces: Some("plans"),
+            reads: None,
+        },
         summary: "splits the relational graph into independent partitions",
     },
     ServiceInfo {
         name: "map-worker",
         inputs: &[port("partitions", PayloadType::Partitions)],
         outputs: &[port("labels", PayloadType::Labels)],
+        channels: NO_CHANNELS,
         summary: "grounds the CRALC model on a partition and runs MAP inference",
     },
     ServiceInfo {
         name: "label-aggregator",
         inputs: &[port("labels", PayloadType::Labels)],
         outputs: &[],
+        channels: Channels {
+            answered: None,
+            announces: None,
+            reads: Some("plans"),
+        },
         summary: "collects the labels of all partitions into the labelled map",
     },
 ];
