@@ -3,7 +3,8 @@
 //! `scan` holds the in-memory types shared by every reader and writer;
 //! `carmen` reads Radish CARMEN logs; `mcap_io` reads and writes MCAP files in
 //! the ROS 2 convention; `convert` turns one into the other; `segment_map`
-//! reads and writes segment map files.
+//! reads and writes segment map files; `tf` composes transform trees over
+//! time (what the MCAP reader uses for `/tf` and `/tf_static`).
 
 pub mod carmen;
 pub mod convert;
@@ -11,6 +12,7 @@ pub mod error;
 pub mod mcap_io;
 pub mod scan;
 pub mod segment_map;
+pub mod tf;
 pub use carmen::{read_carmen_log, CarmenReader};
 pub use convert::{convert_carmen_to_mcap, ConvertReport};
 pub use error::RecordingError;
