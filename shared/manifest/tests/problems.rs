@@ -557,7 +557,11 @@ fn an_aggregator_out_in_the_manifest_is_refused() {
             p[0]
         );
         let line = shipped[..shipped.find(anchor).unwrap()].lines().count() + 2;
-        assert!(p[0].starts_with(&format!("launch/x.toml:{line}:")), "{}", p[0]);
+        assert!(
+            p[0].starts_with(&format!("launch/x.toml:{line}:")),
+            "{}",
+            p[0]
+        );
     }
     // Its other arguments pass.
     let text = shipped.replace(anchor, &format!("{anchor}args = [\"--scale\", \"10\"]\n"));

@@ -1,8 +1,8 @@
 //! MCAP recordings in the ROS 2 convention.
 //!
 //! Scans are `sensor_msgs/msg/LaserScan` on `/scan`, poses
-//! `geometry_msgs/msg/PoseStamped` on `/pose` (or `tf2_msgs/msg/TFMessage`
-//! map → laser on `/tf`), schema encoding `ros2msg` with full definitions,
+//! `geometry_msgs/msg/PoseStamped` on `/pose` (or a transform tree of
+//! `tf2_msgs/msg/TFMessage` on `/tf` and `/tf_static`), schema encoding `ros2msg` with full definitions,
 //! message encoding `cdr`; ground truth and labels are JSON channels.
 //! Files written here decode with Python's `mcap-ros2-support`.
 
@@ -13,6 +13,7 @@ pub mod writer;
 
 pub use reader::{
     read_json_channel, read_summary, ChannelSummary, McapScanReader, McapSummary, ReadStats,
+    TfOptions,
 };
 pub use writer::{McapCompression, McapRecordingWriter, WriterOptions};
 
@@ -22,6 +23,8 @@ pub struct ScanTopics {
     pub scan: String,
     pub pose: String,
     pub tf: String,
+    /// Transforms valid for the whole recording (`/tf_static`).
+    pub tf_static: String,
 }
 
 impl Default for ScanTopics {
@@ -30,6 +33,7 @@ impl Default for ScanTopics {
             scan: "/scan".into(),
             pose: "/pose".into(),
             tf: "/tf".into(),
+            tf_static: "/tf_static".into(),
         }
     }
 }

@@ -11,10 +11,33 @@ use crate::mcap_io::records::{self, op, RecordWalker};
 use crate::mcap_io::ros2::{self, LaserScanMsg, PoseStampedMsg, TfMessage};
 use crate::mcap_io::ScanTopics;
 use crate::scan::LaserScan;
+use crate::tf::{TfBuffer, TfError, Transform3};
 
 /// Scans waiting for a pose after them (to interpolate) are released
 /// without one beyond this many.
 const MAX_PENDING_SCANS: usize = 64;
+
+/// With a transform tree, scans wait for every dynamic link of their chain
+/// to have a sample at or after them (map → odom may come at 1–2 Hz, a late
+/// `/tf_static` a few seconds in); beyond this many the oldest is composed
+/// with what is known, or counted. About 4 MiB of 1081-beam scans.
+const MAX_PENDING_TF_SCANS: usize = 1024;
+
+/// Transform samples are kept this far (ns) before the oldest scan still to
+/// come out, for scans whose stamps go back a little (tf2's default cache
+/// time is 10 s too); older ones are dropped.
+const TF_HISTORY_NS: u64 = 10_000_000_000;
+
+/// How scans are posed from a transform tree (`/tf`, `/tf_static`).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct TfOptions {
+    /// The frame scan poses are given in. `None`: `map`, or `odom` when the
+    /// tree has no `map` frame (see [`ReadStats::fixed_frame_is_odom`]).
+    pub fixed_frame: Option<String>,
+    /// How far (ns) a dynamic link may be used beyond its first or last
+    /// sample, holding it (0, tf2's default: not at all).
+    pub max_extrapolation_ns: u64,
+}
 
 /// The bytes of a file: memory-mapped, or read whole when mapping fails.
 enum FileBytes {
@@ -101,6 +124,15 @@ pub struct ReadStats {
     pub scans_before_first_pose: u64,
     /// Scans paired with the latest pose without a later one to interpolate to.
     pub scans_without_next_pose: u64,
+    /// Transforms read from the transform topics (`/tf`, `/tf_static`).
+    pub transforms: u64,
+    /// Scans left out because no transform from the fixed frame to their
+    /// frame could be composed at their time (the first reason is
+    /// [`McapScanReader::first_transform_error`]).
+    pub scans_without_transform: u64,
+    /// The tree had no `map` frame, so poses are in `odom` (only when no
+    /// fixed frame was asked for).
+    pub fixed_frame_is_odom: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -108,6 +140,7 @@ enum Kind {
     Scan,
     Pose,
     Tf,
+    TfStatic,
     Other,
 }
 
@@ -205,6 +238,7 @@ impl Channels {
             Some(t) if c.topic == t.scan => (Kind::Scan, ros2::LASER_SCAN),
             Some(t) if c.topic == t.pose => (Kind::Pose, ros2::POSE_STAMPED),
             Some(t) if c.topic == t.tf => (Kind::Tf, ros2::TF_MESSAGE),
+            Some(t) if c.topic == t.tf_static => (Kind::TfStatic, ros2::TF_MESSAGE),
             _ => (Kind::Other, ""),
         };
         let state = ChannelState {
@@ -273,10 +307,19 @@ fn interpolate(a: (u64, Pose2), b: (u64, Pose2), t: u64) -> Pose2 {
 /// * Order: file order, which is log-time order for files lintel writes;
 ///   a scan whose log time goes backwards is yielded all the same and
 ///   counted in [`ReadStats::backward_scan_times`].
-/// * Pose: linear interpolation between the latest pose (`/pose`
-///   PoseStamped, or the `/tf` transform whose child frame is the scan's
-///   frame) at or before the scan's log time and the next one; the latest
-///   one alone when no later pose comes.
+/// * Pose, when the file has a `/pose` channel: linear interpolation
+///   between the latest pose (`/pose` PoseStamped, or a `/tf` transform
+///   whose child frame is the scan's frame) at or before the scan's log time
+///   and the next one; the latest one alone when no later pose comes.
+/// * Pose, without a `/pose` channel: the transform tree of `/tf` and
+///   `/tf_static` (header stamps, as tf2) looked up from the fixed frame
+///   (see [`TfOptions`]) to the scan's frame at the scan's stamp (see
+///   [`crate::tf`]). A scan waits until every dynamic link of its chain has
+///   a sample at or after it; one whose chain cannot be composed (a link
+///   that starts after it or ends before it, a frame not connected) is left
+///   out and counted in [`ReadStats::scans_without_transform`]. A static
+///   transform holds for the whole recording, so scans before it still get
+///   poses if it comes within [`MAX_PENDING_TF_SCANS`] scans of them.
 /// * Errors: truncation, a broken top-level record or a missing pose end the
 ///   iteration (after the scans read before); a bad chunk, an undecodable
 ///   message or an unusable scan/pose (zero beams, zero/non-finite angle
@@ -296,16 +339,46 @@ pub struct McapScanReader {
     last_scan_time: Option<u64>,
     stats: ReadStats,
     finished: bool,
+    /// Scans are posed from `/pose` (the old way), not the transform tree.
+    pose_mode: bool,
+    tf: TfBuffer,
+    /// The fixed frame once decided.
+    fixed_frame: Option<String>,
+    first_transform_error: Option<TfError>,
+    /// Scans that came out with a pose from the tree.
+    tf_posed: u64,
+    missing_reported: bool,
 }
 
 enum Decoded {
     Scan(LaserScan),
     Pose(Pose2),
+    /// Transforms of a TFMessage (static or not), and the problem with any
+    /// that could not be used.
+    Transforms {
+        is_static: bool,
+        transforms: Vec<(String, String, u64, Transform3)>,
+        problem: Option<RecordingError>,
+    },
     Nothing,
+}
+
+/// tf2 drops a leading `/` from frame names (a ROS 1 habit).
+fn frame_name(name: &str) -> &str {
+    name.strip_prefix('/').unwrap_or(name)
 }
 
 impl McapScanReader {
     pub fn open(path: &Path, topics: &ScanTopics) -> Result<Self, RecordingError> {
+        Self::open_with(path, topics, TfOptions::default())
+    }
+
+    /// [`open`](Self::open), with how to pose scans from a transform tree.
+    pub fn open_with(
+        path: &Path,
+        topics: &ScanTopics,
+        tf_options: TfOptions,
+    ) -> Result<Self, RecordingError> {
         let data = open_bytes(path)?;
         if data.len() < records::MAGIC.len() || !data.starts_with(records::MAGIC) {
             // Let the walker produce the precise error (not MCAP / cut magic).
@@ -315,6 +388,12 @@ impl McapScanReader {
             }
         }
         let channels = Channels::with_fallback(&data);
+        let pose_mode = channels
+            .fallback_channels
+            .values()
+            .any(|c| c.topic == topics.pose);
+        let mut tf = TfBuffer::new();
+        tf.max_extrapolation_ns = tf_options.max_extrapolation_ns;
         Ok(Self {
             path: path.to_path_buf(),
             data,
@@ -328,7 +407,120 @@ impl McapScanReader {
             last_scan_time: None,
             stats: ReadStats::default(),
             finished: false,
+            pose_mode,
+            tf,
+            fixed_frame: tf_options.fixed_frame,
+            first_transform_error: None,
+            tf_posed: 0,
+            missing_reported: false,
         })
+    }
+
+    /// The frame scan poses are in, once decided (transform tree only).
+    pub fn fixed_frame(&self) -> Option<&str> {
+        self.fixed_frame.as_deref()
+    }
+
+    /// Why the first scan counted in [`ReadStats::scans_without_transform`]
+    /// had no pose.
+    pub fn first_transform_error(&self) -> Option<&TfError> {
+        self.first_transform_error.as_ref()
+    }
+
+    /// Poses the scans at the front of `pending` from the transform tree,
+    /// in file order. Without `force`, stops at the first scan whose chain
+    /// may still be completed by later transforms; with it, every scan
+    /// comes out (posed, or counted).
+    fn release_from_tree(&mut self, force: bool) {
+        while let Some(front) = self.pending.front() {
+            let fixed = match &self.fixed_frame {
+                Some(f) => f.clone(),
+                None if self.tf.has_frame("map") => {
+                    self.fixed_frame = Some("map".into());
+                    "map".into()
+                }
+                // Decided only when a scan must come out: `map` may appear
+                // a little after `odom` (SLAM starting up).
+                None if force && self.tf.has_frame("odom") => {
+                    self.stats.fixed_frame_is_odom = true;
+                    self.fixed_frame = Some("odom".into());
+                    "odom".into()
+                }
+                None if force => "map".into(),
+                None => return,
+            };
+            let stamp = front.scan.stamp_ns;
+            match self
+                .tf
+                .lookup(&fixed, frame_name(&front.scan.frame_id), stamp)
+            {
+                Ok(pose) => {
+                    let p = self.pending.pop_front().expect("front exists");
+                    self.tf_posed += 1;
+                    self.ready.push_back(Ok(LaserScan { pose, ..p.scan }));
+                }
+                Err(e) => {
+                    // A later sample, a late static transform or a missing
+                    // frame may still come; a link that starts after the
+                    // scan will not go back.
+                    let may_come = matches!(
+                        e,
+                        TfError::Extrapolation {
+                            after_last: true,
+                            ..
+                        } | TfError::NotConnected { .. }
+                            | TfError::UnknownFrame { .. }
+                            | TfError::Loop { .. }
+                    );
+                    if may_come && !force {
+                        break;
+                    }
+                    self.pending.pop_front();
+                    self.stats.scans_without_transform += 1;
+                    self.first_transform_error.get_or_insert(e);
+                }
+            }
+        }
+        let horizon = self
+            .pending
+            .front()
+            .map(|p| p.scan.stamp_ns)
+            .or(self.last_scan_time);
+        if let Some(h) = horizon {
+            self.tf.forget_before(h.saturating_sub(TF_HISTORY_NS));
+        }
+    }
+
+    /// After the last scan: the error when the tree posed none of them.
+    fn report_unposed(&mut self) {
+        if self.pose_mode || self.missing_reported || self.tf_posed > 0 {
+            return;
+        }
+        let n = self.stats.scans_without_transform;
+        if n == 0 {
+            return;
+        }
+        self.missing_reported = true;
+        let why = self
+            .first_transform_error
+            .as_ref()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        let problem = if self.stats.transforms == 0 {
+            format!(
+                "{n} scan(s) on `{}` but no pose before them on `{}` or `{}` and no transform on `{}`",
+                self.topics.scan, self.topics.pose, self.topics.tf, self.topics.tf_static
+            )
+        } else {
+            format!(
+                "{n} scan(s) on `{}` but none could be posed from the transforms on `{}` and `{}`: {why}",
+                self.topics.scan, self.topics.tf, self.topics.tf_static
+            )
+        };
+        self.ready.push_back(Err(RecordingError::MissingData {
+            path: self.path.clone(),
+            problem,
+        }));
     }
 
     pub fn path(&self) -> &Path {
@@ -427,6 +619,14 @@ impl McapScanReader {
                 if let Err(e) = self.channels.add(&rec, Some(&self.topics), path) {
                     self.ready.push_back(Err(e));
                 }
+                if !self.pose_mode && rec.opcode == op::CHANNEL {
+                    let pose_topic = &self.topics.pose;
+                    self.pose_mode = self
+                        .channels
+                        .channels
+                        .values()
+                        .any(|c| &c.topic == pose_topic);
+                }
                 continue;
             }
             if rec.opcode != op::MESSAGE {
@@ -471,11 +671,31 @@ impl McapScanReader {
                 header.log_time,
                 payload,
                 &self.laser_frame,
+                self.pose_mode,
                 path,
             );
             match decoded {
                 Err(e) => self.ready.push_back(Err(e)),
                 Ok(Decoded::Nothing) => {}
+                Ok(Decoded::Transforms {
+                    is_static,
+                    transforms,
+                    problem,
+                }) => {
+                    if let Some(e) = problem {
+                        self.ready.push_back(Err(e));
+                    }
+                    for (parent, child, stamp, tr) in transforms {
+                        self.stats.transforms += 1;
+                        let (parent, child) = (frame_name(&parent), frame_name(&child));
+                        if is_static {
+                            self.tf.set_static(parent, child, tr);
+                        } else {
+                            self.tf.set_dynamic(parent, child, stamp, tr);
+                        }
+                    }
+                    self.release_from_tree(false);
+                }
                 Ok(Decoded::Pose(pose)) => {
                     self.stats.poses += 1;
                     let next_pose = (header.log_time, pose);
@@ -509,7 +729,12 @@ impl McapScanReader {
                         log_time: header.log_time,
                         scan,
                     });
-                    if self.pending.len() > MAX_PENDING_SCANS {
+                    if !self.pose_mode {
+                        self.release_from_tree(false);
+                        if self.pending.len() > MAX_PENDING_TF_SCANS {
+                            self.release_oldest_from_tree();
+                        }
+                    } else if self.pending.len() > MAX_PENDING_SCANS {
                         self.release_oldest_without_next();
                     }
                 }
@@ -520,7 +745,24 @@ impl McapScanReader {
         }
     }
 
+    /// The oldest pending scan comes out with what the tree knows now.
+    fn release_oldest_from_tree(&mut self) {
+        let Some(oldest) = self.pending.pop_front() else {
+            return;
+        };
+        let rest = std::mem::take(&mut self.pending);
+        self.pending.push_back(oldest);
+        self.release_from_tree(true);
+        self.pending = rest;
+        self.release_from_tree(false);
+    }
+
     fn flush_pending(&mut self) {
+        if !self.pose_mode {
+            self.release_from_tree(true);
+            self.report_unposed();
+            return;
+        }
         while !self.pending.is_empty() {
             if !self.release_oldest_without_next() {
                 break;
@@ -604,6 +846,7 @@ fn decode(
     log_time: u64,
     payload: &[u8],
     laser_frame: &str,
+    pose_mode: bool,
     path: &Path,
 ) -> Result<Decoded, RecordingError> {
     let decode_error = |problem: String| RecordingError::Decode {
@@ -660,7 +903,59 @@ fn decode(
             }
             Ok(Decoded::Pose(pose))
         }
-        Kind::Tf => {
+        Kind::TfStatic if pose_mode => Ok(Decoded::Nothing),
+        Kind::Tf | Kind::TfStatic if !pose_mode => {
+            let msg: TfMessage = ros2::from_cdr(payload).map_err(decode_error)?;
+            let mut problem = None;
+            let mut transforms = Vec::with_capacity(msg.transforms.len());
+            for t in msg.transforms {
+                let tr = t.transform;
+                let q = tr.rotation;
+                let transform = Transform3 {
+                    translation: [tr.translation.x, tr.translation.y, tr.translation.z],
+                    rotation: [q.x, q.y, q.z, q.w],
+                };
+                let bad = if let Some(p) = quaternion_problem(&q) {
+                    Some(p)
+                } else if !transform.is_finite() {
+                    Some(format!("transform is not finite: {transform:?}"))
+                } else {
+                    t.header.stamp.to_ns().is_none().then(|| {
+                        format!(
+                            "header stamp {:?} is not a time after the epoch",
+                            t.header.stamp
+                        )
+                    })
+                };
+                match (bad, t.header.stamp.to_ns()) {
+                    (None, Some(stamp)) => {
+                        // Normalised: tf2 accepts a norm off 1 by up to 1 %.
+                        let n = (q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w).sqrt();
+                        let transform = Transform3 {
+                            rotation: transform.rotation.map(|v| v / n),
+                            ..transform
+                        };
+                        transforms.push((t.header.frame_id, t.child_frame_id, stamp, transform));
+                    }
+                    (bad, _) => {
+                        let what = format!(
+                            "transform `{}` → `{}`: {}",
+                            t.header.frame_id,
+                            t.child_frame_id,
+                            bad.unwrap_or_default()
+                        );
+                        problem
+                            .get_or_insert_with(|| invalid(path, channel, index, log_time, what));
+                    }
+                }
+            }
+            Ok(Decoded::Transforms {
+                is_static: channel.kind == Kind::TfStatic,
+                transforms,
+                problem,
+            })
+        }
+        Kind::Tf | Kind::TfStatic => {
             let msg: TfMessage = ros2::from_cdr(payload).map_err(decode_error)?;
             let Some(t) = msg
                 .transforms
