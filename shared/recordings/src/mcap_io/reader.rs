@@ -416,6 +416,11 @@ impl McapScanReader {
         })
     }
 
+    /// Transform samples held (bounded: see [`TF_HISTORY_NS`]).
+    pub fn transform_samples_held(&self) -> usize {
+        self.tf.samples()
+    }
+
     /// The frame scan poses are in, once decided (transform tree only).
     pub fn fixed_frame(&self) -> Option<&str> {
         self.fixed_frame.as_deref()

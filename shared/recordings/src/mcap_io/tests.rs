@@ -766,3 +766,364 @@ mod never_panics {
         }
     }
 }
+
+// ---- Transform trees (`/tf`, `/tf_static`) ----
+
+use crate::tf::Transform3;
+
+fn tf_channel(raw: &mut Raw, topic: &str) -> u16 {
+    raw.channel(topic, ros2::TF_MESSAGE, &ros2::tf_message_schema(), "cdr")
+}
+
+fn tf_msg(links: &[(&str, &str, u64, Transform3)]) -> Vec<u8> {
+    let msg = ros2::TfMessage {
+        transforms: links
+            .iter()
+            .map(|(parent, child, t, tr)| ros2::TransformStamped {
+                header: Header {
+                    stamp: Time::from_ns(*t).unwrap(),
+                    frame_id: parent.to_string(),
+                },
+                child_frame_id: child.to_string(),
+                transform: ros2::Transform {
+                    translation: ros2::Vector3 {
+                        x: tr.translation[0],
+                        y: tr.translation[1],
+                        z: tr.translation[2],
+                    },
+                    rotation: ros2::Quaternion {
+                        x: tr.rotation[0],
+                        y: tr.rotation[1],
+                        z: tr.rotation[2],
+                        w: tr.rotation[3],
+                    },
+                },
+            })
+            .collect(),
+    };
+    ros2::to_cdr(&msg, 256).unwrap()
+}
+
+const T0: u64 = 1_000_000_000;
+/// 40 Hz scans.
+const SCAN_STEP: u64 = 25_000_000;
+
+fn scan_time(i: usize) -> u64 {
+    T0 + i as u64 * SCAN_STEP
+}
+
+/// The laser's pose in the map at scan `i`: a circle, heading past ±π.
+fn laser_pose(i: usize) -> Pose2 {
+    let a = 0.05 * i as f64;
+    Pose2::new(2.0 * a.cos(), 2.0 * a.sin(), a + 1.7)
+}
+
+/// map ← odom: a drift linear in time, so that interpolating its 2 Hz
+/// samples gives it exactly at every scan.
+fn drift(t: u64) -> Transform3 {
+    let s = (t as f64 - T0 as f64) / 1e9;
+    Transform3::planar(0.3 * s, -0.1 * s, 0.05 * s)
+}
+
+fn mount() -> Transform3 {
+    Transform3::planar(0.25, 0.05, 0.1)
+}
+
+fn planar(p: Pose2) -> Transform3 {
+    Transform3::planar(p.x, p.y, p.theta)
+}
+
+/// A bag shaped like a robot's after SLAM: `/scan` in `laser`; `/tf` with
+/// map → odom at 2 Hz and odom → base_link at every scan; `/tf_static`
+/// base_link → laser (written before scan `static_before`, or never).
+struct RobotBag {
+    scans: usize,
+    static_before: Option<usize>,
+    with_map: bool,
+    /// map → odom samples stop after this time.
+    map_until: u64,
+}
+
+impl RobotBag {
+    fn new(scans: usize) -> Self {
+        RobotBag {
+            scans,
+            static_before: Some(0),
+            with_map: true,
+            map_until: u64::MAX,
+        }
+    }
+
+    fn bytes(&self) -> Vec<u8> {
+        let mut raw = Raw::new();
+        let sid = raw.scan_channel();
+        let tf = tf_channel(&mut raw, "/tf");
+        let tf_static = tf_channel(&mut raw, "/tf_static");
+        let last = scan_time(self.scans - 1);
+        let mut next_map = T0 - 100_000_000;
+        for i in 0..self.scans {
+            let t = scan_time(i);
+            if self.static_before == Some(i) {
+                raw.message(tf_static, t, &tf_msg(&[("base_link", "laser", 0, mount())]));
+            }
+            // map → odom up to 0.5 s ahead of the scans (as SLAM post-dates it).
+            while self.with_map && next_map <= (t + 500_000_000).min(self.map_until) {
+                if next_map <= last + 500_000_000 {
+                    raw.message(
+                        tf,
+                        next_map,
+                        &tf_msg(&[("map", "odom", next_map, drift(next_map))]),
+                    );
+                }
+                next_map += 500_000_000;
+            }
+            let base = drift(t)
+                .inverse()
+                .compose(&planar(laser_pose(i)))
+                .compose(&mount().inverse());
+            let base = if self.with_map {
+                base
+            } else {
+                planar(laser_pose(i)).compose(&mount().inverse())
+            };
+            raw.message(tf, t, &tf_msg(&[("odom", "base_link", t, base)]));
+            raw.message(sid, t, &scan_msg(t, vec![1.0; 3], 0.1));
+        }
+        raw.finish()
+    }
+}
+
+fn read_with(
+    path: &Path,
+    options: TfOptions,
+) -> (Vec<LaserScan>, Vec<RecordingError>, McapScanReader) {
+    let mut reader = McapScanReader::open_with(path, &ScanTopics::default(), options).unwrap();
+    let (mut ok, mut errors) = (Vec::new(), Vec::new());
+    for item in reader.by_ref() {
+        match item {
+            Ok(s) => ok.push(s),
+            Err(e) => errors.push(e),
+        }
+    }
+    (ok, errors, reader)
+}
+
+fn assert_pose(got: Pose2, want: Pose2, what: &str) {
+    let dth = (got.theta - want.theta + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+        - std::f64::consts::PI;
+    assert!(
+        (got.x - want.x).abs() < 1e-9 && (got.y - want.y).abs() < 1e-9 && dth.abs() < 1e-9,
+        "{what}: {got:?} vs {want:?}"
+    );
+}
+
+/// Issue 22: the robot-shaped bag used to fail with "65 scan(s) on `/scan`
+/// but no pose before them on `/pose` or `/tf`".
+#[test]
+fn a_robot_shaped_tree_poses_every_scan() {
+    let f = fixture_bytes(&RobotBag::new(65).bytes());
+    let (scans, errors, reader) = read_with(&f.path, TfOptions::default());
+    assert!(errors.is_empty(), "{errors:?}");
+    assert_eq!(scans.len(), 65);
+    for (i, s) in scans.iter().enumerate() {
+        assert_eq!(s.stamp_ns, scan_time(i));
+        assert_pose(s.pose, laser_pose(i), &format!("scan {i}"));
+    }
+    let st = reader.stats();
+    assert_eq!((st.scans, st.scans_without_transform), (65, 0));
+    assert!(!st.fixed_frame_is_odom);
+    assert_eq!(reader.fixed_frame(), Some("map"));
+}
+
+/// The same trajectory as `/pose`, as a one-link `/tf` (map → laser) and as
+/// the full map → odom → base_link → laser tree gives the same poses.
+#[test]
+fn pose_one_link_tf_and_full_tree_agree() {
+    let n = 80;
+    let scans: Vec<LaserScan> = (0..n)
+        .map(|i| LaserScan {
+            stamp_ns: scan_time(i),
+            pose: laser_pose(i),
+            ..scan(i as u64, 5)
+        })
+        .collect();
+    let dir = tempfile::tempdir().unwrap();
+    let mut poses = Vec::new();
+    for tf in [false, true] {
+        let path = dir.path().join(format!("{tf}.mcap"));
+        write_scans(
+            &path,
+            &scans,
+            WriterOptions {
+                pose_as_tf: tf,
+                ..WriterOptions::default()
+            },
+        );
+        let (back, errors, _) = read_with(&path, TfOptions::default());
+        assert!(errors.is_empty(), "{errors:?}");
+        poses.push(back.iter().map(|s| s.pose).collect::<Vec<_>>());
+    }
+    let f = fixture_bytes(&RobotBag::new(n).bytes());
+    let (back, errors, _) = read_with(&f.path, TfOptions::default());
+    assert!(errors.is_empty(), "{errors:?}");
+    poses.push(back.iter().map(|s| s.pose).collect());
+    for (k, list) in poses.iter().enumerate() {
+        assert_eq!(list.len(), n, "source {k}");
+        for (i, p) in list.iter().enumerate() {
+            assert_pose(*p, poses[0][i], &format!("source {k} scan {i}"));
+        }
+    }
+}
+
+/// A static transform holds for all time (tf2): scans read before it came
+/// still get poses.
+#[test]
+fn a_late_static_transform_is_latched_for_earlier_scans() {
+    let f = fixture_bytes(
+        &RobotBag {
+            static_before: Some(30),
+            ..RobotBag::new(65)
+        }
+        .bytes(),
+    );
+    let (scans, errors, reader) = read_with(&f.path, TfOptions::default());
+    assert!(errors.is_empty(), "{errors:?}");
+    assert_eq!(scans.len(), 65);
+    for (i, s) in scans.iter().enumerate() {
+        assert_pose(s.pose, laser_pose(i), &format!("scan {i}"));
+    }
+    assert_eq!(reader.stats().scans_without_transform, 0);
+}
+
+/// Scans after the last map → odom sample cannot be composed (no
+/// extrapolation by default) and are counted, naming the link; allowing
+/// extrapolation holds the last sample.
+#[test]
+fn scans_beyond_a_link_are_counted_and_extrapolation_is_bounded() {
+    // map → odom samples at 0.9, 1.4, 1.9 s; scans up to 2.6 s.
+    let bag = RobotBag {
+        map_until: T0 + 900_000_000,
+        ..RobotBag::new(65)
+    };
+    let f = fixture_bytes(&bag.bytes());
+    let (scans, errors, reader) = read_with(&f.path, TfOptions::default());
+    assert!(errors.is_empty(), "{errors:?}");
+    let posed_until = (900_000_000 / SCAN_STEP) as usize; // scan 36 at 1.9 s
+    assert_eq!(scans.len(), posed_until + 1);
+    let st = reader.stats();
+    assert_eq!(st.scans_without_transform, (64 - posed_until) as u64);
+    let e = reader.first_transform_error().unwrap().to_string();
+    assert_eq!(
+        e,
+        "no transform from `map` to `laser` at t = 1.925 s: `map → odom` ends at 1.900 s"
+    );
+    // 0.2 s of extrapolation poses 8 more scans.
+    let (scans, _, reader) = read_with(
+        &f.path,
+        TfOptions {
+            max_extrapolation_ns: 200_000_000,
+            ..TfOptions::default()
+        },
+    );
+    assert_eq!(scans.len(), posed_until + 9);
+    assert_eq!(
+        reader.stats().scans_without_transform,
+        (64 - posed_until - 8) as u64
+    );
+}
+
+#[test]
+fn a_missing_link_is_a_clear_error() {
+    let f = fixture_bytes(
+        &RobotBag {
+            static_before: None,
+            ..RobotBag::new(65)
+        }
+        .bytes(),
+    );
+    let (scans, errors, reader) = read_with(&f.path, TfOptions::default());
+    assert!(scans.is_empty());
+    assert_eq!(reader.stats().scans_without_transform, 65);
+    let [RecordingError::MissingData { problem, .. }] = errors.as_slice() else {
+        panic!("{errors:?}")
+    };
+    assert!(
+        problem.ends_with("no transform names frame `laser`"),
+        "{problem}"
+    );
+    assert!(problem.starts_with("65 scan(s) on `/scan` but none could be posed"));
+}
+
+#[test]
+fn a_tree_without_map_gives_poses_in_odom_and_says_so() {
+    let f = fixture_bytes(
+        &RobotBag {
+            with_map: false,
+            ..RobotBag::new(65)
+        }
+        .bytes(),
+    );
+    let (scans, errors, reader) = read_with(&f.path, TfOptions::default());
+    assert!(errors.is_empty(), "{errors:?}");
+    assert_eq!(scans.len(), 65);
+    for (i, s) in scans.iter().enumerate() {
+        assert_pose(s.pose, laser_pose(i), &format!("scan {i}"));
+    }
+    assert!(reader.stats().fixed_frame_is_odom);
+    assert_eq!(reader.fixed_frame(), Some("odom"));
+    // Asked for `map`, there is none: counted, with the reason.
+    let (scans, errors, reader) = read_with(
+        &f.path,
+        TfOptions {
+            fixed_frame: Some("map".into()),
+            ..TfOptions::default()
+        },
+    );
+    assert!(scans.is_empty());
+    assert!(
+        errors[0]
+            .to_string()
+            .contains("no transform names frame `map`"),
+        "{errors:?}"
+    );
+    assert!(!reader.stats().fixed_frame_is_odom);
+}
+
+#[test]
+fn an_explicit_fixed_frame_is_used() {
+    let f = fixture_bytes(&RobotBag::new(20).bytes());
+    let (scans, errors, _) = read_with(
+        &f.path,
+        TfOptions {
+            fixed_frame: Some("odom".into()),
+            ..TfOptions::default()
+        },
+    );
+    assert!(errors.is_empty(), "{errors:?}");
+    for (i, s) in scans.iter().enumerate() {
+        let t = scan_time(i);
+        let want = drift(t)
+            .inverse()
+            .compose(&planar(laser_pose(i)))
+            .to_pose2();
+        assert_pose(s.pose, want, &format!("scan {i}"));
+    }
+}
+
+/// Samples older than the scans still to come are dropped: memory does not
+/// grow with the recording.
+#[test]
+fn transform_history_stays_bounded() {
+    let f = fixture_bytes(&RobotBag::new(4000).bytes());
+    let mut reader = McapScanReader::open(&f.path, &ScanTopics::default()).unwrap();
+    let mut most = 0;
+    let mut n = 0;
+    while let Some(s) = reader.next() {
+        s.unwrap();
+        n += 1;
+        most = most.max(reader.transform_samples_held());
+    }
+    assert_eq!(n, 4000);
+    // 10 s of history at 40 + 2 Hz, and what waits: well under 100 s worth.
+    assert!(most < 500, "{most} samples held");
+}
