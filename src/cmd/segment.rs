@@ -27,6 +27,10 @@ pub struct Args {
     /// Also report the share of valid points (0.05–30 m) near the map (slower on big logs).
     #[arg(long)]
     pub coverage: bool,
+    /// Frame of the scan poses when an MCAP's come from `/tf` (default
+    /// `map`, or `odom` when the tree has no `map`).
+    #[arg(long, value_name = "FRAME")]
+    pub fixed_frame: Option<String>,
 }
 
 /// The scans of a recording, as plain arrays.
@@ -36,11 +40,15 @@ struct Scans {
     unreadable: usize,
 }
 
-fn read_recording(path: &Path) -> anyhow::Result<Scans> {
+fn read_recording(path: &Path, fixed_frame: Option<&str>) -> anyhow::Result<Scans> {
     let name = path.to_string_lossy().to_ascii_lowercase();
     if name.ends_with(".mcap") {
         let topics = recordings::mcap_io::ScanTopics::default();
-        let mut reader = recordings::mcap_io::McapScanReader::open(path, &topics)
+        let tf_options = recordings::mcap_io::TfOptions {
+            fixed_frame: fixed_frame.map(str::to_string),
+            ..Default::default()
+        };
+        let mut reader = recordings::mcap_io::McapScanReader::open_with(path, &topics, tf_options)
             .with_context(|| format!("opening MCAP recording {}", path.display()))?;
         let mut scans = Vec::new();
         let mut unreadable = 0;
@@ -73,6 +81,19 @@ fn read_recording(path: &Path) -> anyhow::Result<Scans> {
             if n > 0 {
                 eprintln!("warning: {}: {n} scan(s) {what}", path.display());
             }
+        }
+        if let Some(e) = reader.first_transform_error() {
+            eprintln!(
+                "warning: {}: {} scan(s) left out, their pose could not be composed from the transforms (first: {e})",
+                path.display(),
+                st.scans_without_transform
+            );
+        }
+        if st.fixed_frame_is_odom {
+            eprintln!(
+                "note: {}: no `map` frame in the transforms: scan poses are in `odom`",
+                path.display()
+            );
         }
         if scans.is_empty() && unreadable > 0 {
             bail!("{}: no readable scan", path.display());
@@ -188,7 +209,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         "recording", "scans", "segments", "median_m", "time_s", "near", "near_long"
     );
     for input in &args.inputs {
-        let scans = read_recording(input)?;
+        let scans = read_recording(input, args.fixed_frame.as_deref())?;
         let run = segment_scans(&scans.scans, &params);
         let name = input
             .file_name()

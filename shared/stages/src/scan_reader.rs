@@ -37,6 +37,10 @@ pub struct Args {
     /// Print `@progress done total` lines on stdout for the launcher's progress bar.
     #[arg(long)]
     pub progress: bool,
+    /// Frame the scan poses are given in when they come from `/tf` (default
+    /// `map`, or `odom` when the tree has no `map`).
+    #[arg(long, value_name = "FRAME")]
+    pub fixed_frame: Option<String>,
 }
 
 /// `--rate`: a finite number, 0 or more.
@@ -241,8 +245,11 @@ pub fn topics(remap: &[String]) -> Result<recordings::mcap_io::ScanTopics> {
             "/scan" => t.scan = from.to_string(),
             "/pose" => t.pose = from.to_string(),
             "/tf" => t.tf = from.to_string(),
+            "/tf_static" => t.tf_static = from.to_string(),
             other => {
-                anyhow::bail!("--remap '{rule}': lintel reads /scan, /pose and /tf, not '{other}'")
+                anyhow::bail!(
+                    "--remap '{rule}': lintel reads /scan, /pose, /tf and /tf_static, not '{other}'"
+                )
             }
         }
     }
@@ -250,9 +257,16 @@ pub fn topics(remap: &[String]) -> Result<recordings::mcap_io::ScanTopics> {
 }
 
 fn load_mcap(args: &Args) -> Result<(Vec<LaserScan>, Option<String>)> {
-    let mut reader =
-        recordings::mcap_io::McapScanReader::open(&args.recording, &topics(&args.remap)?)
-            .with_context(|| format!("opening {}", args.recording.display()))?;
+    let tf_options = recordings::mcap_io::TfOptions {
+        fixed_frame: args.fixed_frame.clone(),
+        ..Default::default()
+    };
+    let mut reader = recordings::mcap_io::McapScanReader::open_with(
+        &args.recording,
+        &topics(&args.remap)?,
+        tf_options,
+    )
+    .with_context(|| format!("opening {}", args.recording.display()))?;
     let mut scans = Vec::new();
     // A damaged part (a bad chunk, one bad message) costs what it holds, not
     // the rest of the recording: read on, count, report.
@@ -287,6 +301,19 @@ fn load_mcap(args: &Args) -> Result<(Vec<LaserScan>, Option<String>)> {
         if n > 0 {
             eprintln!("warning: {}: {n} scan(s) {what}", args.recording.display());
         }
+    }
+    if let Some(e) = reader.first_transform_error() {
+        eprintln!(
+            "warning: {}: {} scan(s) left out, their pose could not be composed from the transforms (first: {e})",
+            args.recording.display(),
+            st.scans_without_transform
+        );
+    }
+    if st.fixed_frame_is_odom {
+        eprintln!(
+            "note: {}: no `map` frame in the transforms: scan poses are in `odom`",
+            args.recording.display()
+        );
     }
     match first_loss {
         Some(e) if scans.is_empty() => Err(anyhow::anyhow!(

@@ -1,0 +1,230 @@
+//! Issue 22: a recording whose poses come from a transform tree (`/tf` map →
+//! odom → base_link, `/tf_static` base_link → laser), as a real robot's
+//! after SLAM, segments and runs like the `/pose` recording of the same
+//! trajectory.
+//!
+//! The service binaries must be built next to `lintel`
+//! (`cargo build --release --workspace`).
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::io::Cursor;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::Duration;
+
+use recordings::mcap_io::ros2::{self, Header, LaserScanMsg, Time, TransformStamped};
+use recordings::tf::Transform3;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lintel-tf-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn lintel(args: &[&str]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_lintel"));
+    c.current_dir(root()).args(args);
+    common::output_within(&mut c, Duration::from_secs(120), Duration::from_secs(8))
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn transform(parent: &str, child: &str, t: u64, tr: Transform3) -> TransformStamped {
+    TransformStamped {
+        header: Header {
+            stamp: Time::from_ns(t).unwrap(),
+            frame_id: parent.into(),
+        },
+        child_frame_id: child.into(),
+        transform: ros2::Transform {
+            translation: ros2::Vector3 {
+                x: tr.translation[0],
+                y: tr.translation[1],
+                z: tr.translation[2],
+            },
+            rotation: ros2::Quaternion {
+                x: tr.rotation[0],
+                y: tr.rotation[1],
+                z: tr.rotation[2],
+                w: tr.rotation[3],
+            },
+        },
+    }
+}
+
+/// The scans of `source` (posed from its `/pose`) rewritten as a robot's
+/// bag: map → odom at 2 Hz (a drift linear in time), odom → base_link at
+/// every scan, base_link → laser static and written after the first scans.
+fn write_tree_bag(source: &Path, out: &Path) -> usize {
+    let scans: Vec<recordings::LaserScan> =
+        recordings::McapScanReader::open(source, &Default::default())
+            .unwrap()
+            .map(|s| s.unwrap())
+            .collect();
+    let t0 = scans[0].stamp_ns;
+    let drift = |t: u64| {
+        let s = (t as f64 - t0 as f64) / 1e9;
+        Transform3::planar(0.2 * s, -0.1 * s, 0.01 * s)
+    };
+    let mount = Transform3::planar(0.3, 0.0, 0.05);
+    let mut w = mcap::WriteOptions::new()
+        .profile("ros2")
+        .create(Cursor::new(Vec::new()))
+        .unwrap();
+    let mut channel = |topic: &str, name: &str, def: String| {
+        let sid = w.add_schema(name, "ros2msg", def.as_bytes()).unwrap();
+        w.add_channel(sid, topic, "cdr", &BTreeMap::new()).unwrap()
+    };
+    let scan_ch = channel("/scan", ros2::LASER_SCAN, ros2::laser_scan_schema());
+    let tf_ch = channel("/tf", ros2::TF_MESSAGE, ros2::tf_message_schema());
+    let static_ch = channel("/tf_static", ros2::TF_MESSAGE, ros2::tf_message_schema());
+    let mut seq = 0;
+    let mut put = |w: &mut mcap::Writer<Cursor<Vec<u8>>>, ch: u16, t: u64, data: Vec<u8>| {
+        seq += 1;
+        let header = mcap::records::MessageHeader {
+            channel_id: ch,
+            sequence: seq,
+            log_time: t,
+            publish_time: t,
+        };
+        w.write_to_known_channel(&header, &data).unwrap();
+    };
+    let tf_msg = |list: Vec<TransformStamped>| {
+        ros2::to_cdr(&ros2::TfMessage { transforms: list }, 256).unwrap()
+    };
+    let last = scans.last().unwrap().stamp_ns;
+    let mut next_map = t0;
+    for (i, s) in scans.iter().enumerate() {
+        let t = s.stamp_ns;
+        if i == 5 {
+            put(
+                &mut w,
+                static_ch,
+                t,
+                tf_msg(vec![transform("base_link", "laser", 0, mount)]),
+            );
+        }
+        while next_map <= t + 500_000_000 && next_map <= last + 500_000_000 {
+            put(
+                &mut w,
+                tf_ch,
+                next_map,
+                tf_msg(vec![transform("map", "odom", next_map, drift(next_map))]),
+            );
+            next_map += 500_000_000;
+        }
+        let laser = Transform3::planar(s.pose.x, s.pose.y, s.pose.theta);
+        let base = drift(t).inverse().compose(&laser).compose(&mount.inverse());
+        put(
+            &mut w,
+            tf_ch,
+            t,
+            tf_msg(vec![transform("odom", "base_link", t, base)]),
+        );
+        let n = s.ranges.len();
+        let msg = LaserScanMsg {
+            header: Header {
+                stamp: Time::from_ns(t).unwrap(),
+                frame_id: "laser".into(),
+            },
+            angle_min: s.angle_min,
+            angle_max: s.angle_min + s.angle_increment * n.saturating_sub(1) as f32,
+            angle_increment: s.angle_increment,
+            time_increment: 0.0,
+            scan_time: 0.0,
+            range_min: s.range_min,
+            range_max: s.range_max,
+            ranges: s.ranges.clone(),
+            intensities: vec![],
+        };
+        put(&mut w, scan_ch, t, ros2::to_cdr(&msg, 64 + 4 * n).unwrap());
+    }
+    w.finish().unwrap();
+    std::fs::write(out, w.into_inner().into_inner()).unwrap();
+    scans.len()
+}
+
+fn segments(labels: &Path) -> Vec<serde_json::Value> {
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(labels).unwrap()).unwrap();
+    v["segments"].as_array().unwrap().clone()
+}
+
+/// Same segments: same count, ids and end points to 1e-6 m.
+fn assert_same_segments(a: &[serde_json::Value], b: &[serde_json::Value]) {
+    assert_eq!(a.len(), b.len());
+    assert!(!a.is_empty());
+    for (x, y) in a.iter().zip(b) {
+        assert_eq!(x["id"], y["id"]);
+        for k in ["x1", "y1", "x2", "y2"] {
+            let (p, q) = (x[k].as_f64().unwrap(), y[k].as_f64().unwrap());
+            assert!((p - q).abs() < 1e-6, "{k}: {x} vs {y}");
+        }
+        if let (Some(p), Some(q)) = (x.get("label"), y.get("label")) {
+            assert_eq!(p, q, "{x} vs {y}");
+        }
+    }
+}
+
+#[test]
+fn a_robot_tree_bag_segments_and_runs_like_its_pose_twin() {
+    let dir = tmp("tree");
+    let source = root().join("recordings/corridor.mcap");
+    let bag = dir.join("corridor-tree.mcap");
+    let n = write_tree_bag(&source, &bag);
+    assert!(n > 50);
+
+    let (a, b) = (dir.join("seg-pose"), dir.join("seg-tree"));
+    for (input, out) in [(&source, &a), (&bag, &b)] {
+        let o = lintel(&[
+            "segment",
+            input.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        assert!(!text(&o).contains("left out"), "{}", text(&o));
+    }
+    assert_same_segments(
+        &segments(&a.join("labels.json")),
+        &segments(&b.join("labels.json")),
+    );
+
+    let (a, b) = (dir.join("run-pose"), dir.join("run-tree"));
+    for (input, out) in [(&source, &a), (&bag, &b)] {
+        let o = lintel(&[
+            "run",
+            "-q",
+            "--recording",
+            input.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    let latest = |out: &Path| std::fs::canonicalize(out.join("latest")).expect("a run directory");
+    let reader: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(latest(&b).join("scan-reader.stats.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        reader["outputs"]["scans"]["batches"], n,
+        "every scan replayed"
+    );
+    assert_same_segments(
+        &segments(&latest(&a).join("labels.json")),
+        &segments(&latest(&b).join("labels.json")),
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
