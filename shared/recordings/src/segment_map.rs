@@ -282,8 +282,8 @@ struct RawRecord {
     label: Option<Label>,
     group: Option<String>,
     place: Place,
-    /// Column of each coordinate (text formats), for error places.
-    columns: [usize; 4],
+    /// Line and column of each coordinate (text formats), for error places.
+    columns: [(usize, usize); 4],
 }
 
 impl RawRecord {
@@ -293,9 +293,9 @@ impl RawRecord {
             .position(|f| *f == field)
             .unwrap_or(0);
         match &self.place {
-            Place::Line { line, .. } => Place::Line {
-                line: *line,
-                column: self.columns[k],
+            Place::Line { .. } => Place::Line {
+                line: self.columns[k].0,
+                column: self.columns[k].1,
             },
             Place::Record { index, .. } => Place::Record {
                 index: *index,
@@ -416,7 +416,7 @@ fn parse_map_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
         }
         c.expect(":", "after the id")?;
         let mut coords = [0.0; 4];
-        let mut columns = [0usize; 4];
+        let mut columns = [(0usize, 0usize); 4];
         for (k, name) in ["x1", "y1", "x2", "y2"].iter().enumerate() {
             match k {
                 0 => c.expect("(", "before x1")?,
@@ -428,7 +428,7 @@ fn parse_map_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
                 _ => {}
             }
             let (t, col) = c.until(&[',', ')']);
-            columns[k] = col;
+            columns[k] = (line_no, col);
             coords[k] = parse_number(
                 name,
                 t,
@@ -478,15 +478,28 @@ fn parse_map_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
     Ok(out)
 }
 
-/// The column (in characters, from 1) where each of the first `n` fields of
-/// the CSV record at the start of `raw` begins, for error messages: a
-/// quoted field runs to its closing quote (`""` is a quote inside it).
-fn field_columns(raw: &str, n: usize) -> Vec<usize> {
-    let mut columns = Vec::with_capacity(n);
+/// The line (from 1) of byte `at` of `text`, and how many characters of
+/// that line come before it.
+fn source_place(text: &str, at: usize) -> (usize, usize) {
+    let at = at.min(text.len());
+    let before = &text[..at];
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    (
+        1 + before.matches('\n').count(),
+        before[line_start..].chars().count(),
+    )
+}
+
+/// Where each of the first `n` fields of the CSV record at the start of
+/// `raw` begins, for error messages: (lines after the record's first, column
+/// in characters from 1). A quoted field runs to its closing quote (`""` is
+/// a quote inside it) and may hold newlines.
+fn field_places(raw: &str, n: usize) -> Vec<(usize, usize)> {
+    let mut places = Vec::with_capacity(n);
     let mut chars = raw.chars().peekable();
-    let mut column = 1;
-    while columns.len() < n {
-        columns.push(column);
+    let (mut line, mut column) = (0, 1);
+    while places.len() < n {
+        places.push((line, column));
         let mut quoted = false;
         if chars.peek() == Some(&'"') {
             quoted = true;
@@ -509,12 +522,16 @@ fn field_columns(raw: &str, n: usize) -> Vec<usize> {
                     column += 1;
                     break;
                 }
-                Some('\n') if !quoted => break,
+                Some('\n' | '\r') if !quoted => break,
+                Some('\n') => {
+                    line += 1;
+                    column = 1;
+                }
                 Some(_) => column += 1,
             }
         }
     }
-    columns
+    places
 }
 
 fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
@@ -536,7 +553,9 @@ fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
             Ok(false) => break,
             Ok(true) => {}
             Err(e) => {
-                let line = e.position().map_or(1, |p| p.line() as usize);
+                let line = e
+                    .position()
+                    .map_or(1, |p| source_place(text, p.byte() as usize).0);
                 let problem = match e.kind() {
                     csv::ErrorKind::Utf8 { .. } => "a field is not UTF-8".to_string(),
                     _ => e.to_string(),
@@ -547,16 +566,39 @@ fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
         let Some(pos) = record.position() else {
             continue;
         };
-        let line_no = pos.line() as usize;
         if record.iter().all(|f| f.trim().is_empty()) {
             continue;
         }
-        // Each field and its column (in characters, from 1) in the source line.
-        let columns = field_columns(&text[pos.byte() as usize..], record.len());
-        let fields: Vec<(&str, usize)> = record.iter().zip(columns).collect();
+        // The record's place in the source, counted in '\n' lines as every
+        // other message is (the reader also ends records at a lone '\r', and
+        // its own position can point at skipped empty or comment lines).
+        let mut start = pos.byte() as usize;
+        loop {
+            let rest = &text[start..];
+            if rest.starts_with(['\n', '\r']) {
+                start += 1;
+            } else if rest.starts_with('#') {
+                // A comment line the reader skipped.
+                start += rest.find('\n').map_or(rest.len(), |i| i + 1);
+            } else {
+                break;
+            }
+        }
+        let (line_no, base_column) = source_place(text, start);
+        // Each field and its line and column (in characters, from 1): a
+        // quoted field may hold a newline, so later fields are on later lines.
+        let places = field_places(&text[start..], record.len());
+        let fields: Vec<(&str, (usize, usize))> = record
+            .iter()
+            .zip(
+                places
+                    .into_iter()
+                    .map(|(off, c)| (line_no + off, if off == 0 { c + base_column } else { c })),
+            )
+            .collect();
         if header.is_none() {
             let mut map = HashMap::new();
-            for (name, col) in &fields {
+            for (name, (line, col)) in &fields {
                 let name = name
                     .trim()
                     .trim_start_matches('\u{feff}')
@@ -564,7 +606,7 @@ fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
                 if map.insert(name.clone(), map.len()).is_some() {
                     return Err((
                         Place::Line {
-                            line: line_no,
+                            line: *line,
                             column: *col,
                         },
                         Problem::Malformed(format!("column '{name}' appears twice in the header")),
@@ -604,39 +646,26 @@ fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
             ));
         }
         let field = |k: usize| at[k].map(|j| fields[j]);
-        let (id, id_col) = field(0).unwrap_or(("", 1));
+        let (id, (id_line, id_col)) = field(0).unwrap_or(("", (line_no, 1)));
         let id = id.trim();
         if id.is_empty() {
             return Err((
                 Place::Line {
-                    line: line_no,
+                    line: id_line,
                     column: id_col,
                 },
                 Problem::MissingField("id".into()),
             ));
         }
         let mut coords = [0.0; 4];
-        let mut columns = [0usize; 4];
+        let mut columns = [(0usize, 0usize); 4];
         for (k, name) in ["x1", "y1", "x2", "y2"].iter().enumerate() {
-            let (t, col) = field(1 + k).unwrap_or(("", 1));
-            columns[k] = col;
-            coords[k] = parse_number(
-                name,
-                t,
-                Place::Line {
-                    line: line_no,
-                    column: col,
-                },
-            )?;
+            let (t, (line, col)) = field(1 + k).unwrap_or(("", (line_no, 1)));
+            columns[k] = (line, col);
+            coords[k] = parse_number(name, t, Place::Line { line, column: col })?;
         }
         let label = match field(5) {
-            Some((t, col)) => parse_label(
-                t,
-                Place::Line {
-                    line: line_no,
-                    column: col,
-                },
-            )?,
+            Some((t, (line, col))) => parse_label(t, Place::Line { line, column: col })?,
             None => None,
         };
         let group = field(6)
@@ -651,7 +680,7 @@ fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
             label,
             group,
             place: Place::Line {
-                line: line_no,
+                line: id_line,
                 column: id_col,
             },
             columns,
@@ -801,7 +830,7 @@ fn parse_json_text(text: &str, path: &Path) -> Result<Vec<RawRecord>, SegmentMap
             label,
             group,
             place: Place::Record { index, field: None },
-            columns: [0; 4],
+            columns: [(0, 0); 4],
         });
     }
     Ok(out)
