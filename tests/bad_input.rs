@@ -1141,13 +1141,50 @@ fn carmen_pose_with_nan() {
     );
 }
 
+/// Issue 22: a real Radish log (MIT's Infinite Corridor) has negative stamps
+/// and a wrapped 32-bit counter; it could not be converted ("-0.445999 is not
+/// a time in seconds"). Broken stamps now come from the line order, counted.
 #[test]
-fn carmen_negative_timestamp() {
+fn carmen_negative_and_wrapped_timestamps_convert_with_a_note() {
+    let log = [
+        flaser(
+            3,
+            "1.0 2.0 3.0",
+            "1.0 2.0 0.5 1.0 2.0 0.5 -0.445999 nohost 0.0",
+        ),
+        flaser(3, "1.0 2.0 3.0", "1.0 2.0 0.5 1.0 2.0 0.5 12.5 nohost 0.0"),
+        flaser(
+            3,
+            "1.0 2.0 3.0",
+            "1.0 2.0 0.5 1.0 2.0 0.5 4.29497e+09 nohost 0.0",
+        ),
+        flaser(3, "1.0 2.0 3.0", "1.0 2.0 0.5 1.0 2.0 0.5 12.7 nohost 0.0"),
+    ]
+    .concat();
+    let d = Dir::new();
+    let input = d.file("mit.log", log);
+    let out = d.path("o.mcap");
+    let o = lintel(&["convert", "carmen", s(&input), s(&out)]);
+    no_panic(&o);
+    assert_eq!(o.code, Some(0), "{}", o.all());
+    assert!(
+        o.stderr.contains("2 scan(s) had no usable time stamp"),
+        "{}",
+        o.all()
+    );
+    assert!(o.stdout.contains("4 scans written"), "{}", o.all());
+    let info = lintel(&["info", s(&out)]);
+    assert!(
+        info.stdout.contains("duration:  12.700 s"),
+        "{}",
+        info.all()
+    );
+    // A number that is no number is still an error naming the field.
     convert_fails(
         "time.log",
-        &flaser(3, "1.0 2.0 3.0", "1.0 2.0 0.5 1.0 2.0 0.5 -5 nohost 0.0"),
+        &flaser(3, "1.0 2.0 3.0", "1.0 2.0 0.5 1.0 2.0 0.5 soon nohost 0.0"),
         1,
-        &["time.log:1", "field `timestamp`", "-5 is not a time"],
+        &["time.log:1", "field `timestamp`", "`soon` is not a number"],
     );
 }
 
@@ -2082,20 +2119,18 @@ fn usage_errors_exit_2() {
 
 #[test]
 fn carmen_timestamp_beyond_a_ros2_time() {
-    // CARMEN times are seconds as f64; an MCAP holds int32 seconds.
+    // CARMEN times are seconds as f64; an MCAP holds int32 seconds. (As
+    // the first stamp: after others, a jump of decades is a broken stamp,
+    // replaced from the line order.)
     convert_fails(
         "late.log",
-        &format!(
-            "{}{}",
-            three_beams(1.0),
-            flaser(
-                3,
-                "1.0 2.0 3.0",
-                "1.0 2.0 0.5 1.0 2.0 0.5 3000000000 nohost 0.0"
-            )
+        &flaser(
+            3,
+            "1.0 2.0 3.0",
+            "1.0 2.0 0.5 1.0 2.0 0.5 3000000000 nohost 0.0",
         ),
         1,
-        &["late.log:2", "field `timestamp`", "after 2038"],
+        &["late.log:1", "field `timestamp`", "after 2038"],
     );
 }
 

@@ -19,6 +19,12 @@ pub enum CompressionArg {
     None,
 }
 
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum TimestampsArg {
+    Log,
+    Index,
+}
+
 #[derive(clap::Subcommand)]
 pub enum Format {
     /// A Radish CARMEN log (`FLASER` lines with corrected poses), plain or `.gz`.
@@ -34,6 +40,12 @@ pub enum Format {
         /// Chunk compression.
         #[arg(long, value_enum, default_value = "zstd")]
         compression: CompressionArg,
+        /// Scan times: the log's stamps where usable (`log`; a negative,
+        /// non-finite or wrapped stamp becomes 100 ms after the previous
+        /// scan, with one note that counts them), or the line order alone
+        /// (`index`, 10 scans a second).
+        #[arg(long, value_enum, default_value = "log")]
+        timestamps: TimestampsArg,
     },
 }
 
@@ -44,6 +56,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             output,
             tf,
             compression,
+            timestamps,
         } => {
             let options = WriterOptions {
                 pose_as_tf: tf,
@@ -54,10 +67,21 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 },
                 ..WriterOptions::default()
             };
-            let report = recordings::convert_carmen_to_mcap(&input, &output, options)
+            let timestamps = match timestamps {
+                TimestampsArg::Log => recordings::carmen::CarmenTimestamps::Log,
+                TimestampsArg::Index => recordings::carmen::CarmenTimestamps::Index,
+            };
+            let report = recordings::convert_carmen_to_mcap(&input, &output, options, timestamps)
                 .with_context(|| {
-                    format!("converting {} to {}", input.display(), output.display())
-                })?;
+                format!("converting {} to {}", input.display(), output.display())
+            })?;
+            if report.broken_stamps > 0 {
+                eprintln!(
+                    "note: {} scan(s) had no usable time stamp (negative, not a number, or a jump of more than a day: a wrapped counter) and were stamped {} ms after the previous scan (`--timestamps index` uses the line order for every scan)",
+                    report.broken_stamps,
+                    recordings::carmen::REPAIR_PERIOD_NS / 1_000_000
+                );
+            }
             if report.repaired_stamps > 0 {
                 eprintln!(
                     "note: {} scan(s) had a time stamp that did not increase and were re-stamped {} ms after the previous scan",

@@ -41,6 +41,24 @@ pub const REPAIR_PERIOD_NS: u64 = 100_000_000;
 /// line took the reader to 1 GiB of memory before this bound).
 pub const MAX_LINE_BYTES: usize = 1 << 20;
 
+/// A forward jump larger than this (a day) between two log times is a
+/// broken stamp, not time passing: a wrapped 32-bit counter reads
+/// 4.29497e+09 after stamps of a few thousand seconds.
+pub const MAX_STAMP_JUMP_NS: u64 = 86_400 * 1_000_000_000;
+
+/// Where a scan's time comes from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum CarmenTimestamps {
+    /// The log's own stamps, where they are usable; a stamp that is
+    /// negative, not finite, or a jump of more than a day after the last
+    /// usable one is replaced by the previous scan's time plus
+    /// [`REPAIR_PERIOD_NS`] (counted in [`CarmenReader::broken_stamps`]).
+    #[default]
+    Log,
+    /// The line order alone: scan k at k × [`REPAIR_PERIOD_NS`].
+    Index,
+}
+
 /// Laser geometry stated by `PARAM` lines of the log.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct CarmenLaserParams {
@@ -96,7 +114,12 @@ pub struct CarmenReader {
     buf: String,
     params: CarmenLaserParams,
     last_stamp_ns: Option<u64>,
+    /// The last stamp taken from the log as it was (for the jump check).
+    last_log_ns: Option<u64>,
     repaired_stamps: usize,
+    broken_stamps: usize,
+    scans: u64,
+    timestamps: CarmenTimestamps,
     failed: bool,
 }
 
@@ -127,9 +150,26 @@ impl CarmenReader {
             buf: String::new(),
             params: CarmenLaserParams::default(),
             last_stamp_ns: None,
+            last_log_ns: None,
             repaired_stamps: 0,
+            broken_stamps: 0,
+            scans: 0,
+            timestamps: CarmenTimestamps::Log,
             failed: false,
         }
+    }
+
+    /// Chooses where scan times come from (the log's stamps by default).
+    pub fn with_timestamps(mut self, timestamps: CarmenTimestamps) -> Self {
+        self.timestamps = timestamps;
+        self
+    }
+
+    /// How many scans so far had a log stamp that could not be used
+    /// (negative, not finite, or a jump of more than a day) and were
+    /// stamped [`REPAIR_PERIOD_NS`] after the previous scan.
+    pub fn broken_stamps(&self) -> usize {
+        self.broken_stamps
     }
 
     /// 1-based number of the line read last (of the last scan yielded).
@@ -239,19 +279,42 @@ impl CarmenReader {
             return Err(self.line_error("x y theta", "pose is not finite"));
         }
         let t = number("timestamp", tail[6])?;
-        if !(0.0..1.8e10).contains(&t) {
-            return Err(self.line_error("timestamp", format!("{t} is not a time in seconds")));
-        }
         if trailing == 9 {
             number("logger_timestamp", tail[8])?;
         }
-        let mut stamp_ns = (t * 1e9).round() as u64;
-        if let Some(last) = self.last_stamp_ns {
-            if stamp_ns <= last {
-                stamp_ns = last + REPAIR_PERIOD_NS;
-                self.repaired_stamps += 1;
+        let next = self
+            .last_stamp_ns
+            .map_or(0, |last| last.saturating_add(REPAIR_PERIOD_NS));
+        let stamp_ns = match self.timestamps {
+            CarmenTimestamps::Index => self.scans.saturating_mul(REPAIR_PERIOD_NS),
+            CarmenTimestamps::Log => {
+                // Usable: a time in seconds (up to year 2540), not a wild
+                // jump after the last usable one.
+                let log_ns = (t.is_finite() && (0.0..1.8e10).contains(&t))
+                    .then(|| (t * 1e9).round() as u64)
+                    .filter(|&ns| {
+                        self.last_log_ns
+                            .is_none_or(|l| ns <= l.saturating_add(MAX_STAMP_JUMP_NS))
+                    });
+                match log_ns {
+                    None => {
+                        self.broken_stamps += 1;
+                        next
+                    }
+                    Some(ns) => {
+                        self.last_log_ns = Some(ns);
+                        match self.last_stamp_ns {
+                            Some(last) if ns <= last => {
+                                self.repaired_stamps += 1;
+                                next
+                            }
+                            _ => ns,
+                        }
+                    }
+                }
             }
-        }
+        };
+        self.scans += 1;
         self.last_stamp_ns = Some(stamp_ns);
         let (angle_min, angle_increment) = self.params.beam_geometry(n);
         Ok(LaserScan {
@@ -348,6 +411,43 @@ mod tests {
             "FLASER {n} {} 1.5 -2.0 0.25 0 0 0 {t} host {t}\n",
             ranges.join(" ")
         )
+    }
+
+    #[test]
+    fn broken_stamps_are_replaced_from_the_line_order() {
+        // Negative at first, then usable, then a wrapped counter, then usable again.
+        let text = [-0.446, -0.3, 10.0, 10.1, 4.29497e9, 10.3, f64::NAN, 10.5]
+            .iter()
+            .map(|&t| flaser(3, t))
+            .collect::<String>()
+            .replace("NaN", "nan");
+        let mut r =
+            CarmenReader::from_reader(Path::new("mit.log"), std::io::Cursor::new(text.clone()));
+        let stamps: Vec<u64> = r.by_ref().map(|s| s.unwrap().stamp_ns).collect();
+        let s = |x: f64| (x * 1e9) as u64;
+        assert_eq!(
+            stamps,
+            [
+                0,
+                s(0.1),
+                s(10.0),
+                s(10.1),
+                s(10.2),
+                s(10.3),
+                s(10.4),
+                s(10.5)
+            ]
+        );
+        assert_eq!(r.broken_stamps(), 4);
+        assert_eq!(r.repaired_stamps(), 0);
+        // By line order alone.
+        let r = CarmenReader::from_reader(Path::new("mit.log"), std::io::Cursor::new(text))
+            .with_timestamps(CarmenTimestamps::Index);
+        let stamps: Vec<u64> = r.map(|s| s.unwrap().stamp_ns).collect();
+        assert_eq!(
+            stamps,
+            (0..8).map(|k| k * REPAIR_PERIOD_NS).collect::<Vec<_>>()
+        );
     }
 
     #[test]

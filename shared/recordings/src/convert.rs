@@ -12,6 +12,9 @@ pub struct ConvertReport {
     pub scans_written: u64,
     /// Scans whose CARMEN time stamp did not increase and were re-stamped.
     pub repaired_stamps: usize,
+    /// Scans whose stamp was unusable (negative, not finite, a wrapped
+    /// counter's jump) and were stamped from the line order.
+    pub broken_stamps: usize,
 }
 
 /// Streams the `FLASER` scans of a CARMEN log into an MCAP recording (scan +
@@ -21,8 +24,9 @@ pub fn convert_carmen_to_mcap(
     input: &Path,
     output: &Path,
     options: WriterOptions,
+    timestamps: crate::carmen::CarmenTimestamps,
 ) -> Result<ConvertReport, RecordingError> {
-    let mut reader = CarmenReader::open(input)?;
+    let mut reader = CarmenReader::open(input)?.with_timestamps(timestamps);
     let mut writer = McapRecordingWriter::create(output, options)?;
     while let Some(scan) = reader.next() {
         let scan = scan?;
@@ -53,5 +57,6 @@ pub fn convert_carmen_to_mcap(
     Ok(ConvertReport {
         scans_written,
         repaired_stamps: reader.repaired_stamps(),
+        broken_stamps: reader.broken_stamps(),
     })
 }

@@ -44,7 +44,7 @@ fn all_ten_logs_convert_and_read_back() {
             pose_as_tf: i % 2 == 1,
             ..Default::default()
         };
-        let report = convert_carmen_to_mcap(&carmen_log(name), &out, options)
+        let report = convert_carmen_to_mcap(&carmen_log(name), &out, options, Default::default())
             .unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(report.scans_written as usize, count, "{name}");
         let summary = read_summary(&out).unwrap();
@@ -128,6 +128,7 @@ fn python_ros2_decoder_reads_converted_logs() {
                 pose_as_tf: tf,
                 ..Default::default()
             },
+            Default::default(),
         )
         .unwrap();
         let printed = check_with_python(&out, count);
