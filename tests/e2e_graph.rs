@@ -511,15 +511,17 @@ fn a_worker_hung_mid_run_loses_its_partitions_and_is_restarted_with_the_same_lab
     assert!(shm_files_of(launcher).is_empty());
 }
 
-#[test]
-fn a_worker_hung_at_start_does_not_hold_up_the_run() {
-    let work = tmp("hang-at-start");
+/// A run of `l.map` in which one worker stops itself with the testing aid
+/// `flag`: it must end with the fault-free labels, well before the 30 s
+/// handshake timeout, and say each of `said`.
+fn a_worker_that_stops_itself(name: &str, flag: &str, said: &[&str]) {
+    let work = tmp(name);
     let reference = reference_labels_of_l(&work, None);
     let marker = work.join("stopped-once");
     let manifest = worker_aid_manifest(
         &work,
-        "hang-start.toml",
-        &["--stop-once-at-start", marker.to_str().unwrap()],
+        &format!("{name}.toml"),
+        &[flag, marker.to_str().unwrap()],
     );
     let (err, _) = run_l_expecting(
         &manifest,
@@ -528,37 +530,28 @@ fn a_worker_hung_at_start_does_not_hold_up_the_run() {
         Duration::from_secs(28),
     );
     assert!(marker.exists(), "a worker stopped itself");
-    assert!(
-        err.contains("has not greeted"),
-        "the silent worker was reported: {err}"
+    for s in said {
+        assert!(err.contains(s), "the run says `{s}`: {err}");
+    }
+}
+
+#[test]
+fn a_worker_hung_at_start_does_not_hold_up_the_run() {
+    // The silent worker is reported, and restarted.
+    a_worker_that_stops_itself(
+        "hang-at-start",
+        "--stop-once-at-start",
+        &["has not greeted", "restarting it now"],
     );
-    assert!(err.contains("restarting it now"), "and restarted: {err}");
 }
 
 #[test]
 fn a_worker_hung_at_the_end_is_restarted_and_the_run_ends() {
-    let work = tmp("hang-at-end");
-    let reference = reference_labels_of_l(&work, None);
-    let marker = work.join("stopped-once");
-    let manifest = worker_aid_manifest(
-        &work,
-        "hang-end.toml",
-        &["--stop-once-at-end", marker.to_str().unwrap()],
-    );
-    let (err, _) = run_l_expecting(
-        &manifest,
-        &work.join("run"),
-        &reference,
-        Duration::from_secs(28),
-    );
-    assert!(marker.exists(), "a worker stopped itself");
-    assert!(
-        err.contains("has not ended its stream"),
-        "the silent worker was reported: {err}"
-    );
-    assert!(
-        err.contains("ending its stream again"),
-        "its new incarnation got the end: {err}"
+    // Reported, restarted, and its new incarnation gets the end of stream.
+    a_worker_that_stops_itself(
+        "hang-at-end",
+        "--stop-once-at-end",
+        &["has not ended its stream", "ending its stream again"],
     );
 }
 

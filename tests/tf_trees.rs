@@ -228,3 +228,34 @@ fn a_robot_tree_bag_segments_and_runs_like_its_pose_twin() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `lintel run --fixed-frame` reaches the scan reader: the tree's own root
+/// works, and a frame the tree does not have is a clear error.
+#[test]
+fn run_takes_the_fixed_frame() {
+    let dir = tmp("fixed-frame");
+    let bag = dir.join("corridor-tree.mcap");
+    write_tree_bag(&root().join("recordings/corridor.mcap"), &bag);
+    let run = |frame: &str| {
+        lintel(&[
+            "run",
+            "-q",
+            "--recording",
+            bag.to_str().unwrap(),
+            "--fixed-frame",
+            frame,
+            "--out",
+            dir.join(format!("run-{frame}")).to_str().unwrap(),
+        ])
+    };
+    let o = run("map");
+    assert!(o.status.success(), "{}", text(&o));
+    let o = run("nowhere");
+    assert!(!o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("nowhere"),
+        "the error names the frame: {}",
+        text(&o)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

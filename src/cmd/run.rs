@@ -32,6 +32,10 @@ pub struct Args {
     /// Replay the recording in a loop until stopped.
     #[arg(long = "loop")]
     pub loop_playback: bool,
+    /// The TF frame scans are posed in, when the recording has no `/pose`
+    /// (default `map`, or `odom` when the tree has no `map`).
+    #[arg(long, value_name = "FRAME")]
+    pub fixed_frame: Option<String>,
     /// Root of run directories (`<out>/<run-id>/`, `<out>/latest`).
     #[arg(long, default_value = "out")]
     pub out: PathBuf,
@@ -106,6 +110,9 @@ pub fn run(args: Args) -> Result<ExitCode> {
     }
     if args.loop_playback {
         overrides.push(("scan-reader".into(), "--loop".into(), String::new()));
+    }
+    if let Some(f) = &args.fixed_frame {
+        overrides.push(("scan-reader".into(), "--fixed-frame".into(), f.clone()));
     }
     if let Some(s) = &args.segments {
         if !s.exists() {
