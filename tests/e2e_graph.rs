@@ -273,6 +273,28 @@ fn slow_manifest(dir: &Path, delay_ms: u32) -> PathBuf {
     p
 }
 
+/// A map worker of the run under `launcher` (writing under `out`), once
+/// both of the two are up and have had 0.7 s of partitions (300 ms each).
+fn a_worker_at_work(launcher: u32, out: &Path) -> u32 {
+    let start = Instant::now();
+    loop {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "no map worker appeared"
+        );
+        let workers: Vec<u32> = children_of(launcher)
+            .into_iter()
+            .filter(|(_, c)| c.starts_with("map-worker"))
+            .map(|(p, _)| p)
+            .collect();
+        if workers.len() == 2 && out.join("latest").exists() {
+            std::thread::sleep(Duration::from_millis(700));
+            return workers[0];
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 #[test]
 fn a_killed_worker_is_restarted_and_the_labels_are_the_same() {
     let map = "../shared/datasets/radish-rm/l.map";
@@ -314,23 +336,7 @@ fn a_killed_worker_is_restarted_and_the_labels_are_the_same() {
         .unwrap();
     let launcher = child.id();
     // Wait until a worker has answered at least one partition, then kill it.
-    let start = Instant::now();
-    let victim = loop {
-        assert!(
-            start.elapsed() < Duration::from_secs(60),
-            "no map worker appeared"
-        );
-        let workers: Vec<u32> = children_of(launcher)
-            .into_iter()
-            .filter(|(_, c)| c.starts_with("map-worker"))
-            .map(|(p, _)| p)
-            .collect();
-        if workers.len() == 2 && faulty.join("latest").exists() {
-            std::thread::sleep(Duration::from_millis(700));
-            break workers[0];
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let victim = a_worker_at_work(launcher, &faulty);
     unsafe { libc::kill(victim as i32, libc::SIGKILL) };
     let status = wait_exit(&mut child, Duration::from_secs(120));
     let mut err = String::new();
@@ -461,22 +467,7 @@ fn a_worker_hung_mid_run_loses_its_partitions_and_is_restarted_with_the_same_lab
         s
     });
     // Once both workers are at work (each partition takes 300 ms), stop one.
-    let victim = loop {
-        assert!(
-            t.elapsed() < Duration::from_secs(60),
-            "no map worker appeared"
-        );
-        let workers: Vec<u32> = children_of(launcher)
-            .into_iter()
-            .filter(|(_, c)| c.starts_with("map-worker"))
-            .map(|(p, _)| p)
-            .collect();
-        if workers.len() == 2 && out.join("latest").exists() {
-            std::thread::sleep(Duration::from_millis(700));
-            break workers[0];
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let victim = a_worker_at_work(launcher, &out);
     unsafe { libc::kill(victim as i32, libc::SIGSTOP) };
     let status = wait_exit(&mut child, Duration::from_secs(60));
     let wall = t.elapsed();
