@@ -208,9 +208,13 @@ impl Dispatcher {
                 found = true;
             }
         }
+        // It is alive after all: trusted again, even if already reported
+        // (in one process nobody restarts it; across processes the
+        // launcher's kill and the restart's greeting follow anyway).
         let wk = &mut self.workers[w];
         wk.last_progress = Some(now);
         wk.suspect_since = None;
+        wk.reported = false;
         if found {
             self.answered.insert(id);
             Answer::First
@@ -464,6 +468,27 @@ mod tests {
         assert_eq!(d.late_answers, 1);
         assert!(!d.is_suspect(0));
         assert_eq!(d.answer(0, 99, ms(t, 530)), Answer::Unknown);
+    }
+
+    #[test]
+    fn a_reported_worker_that_answers_after_all_is_trusted_again() {
+        let t = Instant::now();
+        let mut d = Dispatcher::new(2, deadlines());
+        d.greet(0, 10, t);
+        d.greet(1, 11, t);
+        d.sent(0, part(1, 10), t);
+        assert_eq!(d.answer(0, 1, ms(t, 10)), Answer::First);
+        d.sent(0, part(2, 10), ms(t, 10));
+        let (redo, _) = d.check(ms(t, 600));
+        d.sent(1, redo[0].clone(), ms(t, 600));
+        assert_eq!(d.answer(1, 2, ms(t, 610)), Answer::First);
+        let (_, stalled) = d.check(ms(t, 2000));
+        assert_eq!(stalled.len(), 1, "slow enough to be reported");
+        assert!(!d.all_healthy());
+        // No one restarts it (an in-process run): its late answer is enough.
+        assert_eq!(d.answer(0, 2, ms(t, 2500)), Answer::Late);
+        assert!(d.all_healthy(), "the run can end");
+        assert_eq!(d.least_loaded(), Some(0));
     }
 
     #[test]
