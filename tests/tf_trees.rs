@@ -259,3 +259,55 @@ fn run_takes_the_fixed_frame() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A rosbag2 recording given as its folder (`metadata.yaml` and one MCAP
+/// file, as `ros2 bag record` writes it) runs like the file itself; before,
+/// the scan reader failed with "Is a directory".
+#[test]
+fn a_bag_folder_runs_like_its_mcap_file() {
+    let dir = tmp("bag-folder");
+    let bag = dir.join("corridor_bag");
+    std::fs::create_dir_all(&bag).unwrap();
+    let source = root().join("recordings/corridor.mcap");
+    std::fs::copy(&source, bag.join("corridor_bag_0.mcap")).unwrap();
+    std::fs::write(
+        bag.join("metadata.yaml"),
+        "rosbag2_bagfile_information:\n  version: 8\n  storage_identifier: mcap\n  relative_file_paths:\n    - corridor_bag_0.mcap\n",
+    )
+    .unwrap();
+    let labels = |input: &Path, out: &str| {
+        let out = dir.join(out);
+        let o = lintel(&[
+            "run",
+            "-q",
+            "--recording",
+            input.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        std::fs::read(
+            std::fs::canonicalize(out.join("latest"))
+                .unwrap()
+                .join("labels.json"),
+        )
+        .unwrap()
+    };
+    assert!(
+        labels(&bag, "run-bag") == labels(&source, "run-file"),
+        "same labels"
+    );
+    let o = lintel(&["info", bag.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("/scan"), "{}", text(&o));
+    // A split bag is refused with what to do.
+    std::fs::write(
+        bag.join("metadata.yaml"),
+        "rosbag2_bagfile_information:\n  storage_identifier: mcap\n  relative_file_paths:\n    - a_0.mcap\n    - a_1.mcap\n",
+    )
+    .unwrap();
+    let o = lintel(&["info", bag.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("split bag of 2 files"), "{}", text(&o));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -40,8 +40,10 @@ fn seconds(ns: u64) -> String {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let summary = recordings::read_summary(&args.file)
-        .with_context(|| format!("reading {}", args.file.display()))?;
+    // A rosbag2 folder is described by its MCAP file.
+    let file = recordings::bag::resolve_recording(&args.file)?;
+    let summary =
+        recordings::read_summary(&file).with_context(|| format!("reading {}", file.display()))?;
     let mut out = std::io::stdout().lock();
     writeln!(out, "file:      {}", args.file.display())?;
     writeln!(out, "messages:  {}", summary.message_count)?;

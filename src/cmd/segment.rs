@@ -41,6 +41,8 @@ struct Scans {
 }
 
 fn read_recording(path: &Path, fixed_frame: Option<&str>) -> anyhow::Result<Scans> {
+    // A rosbag2 folder is read as its MCAP file.
+    let path = &recordings::bag::resolve_recording(path)?;
     let name = path.to_string_lossy().to_ascii_lowercase();
     if name.ends_with(".mcap") {
         let topics = recordings::mcap_io::ScanTopics::default();

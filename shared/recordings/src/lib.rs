@@ -6,6 +6,7 @@
 //! reads and writes segment map files; `tf` composes transform trees over
 //! time (what the MCAP reader uses for `/tf` and `/tf_static`).
 
+pub mod bag;
 pub mod carmen;
 pub mod convert;
 pub mod error;

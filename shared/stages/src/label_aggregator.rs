@@ -289,9 +289,10 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     if let Some(p) = args
         .ground_truth
         .as_ref()
+        .and_then(|p| recordings::bag::resolve_recording(p).ok())
         .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
     {
-        match recordings::mcap_io::read_json_channel(p, sim::ground_truth::TOPIC) {
+        match recordings::mcap_io::read_json_channel(&p, sim::ground_truth::TOPIC) {
             Ok(Some(v)) => {
                 let gt = sim::ground_truth::GroundTruth::from_json(&v)
                     .with_context(|| format!("ground truth of {}", p.display()))?;

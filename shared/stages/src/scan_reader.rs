@@ -195,6 +195,13 @@ impl ScanSource {
     /// The recording's source, and the error that cut an MCAP short (a
     /// truncated file still yields the scans before the cut).
     pub fn open(args: &Args) -> Result<(ScanSource, Option<String>)> {
+        // A rosbag2 folder is read as its MCAP file.
+        let file = recordings::bag::resolve_recording(&args.recording)
+            .with_context(|| format!("opening {}", args.recording.display()))?;
+        let args = &Args {
+            recording: file,
+            ..args.clone()
+        };
         let path = &args.recording;
         if path.to_string_lossy().ends_with(".mcap") {
             let (scans, cut) = load_mcap(args)?;
