@@ -435,7 +435,9 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                             continue;
                         }
                         if a.partition == READY {
-                            let (kind, lost) = d.greet(w, a.revision, now);
+                            let (kind, mut lost) = d.greet(w, a.revision, now);
+                            // What a deadline already queued again goes out once.
+                            lost.retain(|l| !queue.iter().any(|q| q.0 == l.0));
                             if kind == Greeting::Restarted {
                                 eprintln!(
                                     "partitioner: worker {w} restarted; re-sending {} of its partitions",
