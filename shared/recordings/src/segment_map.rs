@@ -478,16 +478,40 @@ fn parse_map_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
     Ok(out)
 }
 
-/// The line (from 1) of byte `at` of `text`, and how many characters of
-/// that line come before it.
-fn source_place(text: &str, at: usize) -> (usize, usize) {
-    let at = at.min(text.len());
-    let before = &text[..at];
-    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
-    (
-        1 + before.matches('\n').count(),
-        before[line_start..].chars().count(),
-    )
+/// Lines of a text, counted as a reader moves forward through it: each
+/// call costs only the bytes since the last one (records come in order).
+struct LineCounter<'a> {
+    text: &'a str,
+    at: usize,
+    line: usize,
+    line_start: usize,
+}
+
+impl<'a> LineCounter<'a> {
+    fn new(text: &'a str) -> Self {
+        LineCounter {
+            text,
+            at: 0,
+            line: 1,
+            line_start: 0,
+        }
+    }
+
+    /// The line (from 1) of byte `at`, and how many characters of that line
+    /// come before it. `at` before the last call's starts over from the top.
+    fn place(&mut self, at: usize) -> (usize, usize) {
+        let at = at.min(self.text.len());
+        if at < self.at {
+            *self = LineCounter::new(self.text);
+        }
+        let step = &self.text[self.at..at];
+        if let Some(i) = step.rfind('\n') {
+            self.line += step.matches('\n').count();
+            self.line_start = self.at + i + 1;
+        }
+        self.at = at;
+        (self.line, self.text[self.line_start..at].chars().count())
+    }
 }
 
 /// Where each of the first `n` fields of the CSV record at the start of
@@ -548,6 +572,7 @@ fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
         .comment(Some(b'#'))
         .from_reader(text.as_bytes());
     let mut record = csv::StringRecord::new();
+    let mut lines = LineCounter::new(text);
     loop {
         match reader.read_record(&mut record) {
             Ok(false) => break,
@@ -555,7 +580,7 @@ fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
             Err(e) => {
                 let line = e
                     .position()
-                    .map_or(1, |p| source_place(text, p.byte() as usize).0);
+                    .map_or(1, |p| LineCounter::new(text).place(p.byte() as usize).0);
                 let problem = match e.kind() {
                     csv::ErrorKind::Utf8 { .. } => "a field is not UTF-8".to_string(),
                     _ => e.to_string(),
@@ -577,6 +602,9 @@ fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
             let rest = &text[start..];
             if rest.starts_with(['\n', '\r']) {
                 start += 1;
+            } else if rest.starts_with('\u{feff}') {
+                // The byte-order mark the reader drops.
+                start += '\u{feff}'.len_utf8();
             } else if rest.starts_with('#') {
                 // A comment line the reader skipped.
                 start += rest.find('\n').map_or(rest.len(), |i| i + 1);
@@ -584,7 +612,7 @@ fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
                 break;
             }
         }
-        let (line_no, base_column) = source_place(text, start);
+        let (line_no, base_column) = lines.place(start);
         // Each field and its line and column (in characters, from 1): a
         // quoted field may hold a newline, so later fields are on later lines.
         let places = field_places(&text[start..], record.len());
