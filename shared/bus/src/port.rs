@@ -496,6 +496,16 @@ impl<P: Payload> Output<P> {
         }
     }
 
+    /// The handshake with target `k` now, calling `pump` while it answers
+    /// (as [`Output::send_to_pumping`]); nothing if it is made already.
+    pub fn connect_to_pumping(
+        &mut self,
+        k: usize,
+        pump: &mut dyn FnMut() -> Result<(), BusError>,
+    ) -> Result<(), BusError> {
+        self.connect_pumping(k, pump)
+    }
+
     /// Hello/ack handshake with the target's subscribers, before any data.
     fn connect(&mut self, k: usize) -> Result<(), BusError> {
         self.connect_pumping(k, &mut || Ok(()))

@@ -359,6 +359,15 @@ impl Dispatcher {
         (redo, stalled)
     }
 
+    /// Worker `w` is stalled, found otherwise than by a deadline (its
+    /// handshake timed out): it gets nothing until it greets again.
+    pub fn mark_stalled(&mut self, w: usize) {
+        if !self.workers[w].reported {
+            self.workers[w].reported = true;
+            self.stalled_reported += 1;
+        }
+    }
+
     /// The process id of worker `w`'s latest greeting.
     pub fn incarnation(&self, w: usize) -> Option<u32> {
         self.workers[w].incarnation

@@ -429,12 +429,14 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
             match acks.try_recv()? {
                 Some(Event::Input(b)) => {
                     let now = Instant::now();
+                    let mut greeted = Vec::new();
                     for a in b.items() {
                         let w = a.worker as usize;
                         if w >= workers {
                             continue;
                         }
                         if a.partition == READY {
+                            greeted.push(w);
                             let (kind, mut lost) = d.greet(w, a.revision, now);
                             // What a deadline already queued again goes out once.
                             lost.retain(|l| !queue.iter().any(|q| q.0 == l.0));
@@ -455,6 +457,23 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                                 "partitioner: worker {w} answered partition {:016x} late; the first answer stands",
                                 a.partition
                             );
+                        }
+                    }
+                    drop(b);
+                    // The handshake with a worker that greets is made now,
+                    // while it is surely listening: never later, on a first
+                    // partition, when it may have stopped since (the send
+                    // would wait for it for the whole handshake timeout).
+                    for w in greeted {
+                        match out.connect_to_pumping(w, &mut || acks.pump()) {
+                            Ok(()) => {}
+                            Err(bus::BusError::HandshakeTimeout { .. }) => {
+                                let who = out.target_instance(w).unwrap_or("?").to_string();
+                                eprintln!("partitioner: worker {w} ({who}) greeted, then did not answer our greeting: reporting it as stalled");
+                                eprintln!("{}", bus::stall_report(&who, d.incarnation(w)));
+                                d.mark_stalled(w);
+                            }
+                            Err(e) => return Err(e.into()),
                         }
                     }
                 }
