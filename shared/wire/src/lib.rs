@@ -215,7 +215,9 @@ pub struct FeatureRecord {
     pub a: u64,
     /// Second segment of a relation; line of a segment (`u64::MAX` = none).
     pub b: u64,
-    /// Geometry (segments: x1, y1, x2, y2; lines: start and end point).
+    /// Geometry. Segments: x1, y1, x2, y2. Lines: centroid x, y and unit
+    /// direction x, y (as `stages::features_wire` writes them). Relations
+    /// and corridors: unused.
     pub geom: [f64; 4],
     /// Scalar features; meaning per tag documented in `stages::features_wire`.
     pub values: [f64; 10],
