@@ -297,33 +297,12 @@ fn a_worker_at_work(launcher: u32, out: &Path) -> u32 {
 
 #[test]
 fn a_killed_worker_is_restarted_and_the_labels_are_the_same() {
-    let map = "../shared/datasets/radish-rm/l.map";
     let work = tmp("kill-worker");
     let manifest = slow_manifest(&work, 300);
     // The same run twice: once clean, once with a worker killed.
-    let run_args = |out: &Path| -> Vec<String> {
-        let m = manifest.to_str().unwrap();
-        let o = out.to_str().unwrap();
-        [
-            "run",
-            "-q",
-            "--manifest",
-            m,
-            "--segments",
-            map,
-            "--scale",
-            "10",
-            "--workers",
-            "2",
-            "--out",
-            o,
-        ]
-        .map(String::from)
-        .to_vec()
-    };
+    let run_args = |out: &Path| l_run_args(&manifest, out);
     let clean = work.join("clean");
-    let clean_args = run_args(&clean);
-    let o = run(&clean_args.iter().map(String::as_str).collect::<Vec<_>>());
+    let o = run_strings(&run_args(&clean));
     assert!(o.status.success(), "{}", text(&o));
     let reference = std::fs::read(latest(&clean).join("labels.json")).unwrap();
 
@@ -372,16 +351,14 @@ fn worker_aid_manifest(dir: &Path, name: &str, extra: &[&str]) -> PathBuf {
     p
 }
 
-/// The labels of a fault-free run of `l.map` with 2 workers (under
-/// `manifest`, or the shipped segment-map manifest).
-fn reference_labels_of_l(work: &Path, manifest: Option<&Path>) -> Vec<u8> {
-    let out = work.join("reference");
-    let default = root().join("launch/segments.toml");
-    let o = run(&[
+/// `lintel run` of `l.map` (scale 10) with 2 workers under `manifest`,
+/// its runs under `out`.
+fn l_run_args(manifest: &Path, out: &Path) -> Vec<String> {
+    [
         "run",
-        "--manifest",
-        manifest.unwrap_or(&default).to_str().unwrap(),
         "-q",
+        "--manifest",
+        manifest.to_str().unwrap(),
         "--segments",
         "../shared/datasets/radish-rm/l.map",
         "--scale",
@@ -390,7 +367,21 @@ fn reference_labels_of_l(work: &Path, manifest: Option<&Path>) -> Vec<u8> {
         "2",
         "--out",
         out.to_str().unwrap(),
-    ]);
+    ]
+    .map(String::from)
+    .to_vec()
+}
+
+fn run_strings(args: &[String]) -> Output {
+    run(&args.iter().map(String::as_str).collect::<Vec<_>>())
+}
+
+/// The labels of a fault-free run of `l.map` with 2 workers (under
+/// `manifest`, or the shipped segment-map manifest).
+fn reference_labels_of_l(work: &Path, manifest: Option<&Path>) -> Vec<u8> {
+    let out = work.join("reference");
+    let default = root().join("launch/segments.toml");
+    let o = run_strings(&l_run_args(manifest.unwrap_or(&default), &out));
     assert!(o.status.success(), "{}", text(&o));
     std::fs::read(latest(&out).join("labels.json")).unwrap()
 }
@@ -404,20 +395,7 @@ fn run_l_expecting(
     limit: Duration,
 ) -> (String, Duration) {
     let t = Instant::now();
-    let o = run(&[
-        "run",
-        "-q",
-        "--manifest",
-        manifest.to_str().unwrap(),
-        "--segments",
-        "../shared/datasets/radish-rm/l.map",
-        "--scale",
-        "10",
-        "--workers",
-        "2",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = run_strings(&l_run_args(manifest, out));
     let wall = t.elapsed();
     let err = text(&o);
     assert!(o.status.success(), "the run failed: {err}");
@@ -441,20 +419,7 @@ fn a_worker_hung_mid_run_loses_its_partitions_and_is_restarted_with_the_same_lab
     let out = work.join("hung");
     let t = Instant::now();
     let mut child = lintel()
-        .args([
-            "run",
-            "-q",
-            "--manifest",
-            manifest.to_str().unwrap(),
-            "--segments",
-            "../shared/datasets/radish-rm/l.map",
-            "--scale",
-            "10",
-            "--workers",
-            "2",
-            "--out",
-            out.to_str().unwrap(),
-        ])
+        .args(l_run_args(&manifest, &out))
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
