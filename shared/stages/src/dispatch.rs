@@ -399,6 +399,14 @@ mod tests {
         t + Duration::from_millis(n)
     }
 
+    /// Workers 0 and 1 (pids 10 and 11), both greeted at `t`.
+    fn two_greeted_workers(t: Instant) -> Dispatcher {
+        let mut d = Dispatcher::new(2, deadlines());
+        d.greet(0, 10, t);
+        d.greet(1, 11, t);
+        d
+    }
+
     fn deadlines() -> Deadlines {
         Deadlines {
             floor: Duration::from_millis(100),
@@ -424,9 +432,7 @@ mod tests {
     #[test]
     fn a_silent_worker_loses_its_partitions_at_the_deadline_and_is_reported_after_a_second() {
         let t = Instant::now();
-        let mut d = Dispatcher::new(2, deadlines());
-        d.greet(0, 10, t);
-        d.greet(1, 11, t);
+        let mut d = two_greeted_workers(t);
         // 100 segments in 100 ms: 1 ms per segment, so 100 segments get 400 ms.
         d.sent(0, part(1, 100), t);
         assert_eq!(d.answer(0, 1, ms(t, 100)), Answer::First);
@@ -462,9 +468,7 @@ mod tests {
     #[test]
     fn the_first_answer_wins_and_a_late_one_is_counted() {
         let t = Instant::now();
-        let mut d = Dispatcher::new(2, deadlines());
-        d.greet(0, 10, t);
-        d.greet(1, 11, t);
+        let mut d = two_greeted_workers(t);
         d.sent(0, part(1, 10), t);
         assert_eq!(d.answer(0, 1, ms(t, 10)), Answer::First);
         d.sent(0, part(2, 10), ms(t, 10));
@@ -482,9 +486,7 @@ mod tests {
     #[test]
     fn a_reported_worker_that_answers_after_all_is_trusted_again() {
         let t = Instant::now();
-        let mut d = Dispatcher::new(2, deadlines());
-        d.greet(0, 10, t);
-        d.greet(1, 11, t);
+        let mut d = two_greeted_workers(t);
         d.sent(0, part(1, 10), t);
         assert_eq!(d.answer(0, 1, ms(t, 10)), Answer::First);
         d.sent(0, part(2, 10), ms(t, 10));
@@ -503,9 +505,7 @@ mod tests {
     #[test]
     fn a_restarted_worker_gets_back_only_what_no_one_else_holds() {
         let t = Instant::now();
-        let mut d = Dispatcher::new(2, deadlines());
-        d.greet(0, 10, t);
-        d.greet(1, 11, t);
+        let mut d = two_greeted_workers(t);
         d.sent(0, part(1, 10), t);
         d.sent(0, part(2, 10), t);
         d.sent(1, part(2, 10), t);
@@ -551,9 +551,7 @@ mod tests {
     #[test]
     fn a_busy_worker_is_timed_from_its_previous_answer() {
         let t = Instant::now();
-        let mut d = Dispatcher::new(2, deadlines());
-        d.greet(0, 10, t);
-        d.greet(1, 11, t);
+        let mut d = two_greeted_workers(t);
         d.sent(0, part(1, 100), t);
         d.sent(0, part(2, 100), t);
         // Partition 1 took 100 ms; partition 2 waited behind it.
