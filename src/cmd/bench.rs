@@ -841,14 +841,15 @@ fn run_stitch(a: StitchArgs) -> anyhow::Result<ExitCode> {
         let map = recordings::segment_map::read_segment_map(path, scale)
             .with_context(|| format!("reading segment map {}", path.display()))?;
         let geometry: Vec<geometry::Segment> = map.segments.iter().map(|r| r.segment).collect();
-        let (_, records) = stages::features_wire::segment_map_records(&geometry);
+        let (_, records) = feature_records::codec::segment_map_records(&geometry);
         eprintln!(
             "stitch: {} ({} segments)...",
             path.display(),
             geometry.len()
         );
-        let r = stages::stitch_check::compare_stitched_with_whole(&onto, &records, &params, &opts)
-            .with_context(|| format!("classifying {}", path.display()))?;
+        let r =
+            labelling::stitch_check::compare_stitched_with_whole(&onto, &records, &params, &opts)
+                .with_context(|| format!("classifying {}", path.display()))?;
         segs += r.segments;
         agree += r.agree;
         worst = worst.min(r.agreement());

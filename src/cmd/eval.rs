@@ -1,7 +1,7 @@
 //! `lintel eval`: leave-one-map-out accuracy of a CRALC model on labelled
 //! segment maps. For each map the template is learned on the other maps
 //! (unless `--fixed`), the held-out map is classified collectively with
-//! `stages::classify::classify` (the map workers' path) and scored against
+//! `labelling::classify::classify` (the map workers' path) and scored against
 //! its labels.
 
 use std::path::{Path, PathBuf};
@@ -9,8 +9,8 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use geometry::Label;
+use labelling::metrics::Confusion;
 use serde_json::{json, Value};
-use stages::metrics::Confusion;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -128,10 +128,10 @@ pub struct Args {
     /// Boundaries of the model's `Length` levels: `model` (as written),
     /// increasing cuts in metres (`0.25,0.5,0.75,1.25,2.5`), or `doors` (on
     /// each fold, cut at the training maps' door and other lengths so that
-    /// Table 3's door column holds there; `stages::levels`). The
+    /// Table 3's door column holds there; `labelling::levels`). The
     /// probabilities stay as they are.
     #[arg(long, default_value = "model")]
-    length_levels: stages::levels::LengthLevels,
+    length_levels: labelling::levels::LengthLevels,
     /// Print the corridor partition whose labelled core is closest to 70
     /// segments (over all maps; ties: the earlier map, then the lower
     /// partition id) in the form of the CRALC paper's Table 4:
@@ -162,7 +162,7 @@ impl Args {
     }
 }
 
-use stages::selection::LabelledMap as EvalMap;
+use labelling::selection::LabelledMap as EvalMap;
 
 /// Figures of one held-out map.
 struct MapScore {
@@ -192,7 +192,7 @@ struct MapScore {
     /// How MAP was solved on this map, in words.
     solved: String,
     /// `--per-partition`: the partitions and the stitched labels.
-    partitioned: Option<stages::selection::PartitionedClassification>,
+    partitioned: Option<labelling::selection::PartitionedClassification>,
 }
 
 /// How the credal sets of a map's labelled segments score: the exact set of
@@ -217,7 +217,7 @@ struct SetScore {
 }
 
 impl SetScore {
-    fn add(&mut self, truth: Label, c: &stages::classify::Classification, i: usize) {
+    fn add(&mut self, truth: Label, c: &labelling::classify::Classification, i: usize) {
         let (inner, outer) = (c.possible[i], c.outer[i]);
         self.n += 1;
         self.inner_right += u64::from(inner.contains(truth));
@@ -375,11 +375,15 @@ fn learn_without(
     if select && train.len() >= 2 {
         for &with_extra in extra_choices {
             let always: &[&EvalMap] = if with_extra { &always } else { &[] };
-            let folds = stages::selection::InnerFolds::new(&train, always, &args.select_under);
+            let folds = labelling::selection::InnerFolds::new(&train, always, &args.select_under);
             for (name, template) in templates {
-                let opts =
-                    stages::selection::learn_options(template, args.imprecise_s, args.alpha, true);
-                let sel = stages::selection::select_blocks(template, &folds, &opts)
+                let opts = labelling::selection::learn_options(
+                    template,
+                    args.imprecise_s,
+                    args.alpha,
+                    true,
+                );
+                let sel = labelling::selection::select_blocks(template, &folds, &opts)
                     .with_context(|| format!("choosing the assessments of {name} {}", without()))?;
                 let acc = sel.inner_accuracy();
                 let label = if extra.is_empty() {
@@ -400,7 +404,7 @@ fn learn_without(
                 if best.as_ref().is_none_or(|b| acc > b.0 + 1e-12) {
                     best = Some((
                         acc,
-                        stages::selection::without_blocks(template, &sel.dropped),
+                        labelling::selection::without_blocks(template, &sel.dropped),
                         sel.dropped,
                         label,
                         with_extra,
@@ -419,9 +423,9 @@ fn learn_without(
         ),
     };
     let always: Vec<&EvalMap> = if with_extra { always } else { Vec::new() };
-    let opts = stages::selection::learn_options(&template, args.imprecise_s, args.alpha, true);
+    let opts = labelling::selection::learn_options(&template, args.imprecise_s, args.alpha, true);
     let all: Vec<&EvalMap> = train.iter().chain(&always).copied().collect();
-    let learned = stages::selection::learn_on(&template, &all, &opts)
+    let learned = labelling::selection::learn_on(&template, &all, &opts)
         .with_context(|| format!("learning the model {}", without()))?;
     Ok((learned, dropped, name))
 }
@@ -460,7 +464,7 @@ fn evaluate(
             .length_levels
             .apply(&onto, &train)
             .with_context(|| format!("setting the length levels without map {}", m.name))?;
-        if args.length_levels == stages::levels::LengthLevels::Doors {
+        if args.length_levels == labelling::levels::LengthLevels::Doors {
             if let Some(cuts) = length_cuts(&onto) {
                 eprintln!("{title}: map {}: length levels cut at {cuts:.3?} m", m.name);
             }
@@ -474,12 +478,12 @@ fn evaluate(
         let (confusion, c) = match pipeline {
             Some(p) => p.score(&model, t, m)?,
             None if args.per_partition => {
-                let pc = stages::selection::classify_partitioned_with(&model, m, &opts)?;
+                let pc = labelling::selection::classify_partitioned_with(&model, m, &opts)?;
                 let scored = partitioned_scores(m, &pc);
                 partitioned = Some(pc);
                 scored
             }
-            None => stages::selection::score_on_with(&model, m, true, &opts)?,
+            None => labelling::selection::score_on_with(&model, m, true, &opts)?,
         };
         let solved = match (&partitioned, pipeline) {
             (_, Some(_)) => "through the process graph".to_string(),
@@ -507,7 +511,7 @@ fn evaluate(
         let mut transfer = Vec::new();
         for (k, change) in args.transfer.iter().enumerate() {
             let changed = m.perturbed(change, k);
-            let (tc, _) = stages::selection::score_on(&model, &changed, false)
+            let (tc, _) = labelling::selection::score_on(&model, &changed, false)
                 .with_context(|| format!("map {} after {change}", m.name))?;
             transfer.push(tc);
         }
@@ -657,7 +661,7 @@ fn evaluate_logistic(maps: &[EvalMap], extra: &[EvalMap], args: &Args) -> anyhow
 
 /// The cuts of the model's `Length` levels, if it has them.
 fn length_cuts(onto: &cralc::Ontology) -> Option<Vec<f64>> {
-    let id = onto.node_by_name(stages::levels::LENGTH_FEATURE)?;
+    let id = onto.node_by_name(labelling::levels::LENGTH_FEATURE)?;
     match &onto.nodes[id].kind {
         cralc::NodeKind::Feature {
             bins: cralc::Bins::Cuts(c),
@@ -682,7 +686,7 @@ fn solved_whole(method: u32, args: &Args) -> String {
 }
 
 /// The MAP methods of a partitioned classification, in words.
-fn solved_partitions(pc: &stages::selection::PartitionedClassification, args: &Args) -> String {
+fn solved_partitions(pc: &labelling::selection::PartitionedClassification, args: &Args) -> String {
     let n = pc.partitions.len();
     let (exact, approx, credal) = (pc.solved_by(0), pc.solved_by(1), pc.solved_by(2));
     let mut parts = Vec::new();
@@ -713,8 +717,8 @@ fn solved_partitions(pc: &stages::selection::PartitionedClassification, args: &A
 /// confidences (NaN) and no indeterminate sets.
 fn partitioned_scores(
     m: &EvalMap,
-    pc: &stages::selection::PartitionedClassification,
-) -> (Confusion, stages::classify::Classification) {
+    pc: &labelling::selection::PartitionedClassification,
+) -> (Confusion, labelling::classify::Classification) {
     let mut confusion = Confusion::default();
     for (truth, label) in m.labels.iter().zip(&pc.labels) {
         if let Some(t) = truth {
@@ -723,8 +727,9 @@ fn partitioned_scores(
     }
     let n = pc.labels.len();
     let credal = pc.partitions.iter().any(|p| p.method == 2);
-    let (possible, outer) = stages::classify::Classification::unbracketed_sets(&pc.labels, credal);
-    let c = stages::classify::Classification {
+    let (possible, outer) =
+        labelling::classify::Classification::unbracketed_sets(&pc.labels, credal);
+    let c = labelling::classify::Classification {
         labels: pc.labels.clone(),
         confidence: vec![f64::NAN; n],
         indeterminate: vec![false; n],
@@ -743,7 +748,12 @@ fn partitioned_scores(
 /// segments, as calculated/correct pairs in segment order, with counts.
 fn print_table4(row: &Row, maps: &[EvalMap]) -> anyhow::Result<()> {
     const TARGET: usize = 70;
-    let mut best: Option<(usize, usize, &stages::selection::PartitionOutcome, &[Label])> = None;
+    let mut best: Option<(
+        usize,
+        usize,
+        &labelling::selection::PartitionOutcome,
+        &[Label],
+    )> = None;
     for (mi, s) in row.maps.iter().enumerate() {
         let Some(pc) = &s.partitioned else { continue };
         for p in &pc.partitions {
@@ -824,7 +834,7 @@ fn write_picture(
     dir: &Path,
     title: &str,
     m: &EvalMap,
-    c: &stages::classify::Classification,
+    c: &labelling::classify::Classification,
 ) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut pic = render::MapPicture::new(format!("{} — {title}", m.name));
@@ -1158,7 +1168,7 @@ fn cross_source(args: &Args, extra: Vec<EvalMap>, work: &Path) -> anyhow::Result
     );
     let mut maps = Vec::new();
     for m in &tests {
-        let (confusion, c) = stages::selection::score_on(&model, m, false)?;
+        let (confusion, c) = labelling::selection::score_on(&model, m, false)?;
         let SegmentScores {
             right,
             length_right,
@@ -1623,7 +1633,7 @@ impl Pipeline {
         model: &cralc::Ontology,
         t: usize,
         m: &EvalMap,
-    ) -> anyhow::Result<(Confusion, stages::classify::Classification)> {
+    ) -> anyhow::Result<(Confusion, labelling::classify::Classification)> {
         let file = self.work.join(format!("model-{t}.cralc"));
         std::fs::write(&file, model.to_cralc())
             .with_context(|| format!("writing {}", file.display()))?;
@@ -1648,8 +1658,8 @@ impl Pipeline {
         // labels.json says which labels were shown indeterminate, not their
         // sets: the chosen label is all that is known to be inside.
         let (possible, outer) =
-            stages::classify::Classification::unbracketed_sets(&run.labels, model.is_credal());
-        let c = stages::classify::Classification {
+            labelling::classify::Classification::unbracketed_sets(&run.labels, model.is_credal());
+        let c = labelling::classify::Classification {
             labels: run.labels,
             confidence: run.confidence,
             indeterminate: run.indeterminate,

@@ -282,8 +282,8 @@ fn ground_partitions(
     max_segments: usize,
     credal: bool,
 ) -> anyhow::Result<()> {
-    use stages::features_wire::decode;
-    use stages::partitioner::{partition_records, RecordIndex};
+    use feature_records::codec::decode;
+    use feature_records::{partition_records, RecordIndex};
     let onto = cralc::load_ontology(model)
         .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("checking model {}", model.display()))?;
@@ -291,7 +291,7 @@ fn ground_partitions(
         .with_context(|| format!("reading segment map {}", segments.display()))?;
     let segs: Vec<geometry::Segment> = map.segments.iter().map(|r| r.segment).collect();
     // The same features and records as the pipeline's feature builder.
-    let (fm, records) = stages::features_wire::segment_map_records(&segs);
+    let (fm, records) = feature_records::codec::segment_map_records(&segs);
     let plan = partition::plan_partitions(
         &fm,
         &segs,
@@ -306,7 +306,7 @@ fn ground_partitions(
     for p in &plan.partitions {
         let decoded = decode(&partition_records(&records, &index, &p.core, &p.halo));
         // Exactly as the map worker grounds it.
-        let g = stages::classify::ground_map(&onto, &decoded.geometry(), &decoded.features)
+        let g = labelling::classify::ground_map(&onto, &decoded.geometry(), &decoded.features)
             .with_context(|| format!("grounding {} over partition {}", model.display(), p.id))?;
         let net = if g.network.is_credal() && !credal {
             g.precise_at_centre()

@@ -81,7 +81,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // Each map read once: for the selection and for the learning.
     let mut maps = Vec::new();
     for m in &args.maps {
-        let map = stages::selection::LabelledMap::read(m, args.scale)?;
+        let map = labelling::selection::LabelledMap::read(m, args.scale)?;
         eprintln!(
             "{}: {} segments, {} labelled",
             m.display(),
@@ -91,7 +91,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         maps.push(map);
     }
     maps.extend(crate::cmd::eval::simulated_maps(&args.recordings, None)?);
-    let refs: Vec<&stages::selection::LabelledMap> = maps.iter().collect();
+    let refs: Vec<&labelling::selection::LabelledMap> = maps.iter().collect();
     let mut dropped = Vec::new();
     let mut chosen = args.model.clone();
     if args.select {
@@ -102,7 +102,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         // The inner folds: the maps `--select-on` names; the others are in
         // every inner training set and never held out.
         let n_maps = args.maps.len();
-        let (held, always): (Vec<&stages::selection::LabelledMap>, Vec<_>) = match args.select_on {
+        let (held, always): (Vec<&labelling::selection::LabelledMap>, Vec<_>) = match args.select_on
+        {
             SelectOn::All => (refs.clone(), Vec::new()),
             SelectOn::Maps => (refs[..n_maps].to_vec(), refs[n_maps..].to_vec()),
             SelectOn::Recordings => (refs[n_maps..].to_vec(), refs[..n_maps].to_vec()),
@@ -112,16 +113,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "--select-on {:?}: the inner cross-validation needs at least two of those maps",
             args.select_on
         );
-        let folds = stages::selection::InnerFolds::new(&held, &always, &args.select_under);
+        let folds = labelling::selection::InnerFolds::new(&held, &always, &args.select_under);
         let mut best: Option<(f64, cralc::Ontology, Vec<String>, PathBuf)> = None;
         for (path, t) in &candidates {
-            let opts = stages::selection::learn_options(
+            let opts = labelling::selection::learn_options(
                 t,
                 args.imprecise_s,
                 args.alpha,
                 !args.quantile_bins,
             );
-            let sel = stages::selection::select_blocks(t, &folds, &opts)
+            let sel = labelling::selection::select_blocks(t, &folds, &opts)
                 .with_context(|| format!("choosing the assessments of {}", path.display()))?;
             eprintln!(
                 "{}: leave-one-map-out accuracy {:.1}% with every assessment, {:.1}% after dropping: {}",
@@ -140,7 +141,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             {
                 best = Some((
                     sel.inner_accuracy(),
-                    stages::selection::without_blocks(t, &sel.dropped),
+                    labelling::selection::without_blocks(t, &sel.dropped),
                     sel.dropped,
                     path.clone(),
                 ));
@@ -152,14 +153,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             chosen = p;
         }
     }
-    let opts = stages::selection::learn_options(
+    let opts = labelling::selection::learn_options(
         &template,
         args.imprecise_s,
         args.alpha,
         !args.quantile_bins,
     );
     let (learned, report) =
-        stages::selection::learn_on_with_report(&template, &refs, &opts).context("learning")?;
+        labelling::selection::learn_on_with_report(&template, &refs, &opts).context("learning")?;
     let mut text = format!(
         "# Learned by `lintel train` from {} map(s): {}\n# template: {}; {}\n",
         args.maps.len() + args.recordings.len(),

@@ -1,4 +1,16 @@
-//! Scoring labelled segment maps so that the figures say what they count:
+//! Labelling segment maps with a CRALC model, learning it, and scoring it
+//! so that the figures say what they count. `lintel eval` and `lintel train`
+//! use it; of the services, only the map worker (which classifies) and the
+//! aggregator (which scores against ground truth) do.
+//!
+//! * [`classify`]: ground a model over a map (or one partition's records)
+//!   and label it by MAP inference;
+//! * [`selection`]: learning on labelled maps, and choosing a template's
+//!   assessments by inner cross-validation;
+//! * [`levels`]: `Length` level boundaries cut at the training maps' doors;
+//! * [`metrics`]: confusion matrices, accuracy, F1;
+//! * [`stitch_check`]: labels stitched from partitions against one whole
+//!   solve (the benchmark of partitioning);
 //!
 //! * [`bootstrap`]: 95 % intervals of accuracies over segments (per map,
 //!   pooled, the mean of maps, the worst map, and paired differences
@@ -10,12 +22,18 @@
 //!   (units, split and merged segments, endpoint noise), applied to a
 //!   held-out map to test transfer.
 //!
-//! Nothing here knows CRALC or the pipeline: a map is segments, labels and
-//! (optionally) the groups of segments that may be related.
+//! The scoring modules ([`bootstrap`], [`logistic`], [`perturb`]) know no
+//! CRALC: a map there is segments, labels and (optionally) the groups of
+//! segments that may be related. Nothing here knows the bus.
 
 pub mod bootstrap;
+pub mod classify;
+pub mod levels;
 pub mod logistic;
+pub mod metrics;
 pub mod perturb;
+pub mod selection;
+pub mod stitch_check;
 
 pub use bootstrap::{Interval, PairedScores};
 pub use logistic::{LogisticRegression, SegmentFeatureVector};

@@ -15,8 +15,8 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use stages::classify::classify;
-use stages::features_wire::{decode, segment_map_records};
+use feature_records::codec::{decode, segment_map_records};
+use labelling::classify::classify;
 use stages::partitioner::{partition_records, RecordIndex};
 
 /// CPU time this thread has run, from `/proc/thread-self/schedstat` (the
@@ -85,7 +85,7 @@ fn main() {
         let mut wtime = std::collections::BTreeMap::<usize, (f64, f64)>::new();
         let (mut vars, mut hidden, mut entries) = (0usize, 0usize, 0usize);
         for d in &parts {
-            let g = stages::classify::ground_map(&onto, &d.geometry(), &d.features).unwrap();
+            let g = labelling::classify::ground_map(&onto, &d.geometry(), &d.features).unwrap();
             let t = Instant::now();
             let sol = inference::solve_map(&g.network, &g.evidence, &opts).unwrap();
             let el = t.elapsed().as_secs_f64();
@@ -123,7 +123,7 @@ fn main() {
         let c0 = thread_cpu_s();
         for d in &parts {
             std::hint::black_box(
-                stages::classify::ground_map(&onto, &d.geometry(), &d.features).expect("ground"),
+                labelling::classify::ground_map(&onto, &d.geometry(), &d.features).expect("ground"),
             );
         }
         let c1 = thread_cpu_s();

@@ -8,7 +8,7 @@ use bus::{Event, Node};
 use features::FeatureParams;
 use wire::{segment_flag, FeatureBatchHeader, FeatureRecord, Features, Segments, WireSegment};
 
-use crate::features_wire::{encode_each, record_count, SegmentInfo};
+use feature_records::codec::{encode_each, record_count, SegmentInfo};
 
 /// Records per chunk: large maps travel as several samples, not one huge one.
 pub const CHUNK_RECORDS: usize = 1 << 16;
@@ -69,7 +69,7 @@ impl SegmentTable {
                 revision: w.revision,
                 truth: w.truth,
                 core: true,
-                segment: crate::convert::segment_of(w),
+                segment: feature_records::convert::segment_of(w),
             })
             .collect()
     }

@@ -12,22 +12,15 @@ use std::process::ExitCode;
 use bus::Node;
 use clap::Parser;
 
-pub mod classify;
-pub mod convert;
 pub mod dispatch;
 pub mod feature_builder;
-pub mod features_wire;
 pub mod label_aggregator;
-pub mod levels;
 pub mod map_worker;
-pub mod metrics;
 pub mod outputs;
 pub mod partitioner;
 pub mod scan_reader;
 pub mod segment_source;
 pub mod segmenter;
-pub mod selection;
-pub mod stitch_check;
 
 /// The services this crate implements, by manifest name.
 pub const SERVICES: &[&str] = &[

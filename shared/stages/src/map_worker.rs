@@ -9,12 +9,10 @@ use bus::{Event, Node};
 use inference::SolveOptions;
 use wire::{Acks, LabelBatchHeader, Labels, Partitions, WireLabel, WorkAck};
 
-use crate::classify::{classify, Classification};
-use crate::features_wire::{decode, Decoded};
+use feature_records::codec::decode;
+use labelling::classify::{classify, partition_labels};
 
-/// An ack with this partition id says "worker (re)started": the partitioner
-/// re-sends what the previous incarnation left unanswered.
-pub const READY: u64 = u64::MAX;
+pub use feature_records::READY;
 
 #[derive(clap::Parser, Debug, Clone)]
 #[command(
@@ -54,27 +52,6 @@ fn stop_once(marker: Option<&PathBuf>, when: &str) {
         // SAFETY: plain syscall.
         unsafe { libc::raise(libc::SIGSTOP) };
     }
-}
-
-/// The wire labels of one classified partition: every core and halo segment,
-/// the halo flagged so the aggregator prefers a core answer.
-pub fn partition_labels(decoded: &Decoded, c: &Classification) -> Vec<WireLabel> {
-    decoded
-        .segments
-        .iter()
-        .enumerate()
-        .map(|(i, s)| WireLabel {
-            segment: s.id,
-            label: c.labels[i].index() as u8,
-            truth: s.truth,
-            core: s.core as u8,
-            indeterminate: c.indeterminate[i] as u8,
-            confidence: c.confidence[i] as f32,
-            depth_inside: if s.core { 1.0 } else { 0.0 },
-            revision: s.revision,
-            geom: crate::convert::geom_of(&s.segment),
-        })
-        .collect()
 }
 
 /// Exact MAP allocates and frees cluster tables of megabytes per partition;

@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use bus::Node;
 use wire::{SegmentBatchHeader, Segments, WireSegment};
 
-use crate::convert::label_to_wire;
+use feature_records::convert::label_to_wire;
 
 pub const CHUNK_SEGMENTS: usize = 1 << 16;
 
@@ -35,7 +35,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         .iter()
         .enumerate()
         .map(|(i, r)| {
-            let mut w = crate::convert::wire_segment(i as u64, 0, &r.segment);
+            let mut w = feature_records::convert::wire_segment(i as u64, 0, &r.segment);
             w.truth = label_to_wire(r.label);
             w
         })

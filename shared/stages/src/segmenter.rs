@@ -31,7 +31,7 @@ fn params(args: &Args) -> SegmenterParams {
 }
 
 fn to_wire(m: &MapSegment) -> WireSegment {
-    let mut w = crate::convert::wire_segment(m.id, m.revision, &m.segment);
+    let mut w = feature_records::convert::wire_segment(m.id, m.revision, &m.segment);
     w.observations = m.observations;
     w.points = m.points;
     w.residual = m.residual;

@@ -216,10 +216,10 @@ pub struct FeatureRecord {
     /// Second segment of a relation; line of a segment (`u64::MAX` = none).
     pub b: u64,
     /// Geometry. Segments: x1, y1, x2, y2. Lines: centroid x, y and unit
-    /// direction x, y (as `stages::features_wire` writes them). Relations
+    /// direction x, y (as `feature_records::codec` writes them). Relations
     /// and corridors: unused.
     pub geom: [f64; 4],
-    /// Scalar features; meaning per tag documented in `stages::features_wire`.
+    /// Scalar features; meaning per tag documented in `feature_records::codec`.
     pub values: [f64; 10],
 }
 

@@ -205,6 +205,30 @@ pub fn classify_with(
     })
 }
 
+/// The wire labels of one classified partition: every core and halo segment,
+/// the halo flagged so the aggregator prefers a core answer.
+pub fn partition_labels(
+    decoded: &feature_records::Decoded,
+    c: &Classification,
+) -> Vec<wire::WireLabel> {
+    decoded
+        .segments
+        .iter()
+        .enumerate()
+        .map(|(i, s)| wire::WireLabel {
+            segment: s.id,
+            label: c.labels[i].index() as u8,
+            truth: s.truth,
+            core: s.core as u8,
+            indeterminate: c.indeterminate[i] as u8,
+            confidence: c.confidence[i] as f32,
+            depth_inside: if s.core { 1.0 } else { 0.0 },
+            revision: s.revision,
+            geom: feature_records::convert::geom_of(&s.segment),
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -68,7 +68,7 @@ impl LabelledMap {
 
     /// This map after a transfer change (features computed anew); the
     /// change's seed is fixed by the map's name and `k`.
-    pub fn perturbed(&self, change: &labelling::Perturbation, k: usize) -> LabelledMap {
+    pub fn perturbed(&self, change: &crate::Perturbation, k: usize) -> LabelledMap {
         let seed = 0x5eed
             ^ ((k as u64) << 32)
             ^ self
@@ -233,18 +233,18 @@ pub fn classify_partitioned_with(
     map: &LabelledMap,
     opts: &SolveOptions,
 ) -> anyhow::Result<PartitionedClassification> {
-    use crate::features_wire::{decode, records_of};
+    use feature_records::codec::{decode, records_of};
     let records = records_of(&map.segments, &map.features);
     let plan = partition::plan_partitions(
         &map.features,
         &map.segments,
         &partition::PartitionParams::default(),
     );
-    let index = crate::partitioner::RecordIndex::new(&records);
-    let mut stitcher = crate::label_aggregator::Stitcher::default();
+    let index = feature_records::RecordIndex::new(&records);
+    let mut stitcher = feature_records::Stitcher::default();
     let mut partitions = Vec::with_capacity(plan.partitions.len());
     for p in &plan.partitions {
-        let recs = crate::partitioner::partition_records(&records, &index, &p.core, &p.halo);
+        let recs = feature_records::partition_records(&records, &index, &p.core, &p.halo);
         let d = decode(&recs);
         let c = crate::classify::classify_with(model, &d.geometry(), &d.features, opts, false)
             .with_context(|| format!("map {}, partition {}", map.name, p.id))?;
@@ -252,7 +252,7 @@ pub fn classify_partitioned_with(
             p.id as u64,
             0,
             0,
-            &crate::map_worker::partition_labels(&d, &c),
+            &crate::classify::partition_labels(&d, &c),
         );
         partitions.push(PartitionOutcome {
             id: p.id,
@@ -327,7 +327,7 @@ impl<'a> InnerFolds<'a> {
     pub fn new(
         maps: &[&'a LabelledMap],
         always: &[&'a LabelledMap],
-        changes: &[labelling::Perturbation],
+        changes: &[crate::Perturbation],
     ) -> Self {
         InnerFolds {
             maps: maps.to_vec(),

@@ -178,7 +178,7 @@ impl Decoded {
 /// id repeats). A whole map's ids are dense (0..n): a table indexed by id
 /// then answers the relations' millions of lookups from memory read in
 /// order; sparse ids (a partition's, or a map's own) use a hash map.
-pub(crate) enum SegmentIndex {
+pub enum SegmentIndex {
     Dense { first: u64, at: Vec<u32> },
     Sparse(HashMap<u64, usize>),
 }

@@ -12,11 +12,11 @@ use geometry::Label;
 use inference::{Method, SolveOptions};
 use wire::FeatureRecord;
 
+use crate::classify::partition_labels;
 use crate::classify::{classify, ground_map};
-use crate::features_wire::decode;
-use crate::label_aggregator::Stitcher;
-use crate::map_worker::partition_labels;
-use crate::partitioner::{partition_records, RecordIndex};
+use feature_records::codec::decode;
+use feature_records::Stitcher;
+use feature_records::{partition_records, RecordIndex};
 
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct StitchReport {
