@@ -300,14 +300,18 @@ fn a_bag_folder_runs_like_its_mcap_file() {
     let o = lintel(&["info", bag.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("/scan"), "{}", text(&o));
-    // A split bag is refused with what to do.
+    // A split bag whose listed file is missing is an error naming it.
     std::fs::write(
         bag.join("metadata.yaml"),
-        "rosbag2_bagfile_information:\n  storage_identifier: mcap\n  relative_file_paths:\n    - a_0.mcap\n    - a_1.mcap\n",
+        "rosbag2_bagfile_information:\n  storage_identifier: mcap\n  relative_file_paths:\n    - corridor_bag_0.mcap\n    - corridor_bag_1.mcap\n",
     )
     .unwrap();
     let o = lintel(&["info", bag.to_str().unwrap()]);
     assert!(!o.status.success());
-    assert!(text(&o).contains("split bag of 2 files"), "{}", text(&o));
+    assert!(
+        text(&o).contains("`corridor_bag_1.mcap` is not in the folder"),
+        "{}",
+        text(&o)
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

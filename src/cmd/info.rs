@@ -1,4 +1,5 @@
-//! `lintel info`: channels, message counts and time span of an MCAP recording.
+//! `lintel info`: channels, message counts and time span of a recording
+//! (an MCAP or sqlite3 file, or a rosbag2 folder of one or several files).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -8,7 +9,7 @@ use anyhow::Context;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// MCAP recording.
+    /// MCAP or sqlite3 (`.db3`) file, or rosbag2 folder.
     pub file: PathBuf,
 }
 
@@ -40,12 +41,23 @@ fn seconds(ns: u64) -> String {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    // A rosbag2 folder is described by its MCAP file.
-    let file = recordings::bag::resolve_recording(&args.file)?;
-    let summary =
-        recordings::read_summary(&file).with_context(|| format!("reading {}", file.display()))?;
+    // A rosbag2 folder is described by its files, summed (a plain file of
+    // another name is read as MCAP).
+    let mut files = recordings::bag::resolve_bag(&args.file)?;
+    if files.storage == recordings::bag::Storage::Other {
+        files.storage = recordings::bag::Storage::Mcap;
+    }
+    let summary = recordings::bag::read_recording_summary(&files)
+        .with_context(|| format!("reading {}", args.file.display()))?;
     let mut out = std::io::stdout().lock();
     writeln!(out, "file:      {}", args.file.display())?;
+    if files.files.len() > 1 || files.storage == recordings::bag::Storage::Sqlite3 {
+        let storage = match files.storage {
+            recordings::bag::Storage::Sqlite3 => "sqlite3",
+            _ => "mcap",
+        };
+        writeln!(out, "storage:   {storage}, {} file(s)", files.files.len())?;
+    }
     writeln!(out, "messages:  {}", summary.message_count)?;
     match (summary.start_time_ns, summary.end_time_ns) {
         (Some(start), Some(end)) => {

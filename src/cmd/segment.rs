@@ -12,7 +12,8 @@ use geometry::{
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Recordings to segment: CARMEN logs (`.log`, `.log.gz`) or MCAP files.
+    /// Recordings to segment: CARMEN logs (`.log`, `.log.gz`), MCAP or sqlite3
+    /// (`.db3`) files, or rosbag2 folders.
     #[arg(required = true)]
     pub inputs: Vec<PathBuf>,
     /// Output directory (one sub-directory per input when several are given).
@@ -41,17 +42,17 @@ struct Scans {
 }
 
 fn read_recording(path: &Path, fixed_frame: Option<&str>) -> anyhow::Result<Scans> {
-    // A rosbag2 folder is read as its MCAP file.
-    let path = &recordings::bag::resolve_recording(path)?;
-    let name = path.to_string_lossy().to_ascii_lowercase();
-    if name.ends_with(".mcap") {
+    // A rosbag2 folder is read as its files (MCAP or sqlite3, one or split).
+    let files = recordings::bag::resolve_bag(path)?;
+    if files.storage != recordings::bag::Storage::Other {
         let topics = recordings::mcap_io::ScanTopics::default();
         let tf_options = recordings::mcap_io::TfOptions {
             fixed_frame: fixed_frame.map(str::to_string),
             ..Default::default()
         };
-        let mut reader = recordings::mcap_io::McapScanReader::open_with(path, &topics, tf_options)
-            .with_context(|| format!("opening MCAP recording {}", path.display()))?;
+        let mut reader =
+            recordings::mcap_io::McapScanReader::open_files(path, files, &topics, tf_options)
+                .with_context(|| format!("opening recording {}", path.display()))?;
         let mut scans = Vec::new();
         let mut unreadable = 0;
         for item in reader.by_ref() {

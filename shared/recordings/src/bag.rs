@@ -2,20 +2,69 @@
 //! and `ros2 bag play` takes): `metadata.yaml` names the storage format and
 //! the files in order.
 //!
-//! Read here: a bag of one MCAP file. A split bag (several files) and the
-//! sqlite3 storage (`.db3`) are refused with what to do instead.
+//! Read here: the `mcap` storage and the `sqlite3` storage (`.db3`, the
+//! default before ROS 2 Iron), of one file or split into several (the files
+//! of `relative_file_paths`, in the order listed, are read as one recording:
+//! see [`crate::McapScanReader::open_bag`]). A plain `.mcap` or `.db3` file
+//! is a recording of one file. Other storages are refused with what to do
+//! instead.
 
 use std::path::{Path, PathBuf};
 
 use yaml_rust2::{Yaml, YamlLoader};
 
 use crate::error::RecordingError;
+use crate::mcap_io::{ChannelSummary, McapSummary};
 
-/// The file to read for `path`: `path` itself when it is a file, the bag's
-/// one MCAP file when it is a rosbag2 folder.
-pub fn resolve_recording(path: &Path) -> Result<PathBuf, RecordingError> {
+/// How the files of a recording store their messages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Storage {
+    Mcap,
+    /// rosbag2's sqlite3 storage (`.db3`).
+    Sqlite3,
+    /// A file that is neither (a CARMEN log): the caller decides.
+    Other,
+}
+
+/// The files of a recording, in playback order, and how they are stored.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RecordingFiles {
+    pub storage: Storage,
+    /// Never empty.
+    pub files: Vec<PathBuf>,
+}
+
+impl RecordingFiles {
+    /// The one file of a recording of one file.
+    pub fn single(&self) -> Option<&Path> {
+        match self.files.as_slice() {
+            [one] => Some(one),
+            _ => None,
+        }
+    }
+}
+
+/// The storage of a file, from its name.
+pub fn storage_of_file(path: &Path) -> Storage {
+    let name = path.to_string_lossy().to_ascii_lowercase();
+    if name.ends_with(".mcap") {
+        Storage::Mcap
+    } else if name.ends_with(".db3") {
+        Storage::Sqlite3
+    } else {
+        Storage::Other
+    }
+}
+
+/// The files to read for `path`: `path` itself when it is a file, the files
+/// listed in `metadata.yaml` (each checked to be in the folder) when it is a
+/// rosbag2 folder.
+pub fn resolve_bag(path: &Path) -> Result<RecordingFiles, RecordingError> {
     if !path.is_dir() {
-        return Ok(path.to_path_buf());
+        return Ok(RecordingFiles {
+            storage: storage_of_file(path),
+            files: vec![path.to_path_buf()],
+        });
     }
     let metadata = path.join("metadata.yaml");
     let text = std::fs::read_to_string(&metadata).map_err(|e| {
@@ -38,34 +87,92 @@ pub fn resolve_recording(path: &Path) -> Result<PathBuf, RecordingError> {
         .map(|d| &d["rosbag2_bagfile_information"])
         .filter(|i| !i.is_badvalue())
         .ok_or_else(|| bad("no `rosbag2_bagfile_information`".into()))?;
-    let storage = info["storage_identifier"].as_str().unwrap_or("sqlite3");
-    let files: Vec<&str> = match &info["relative_file_paths"] {
+    // rosbag2 leaves the identifier out of its oldest metadata: sqlite3 then.
+    let storage = match info["storage_identifier"].as_str().unwrap_or("sqlite3") {
+        "mcap" => Storage::Mcap,
+        "sqlite3" => Storage::Sqlite3,
+        other => {
+            return Err(bad(format!(
+                "storage `{other}` is not read, only `mcap` and `sqlite3`: convert the bag with `ros2 bag convert` (output storage_id: mcap)"
+            )))
+        }
+    };
+    let listed: Vec<&str> = match &info["relative_file_paths"] {
         Yaml::Array(v) => v.iter().filter_map(Yaml::as_str).collect(),
         _ => return Err(bad("no `relative_file_paths` list".into())),
     };
-    if storage != "mcap" {
-        return Err(bad(format!(
-            "storage `{storage}` is not read yet, only `mcap`: convert the bag with `ros2 bag convert` (output storage_id: mcap)"
-        )));
+    if listed.is_empty() {
+        return Err(bad("`relative_file_paths` is empty".into()));
     }
-    match files.as_slice() {
-        [] => Err(bad("`relative_file_paths` is empty".into())),
-        [one] => {
+    let files = listed
+        .iter()
+        .map(|name| {
             // Names are relative to the folder; older bags repeat the folder's name.
-            let direct = path.join(one);
+            let direct = path.join(name);
             if direct.is_file() {
                 return Ok(direct);
             }
-            let by_name = path.join(Path::new(one).file_name().unwrap_or_default());
+            let by_name = path.join(Path::new(name).file_name().unwrap_or_default());
             if by_name.is_file() {
                 return Ok(by_name);
             }
-            Err(bad(format!("its file `{one}` is not in the folder")))
+            Err(bad(format!("its file `{name}` is not in the folder")))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(RecordingFiles { storage, files })
+}
+
+/// The file to read for `path` when it is a recording of one file: `path`
+/// itself, or the one file of a rosbag2 folder. A split bag is refused (read
+/// it with [`resolve_bag`]).
+pub fn resolve_recording(path: &Path) -> Result<PathBuf, RecordingError> {
+    let bag = resolve_bag(path)?;
+    match bag.single() {
+        Some(one) => Ok(one.to_path_buf()),
+        None => Err(RecordingError::MissingData {
+            path: path.to_path_buf(),
+            problem: format!(
+                "a split bag of {} files where one file is needed",
+                bag.files.len()
+            ),
+        }),
+    }
+}
+
+/// Channels, counts and time span of a recording of one or several files:
+/// counts summed by topic, the span from the first message to the last.
+pub fn read_recording_summary(files: &RecordingFiles) -> Result<McapSummary, RecordingError> {
+    let mut out = McapSummary::default();
+    for file in &files.files {
+        let one = match files.storage {
+            Storage::Sqlite3 => crate::db3::read_db3_summary(file)?,
+            _ => crate::mcap_io::read_summary(file)?,
+        };
+        out.message_count += one.message_count;
+        out.start_time_ns = min_some(out.start_time_ns, one.start_time_ns, u64::min);
+        out.end_time_ns = min_some(out.end_time_ns, one.end_time_ns, u64::max);
+        for c in one.channels {
+            match out.channels.iter_mut().find(|o| same_channel(o, &c)) {
+                Some(o) => o.message_count += c.message_count,
+                None => out.channels.push(c),
+            }
         }
-        many => Err(bad(format!(
-            "a split bag of {} files is not read yet: merge it into one with `ros2 bag convert` or `mcap merge`",
-            many.len()
-        ))),
+    }
+    out.channels
+        .sort_by(|a, b| a.topic.cmp(&b.topic).then(a.id.cmp(&b.id)));
+    Ok(out)
+}
+
+/// The files of a split bag each number their channels: the same topic of
+/// the same type is one channel.
+fn same_channel(a: &ChannelSummary, b: &ChannelSummary) -> bool {
+    a.topic == b.topic && a.schema_name == b.schema_name && a.message_encoding == b.message_encoding
+}
+
+fn min_some(a: Option<u64>, b: Option<u64>, pick: fn(u64, u64) -> u64) -> Option<u64> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(pick(a, b)),
+        (a, b) => a.or(b),
     }
 }
 
@@ -97,17 +204,43 @@ mod tests {
     }
 
     #[test]
-    fn what_is_not_read_yet_says_what_to_do() {
+    fn a_split_bag_is_its_files_in_the_listed_order() {
+        let split = ONE.replace(
+            "    - run_0.mcap\n",
+            "    - run_1.mcap\n    - sub/run_0.mcap\n",
+        );
+        let d = bag(&split, &["run_0.mcap", "run_1.mcap"]);
+        let b = resolve_bag(d.path()).unwrap();
+        assert_eq!(b.storage, Storage::Mcap);
+        assert_eq!(
+            b.files,
+            vec![d.path().join("run_1.mcap"), d.path().join("run_0.mcap")]
+        );
+        let msg = resolve_recording(d.path()).unwrap_err().to_string();
+        assert!(msg.contains("split bag of 2 files"), "{msg}");
+
+        let sqlite = ONE
+            .replace("run_0.mcap", "run_0.db3")
+            .replace("mcap\n", "sqlite3\n");
+        let d = bag(&sqlite, &["run_0.db3"]);
+        let b = resolve_bag(d.path()).unwrap();
+        assert_eq!(b.storage, Storage::Sqlite3);
+        assert_eq!(b.single(), Some(d.path().join("run_0.db3").as_path()));
+        assert_eq!(storage_of_file(Path::new("a/b.DB3")), Storage::Sqlite3);
+        assert_eq!(storage_of_file(Path::new("a.log.gz")), Storage::Other);
+    }
+
+    #[test]
+    fn what_is_not_read_says_what_to_do() {
         let e = |text: &str, files: &[&str]| {
             let d = bag(text, files);
-            resolve_recording(d.path()).unwrap_err().to_string()
+            resolve_bag(d.path()).unwrap_err().to_string()
         };
-        let sqlite = ONE
-            .replace("mcap\n", "sqlite3\n")
-            .replace("run_0.mcap", "run_0.db3");
-        assert!(e(&sqlite, &["run_0.db3"]).contains("`sqlite3` is not read yet"));
+        let other = ONE.replace("identifier: mcap\n", "identifier: rosbag_v2\n");
+        assert!(e(&other, &["run_0.mcap"]).contains("`rosbag_v2` is not read"));
         let split = ONE.replace("    - run_0.mcap\n", "    - run_0.mcap\n    - run_1.mcap\n");
-        assert!(e(&split, &["run_0.mcap", "run_1.mcap"]).contains("split bag of 2 files"));
+        let msg = e(&split, &["run_0.mcap"]);
+        assert!(msg.contains("`run_1.mcap` is not in the folder"), "{msg}");
         assert!(e(ONE, &[]).contains("`run_0.mcap` is not in the folder"));
         assert!(e("a: [", &[]).contains("not YAML"));
         assert!(e("other: 1\n", &[]).contains("rosbag2_bagfile_information"));

@@ -82,6 +82,11 @@ pub enum RecordingError {
     #[error("{}: {problem}", path.display())]
     MissingData { path: PathBuf, problem: String },
 
+    /// A sqlite3 bag file (`.db3`) that cannot be read as rosbag2 writes it
+    /// (not SQLite, no `topics` or `messages` table, a read that fails).
+    #[error("{}: sqlite3 bag: {problem}", path.display())]
+    Sqlite { path: PathBuf, problem: String },
+
     /// Writing an MCAP failed.
     #[error("{}: writing MCAP: {problem}", path.display())]
     Write { path: PathBuf, problem: String },

@@ -4,15 +4,18 @@
 //! `carmen` reads Radish CARMEN logs; `mcap_io` reads and writes MCAP files in
 //! the ROS 2 convention; `convert` turns one into the other; `segment_map`
 //! reads and writes segment map files; `tf` composes transform trees over
-//! time (what the MCAP reader uses for `/tf` and `/tf_static`).
+//! time (what the MCAP reader uses for `/tf` and `/tf_static`); `bag` finds
+//! the files of a rosbag2 folder and `db3` reads its sqlite3 storage.
 
 pub mod bag;
 pub mod carmen;
 pub mod convert;
+pub mod db3;
 pub mod error;
 pub mod mcap_io;
 pub mod scan;
 pub mod segment_map;
+mod source;
 pub mod tf;
 pub use carmen::{read_carmen_log, CarmenReader};
 pub use convert::{convert_carmen_to_mcap, ConvertReport};

@@ -289,8 +289,11 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     if let Some(p) = args
         .ground_truth
         .as_ref()
-        .and_then(|p| recordings::bag::resolve_recording(p).ok())
-        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .and_then(|p| recordings::bag::resolve_bag(p).ok())
+        .filter(|b| b.storage == recordings::bag::Storage::Mcap)
+        // Ground truth is written once, with the recording's end: in a split
+        // bag, in its last file.
+        .and_then(|b| b.files.last().cloned())
     {
         match recordings::mcap_io::read_json_channel(&p, sim::ground_truth::TOPIC) {
             Ok(Some(v)) => {

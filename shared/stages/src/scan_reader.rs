@@ -16,7 +16,8 @@ use wire::{ScanHeader, Scans};
     about = "Replay a laser recording (MCAP or CARMEN log) into the graph"
 )]
 pub struct Args {
-    /// The recording: `.mcap` (ROS 2 LaserScan + pose), or a CARMEN `.log[.gz]`.
+    /// The recording: `.mcap` or `.db3` (ROS 2 LaserScan + pose or TF), a rosbag2
+    /// folder of such files, or a CARMEN `.log[.gz]`.
     #[arg(long)]
     pub recording: PathBuf,
     /// Playback rate: 1 = real time, 0 = as fast as possible.
@@ -195,18 +196,14 @@ impl ScanSource {
     /// The recording's source, and the error that cut an MCAP short (a
     /// truncated file still yields the scans before the cut).
     pub fn open(args: &Args) -> Result<(ScanSource, Option<String>)> {
-        // A rosbag2 folder is read as its MCAP file.
-        let file = recordings::bag::resolve_recording(&args.recording)
+        // A rosbag2 folder is read as its files (MCAP or sqlite3, one or split).
+        let files = recordings::bag::resolve_bag(&args.recording)
             .with_context(|| format!("opening {}", args.recording.display()))?;
-        let args = &Args {
-            recording: file,
-            ..args.clone()
-        };
-        let path = &args.recording;
-        if path.to_string_lossy().ends_with(".mcap") {
-            let (scans, cut) = load_mcap(args)?;
+        if files.storage != recordings::bag::Storage::Other {
+            let (scans, cut) = load_mcap(args, files)?;
             Ok((ScanSource::InMemory(scans), cut))
         } else {
+            let path = &args.recording;
             // Opened once here so a missing file is an error before anything starts.
             recordings::CarmenReader::open(path)
                 .with_context(|| format!("reading {}", path.display()))?;
@@ -263,13 +260,17 @@ pub fn topics(remap: &[String]) -> Result<recordings::mcap_io::ScanTopics> {
     Ok(t)
 }
 
-fn load_mcap(args: &Args) -> Result<(Vec<LaserScan>, Option<String>)> {
+fn load_mcap(
+    args: &Args,
+    files: recordings::bag::RecordingFiles,
+) -> Result<(Vec<LaserScan>, Option<String>)> {
     let tf_options = recordings::mcap_io::TfOptions {
         fixed_frame: args.fixed_frame.clone(),
         ..Default::default()
     };
-    let mut reader = recordings::mcap_io::McapScanReader::open_with(
+    let mut reader = recordings::mcap_io::McapScanReader::open_files(
         &args.recording,
+        files,
         &topics(&args.remap)?,
         tf_options,
     )

@@ -6,8 +6,11 @@ use std::path::{Path, PathBuf};
 
 use geometry::Pose2;
 
+use crate::bag::{RecordingFiles, Storage};
+use crate::db3::Db3Messages;
 use crate::error::RecordingError;
 use crate::mcap_io::records::{self, op, RecordWalker};
+use crate::source::{McapFileMessages, MessageSource, SequenceMessages, SourceError};
 use crate::mcap_io::ros2::{self, LaserScanMsg, PoseStampedMsg, TfMessage};
 use crate::mcap_io::ScanTopics;
 use crate::scan::LaserScan;
@@ -40,7 +43,7 @@ pub struct TfOptions {
 }
 
 /// The bytes of a file: memory-mapped, or read whole when mapping fails.
-enum FileBytes {
+pub(crate) enum FileBytes {
     Mapped(memmap2::Mmap),
     Read(Vec<u8>),
 }
@@ -55,7 +58,7 @@ impl std::ops::Deref for FileBytes {
     }
 }
 
-fn open_bytes(path: &Path) -> Result<FileBytes, RecordingError> {
+pub(crate) fn open_bytes(path: &Path) -> Result<FileBytes, RecordingError> {
     let file = File::open(path).map_err(|e| RecordingError::io(path, e))?;
     let len = file
         .metadata()
@@ -136,7 +139,7 @@ pub struct ReadStats {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Kind {
+pub(crate) enum Kind {
     Scan,
     Pose,
     Tf,
@@ -145,29 +148,73 @@ enum Kind {
 }
 
 #[derive(Debug, Clone)]
-struct ChannelState {
-    topic: String,
-    schema_name: String,
-    schema_encoding: String,
-    message_encoding: String,
-    kind: Kind,
-    messages: u64,
+pub(crate) struct ChannelState {
+    pub topic: String,
+    pub schema_name: String,
+    pub schema_encoding: String,
+    pub message_encoding: String,
+    pub kind: Kind,
+    pub messages: u64,
+}
+
+impl ChannelState {
+    /// The channel of `topic`, and the error when it is one the reader needs
+    /// but of another type (its messages are then skipped: kind `Other`).
+    pub(crate) fn new(
+        topic: String,
+        schema_name: String,
+        schema_encoding: String,
+        message_encoding: String,
+        topics: Option<&ScanTopics>,
+        path: &Path,
+    ) -> (ChannelState, Option<RecordingError>) {
+        let (kind, expected) = match topics {
+            Some(t) if topic == t.scan => (Kind::Scan, ros2::LASER_SCAN),
+            Some(t) if topic == t.pose => (Kind::Pose, ros2::POSE_STAMPED),
+            Some(t) if topic == t.tf => (Kind::Tf, ros2::TF_MESSAGE),
+            Some(t) if topic == t.tf_static => (Kind::TfStatic, ros2::TF_MESSAGE),
+            _ => (Kind::Other, ""),
+        };
+        let wrong = kind != Kind::Other
+            && (schema_name != expected || message_encoding != ros2::MESSAGE_ENCODING);
+        // Keep the channel (its messages are skipped) so the error is reported once.
+        let error = wrong.then(|| RecordingError::WrongSchema {
+            path: path.to_path_buf(),
+            topic: topic.clone(),
+            expected: format!("{expected} ({})", ros2::MESSAGE_ENCODING),
+            found: if schema_name.is_empty() {
+                "(none)".into()
+            } else {
+                schema_name.clone()
+            },
+            encoding: message_encoding.clone(),
+        });
+        let state = ChannelState {
+            topic,
+            schema_name,
+            schema_encoding,
+            message_encoding,
+            kind: if wrong { Kind::Other } else { kind },
+            messages: 0,
+        };
+        (state, error)
+    }
 }
 
 /// Schemas and channels seen so far in a file.
 #[derive(Default)]
-struct Channels {
+pub(crate) struct Channels {
     schemas: HashMap<u16, records::SchemaRecord>,
-    channels: HashMap<u16, ChannelState>,
+    pub channels: HashMap<u16, ChannelState>,
     /// From the summary section: the mcap writer puts schema and channel
     /// records in the first chunk, so one bad byte there would otherwise
     /// orphan every later message.
     fallback_schemas: HashMap<u16, records::SchemaRecord>,
-    fallback_channels: HashMap<u16, records::ChannelRecord>,
+    pub fallback_channels: HashMap<u16, records::ChannelRecord>,
 }
 
 impl Channels {
-    fn add(
+    pub fn add(
         &mut self,
         rec: &records::Record<'_>,
         topics: Option<&ScanTopics>,
@@ -194,7 +241,7 @@ impl Channels {
 
     /// Takes the schemas and channels of the file's summary section, for
     /// messages whose channel record was lost (in a corrupt chunk).
-    fn with_fallback(data: &[u8]) -> Self {
+    pub fn with_fallback(data: &[u8]) -> Self {
         let mut c = Channels::default();
         if let Some((schemas, channels, _)) = records::summary_section(data) {
             c.fallback_schemas = schemas.into_iter().map(|s| (s.id, s)).collect();
@@ -205,7 +252,7 @@ impl Channels {
 
     /// Registers channel `id` from the summary section, if it has it.
     /// `Some(Err)` when it is a scan/pose channel of the wrong type.
-    fn adopt_from_summary(
+    pub fn adopt_from_summary(
         &mut self,
         id: u16,
         topics: Option<&ScanTopics>,
@@ -234,39 +281,14 @@ impl Channels {
             Some(s) => (s.name.clone(), s.encoding.clone()),
             None => (String::new(), String::new()),
         };
-        let (kind, expected) = match topics {
-            Some(t) if c.topic == t.scan => (Kind::Scan, ros2::LASER_SCAN),
-            Some(t) if c.topic == t.pose => (Kind::Pose, ros2::POSE_STAMPED),
-            Some(t) if c.topic == t.tf => (Kind::Tf, ros2::TF_MESSAGE),
-            Some(t) if c.topic == t.tf_static => (Kind::TfStatic, ros2::TF_MESSAGE),
-            _ => (Kind::Other, ""),
-        };
-        let state = ChannelState {
-            topic: c.topic.clone(),
+        let (state, error) = ChannelState::new(
+            c.topic,
             schema_name,
             schema_encoding,
-            message_encoding: c.message_encoding,
-            kind,
-            messages: 0,
-        };
-        let wrong = kind != Kind::Other
-            && (state.schema_name != expected || state.message_encoding != ros2::MESSAGE_ENCODING);
-        // Keep the channel (its messages are skipped) so the error is reported once.
-        let error = wrong.then(|| RecordingError::WrongSchema {
-            path: path.to_path_buf(),
-            topic: state.topic.clone(),
-            expected: format!("{expected} ({})", ros2::MESSAGE_ENCODING),
-            found: if state.schema_name.is_empty() {
-                "(none)".into()
-            } else {
-                state.schema_name.clone()
-            },
-            encoding: state.message_encoding.clone(),
-        });
-        let state = ChannelState {
-            kind: if wrong { Kind::Other } else { kind },
-            ..state
-        };
+            c.message_encoding,
+            topics,
+            path,
+        );
         self.channels.insert(c.id, state);
         if let Some(e) = error {
             return Err(e);
@@ -327,11 +349,11 @@ fn interpolate(a: (u64, Pose2), b: (u64, Pose2), t: u64) -> Pose2 {
 ///   NaN/inf/negative ranges are kept: invalid readings are the segmenter's
 ///   to skip.
 pub struct McapScanReader {
+    /// The recording as given (a file, or a bag folder).
     path: PathBuf,
-    data: FileBytes,
+    files: RecordingFiles,
     topics: ScanTopics,
-    walker: RecordWalker,
-    channels: Channels,
+    source: Box<dyn MessageSource>,
     pending: VecDeque<PendingScan>,
     ready: VecDeque<Result<LaserScan, RecordingError>>,
     prev_pose: Option<(u64, Pose2)>,
@@ -379,27 +401,59 @@ impl McapScanReader {
         topics: &ScanTopics,
         tf_options: TfOptions,
     ) -> Result<Self, RecordingError> {
-        let data = open_bytes(path)?;
-        if data.len() < records::MAGIC.len() || !data.starts_with(records::MAGIC) {
-            // Let the walker produce the precise error (not MCAP / cut magic).
-            let mut walker = RecordWalker::new();
-            if let Some(Err(e)) = walker.next(&data, path) {
-                return Err(e);
-            }
+        let files = RecordingFiles {
+            storage: Storage::Mcap,
+            files: vec![path.to_path_buf()],
+        };
+        Self::open_files(path, files, topics, tf_options)
+    }
+
+    /// The scans of a recording given as a file or a rosbag2 folder (see
+    /// [`crate::bag::resolve_bag`]): an MCAP or sqlite3 file, or a split bag
+    /// read as if its files were one, so a pose in one file interpolates with
+    /// one in the next and `/tf_static` holds across them. A listed file that
+    /// is missing or not of the bag's storage is an error naming it.
+    pub fn open_bag(
+        path: &Path,
+        topics: &ScanTopics,
+        tf_options: TfOptions,
+    ) -> Result<Self, RecordingError> {
+        let mut files = crate::bag::resolve_bag(path)?;
+        if files.storage == Storage::Other {
+            // A plain file of another name: MCAP or nothing.
+            files.storage = Storage::Mcap;
         }
-        let channels = Channels::with_fallback(&data);
-        let pose_mode = channels
-            .fallback_channels
-            .values()
-            .any(|c| c.topic == topics.pose);
+        Self::open_files(path, files, topics, tf_options)
+    }
+
+    /// The scans of `files`, in order; `path` names the recording in errors
+    /// about it as a whole.
+    pub fn open_files(
+        path: &Path,
+        files: RecordingFiles,
+        topics: &ScanTopics,
+        tf_options: TfOptions,
+    ) -> Result<Self, RecordingError> {
+        let mut sources: Vec<Box<dyn MessageSource>> = Vec::with_capacity(files.files.len());
+        for file in &files.files {
+            sources.push(match files.storage {
+                Storage::Sqlite3 => Box::new(Db3Messages::open(file, topics)?),
+                _ => Box::new(McapFileMessages::open(file, topics)?),
+            });
+        }
+        let source: Box<dyn MessageSource> = if sources.len() == 1 {
+            sources.pop().expect("one source")
+        } else {
+            Box::new(SequenceMessages::new(sources))
+        };
+        let pose_mode = source.has_pose_channel();
         let mut tf = TfBuffer::new();
         tf.max_extrapolation_ns = tf_options.max_extrapolation_ns;
         Ok(Self {
             path: path.to_path_buf(),
-            data,
+            files,
             topics: topics.clone(),
-            walker: RecordWalker::new(),
-            channels,
+            source,
             pending: VecDeque::new(),
             ready: VecDeque::new(),
             prev_pose: None,
@@ -537,10 +591,11 @@ impl McapScanReader {
         self.stats
     }
 
-    /// Channels, message counts and time span of the file (from its summary
-    /// section when intact, else by reading it through).
+    /// Channels, message counts and time span of the recording (of an MCAP
+    /// file from its summary section when intact, else by reading it
+    /// through; of several files summed).
     pub fn summary(&self) -> Result<McapSummary, RecordingError> {
-        summary_of(&self.data, &self.path)
+        crate::bag::read_recording_summary(&self.files)
     }
 
     /// The last message of a JSON channel (see [`read_json_channel`]).
@@ -599,85 +654,40 @@ impl McapScanReader {
         }
     }
 
-    /// Reads records until something is ready or the file ends.
+    /// Reads messages until something is ready or the recording ends.
     fn pump(&mut self) {
         while self.ready.is_empty() && !self.finished {
-            let path = &self.path;
-            let next = self.walker.next(&self.data, path);
-            let rec = match next {
+            match self.source.advance() {
                 None => {
                     self.finished = true;
                     break;
                 }
-                Some(Err(e)) => {
+                Some(Err(SourceError { error, fatal })) => {
                     // Scans read before a fatal error come out before it.
-                    if self.walker.is_done() {
+                    if fatal {
                         self.flush_pending();
                         self.finished = true;
                     }
-                    self.ready.push_back(Err(e));
-                    break;
+                    self.ready.push_back(Err(error));
+                    if fatal {
+                        break;
+                    }
+                    continue;
                 }
-                Some(Ok(rec)) => rec,
-            };
-            if rec.opcode == op::SCHEMA || rec.opcode == op::CHANNEL {
-                if let Err(e) = self.channels.add(&rec, Some(&self.topics), path) {
-                    self.ready.push_back(Err(e));
-                }
-                if !self.pose_mode && rec.opcode == op::CHANNEL {
-                    let pose_topic = &self.topics.pose;
-                    self.pose_mode = self
-                        .channels
-                        .channels
-                        .values()
-                        .any(|c| &c.topic == pose_topic);
-                }
-                continue;
+                Some(Ok(())) => {}
             }
-            if rec.opcode != op::MESSAGE {
-                continue;
-            }
-            let Some((header, payload)) = records::parse_message(rec.body) else {
-                self.ready.push_back(Err(RecordingError::Corrupt {
-                    path: path.clone(),
-                    offset: rec.offset,
-                    problem: format!(
-                        "message record at {} is shorter than its header",
-                        rec.place()
-                    ),
-                }));
-                continue;
-            };
-            if !self.channels.channels.contains_key(&header.channel_id) {
-                if let Some(Err(e)) =
-                    self.channels
-                        .adopt_from_summary(header.channel_id, Some(&self.topics), path)
-                {
-                    self.ready.push_back(Err(e));
-                }
-            }
-            let Some(channel) = self.channels.channels.get_mut(&header.channel_id) else {
-                self.ready.push_back(Err(RecordingError::Corrupt {
-                    path: path.clone(),
-                    offset: rec.offset,
-                    problem: format!(
-                        "message at {} refers to unknown channel {}",
-                        rec.place(),
-                        header.channel_id
-                    ),
-                }));
-                continue;
-            };
-            let index = channel.messages;
-            channel.messages += 1;
+            // A pose channel may have been seen with this message.
+            self.pose_mode |= self.source.has_pose_channel();
+            let message = self.source.current();
+            let log_time = message.log_time;
             let decoded = decode(
-                channel,
-                index,
-                header.log_time,
-                payload,
+                message.channel,
+                message.index,
+                log_time,
+                message.payload,
                 &self.laser_frame,
                 self.pose_mode,
-                path,
+                message.path,
             );
             match decoded {
                 Err(e) => self.ready.push_back(Err(e)),
@@ -703,7 +713,7 @@ impl McapScanReader {
                 }
                 Ok(Decoded::Pose(pose)) => {
                     self.stats.poses += 1;
-                    let next_pose = (header.log_time, pose);
+                    let next_pose = (log_time, pose);
                     if self.prev_pose.is_some_and(|p| next_pose.0 < p.0) {
                         // The clock went back (a reset, logs joined): no
                         // later pose on the old clock will come, so the
@@ -717,7 +727,7 @@ impl McapScanReader {
                 Ok(Decoded::Scan(scan)) => {
                     self.stats.scans += 1;
                     if let Some(last) = self.last_scan_time {
-                        if header.log_time < last {
+                        if log_time < last {
                             self.stats.backward_scan_times += 1;
                             // As for a pose that goes back: what waits from
                             // the old clock comes out first.
@@ -726,12 +736,12 @@ impl McapScanReader {
                             }
                         }
                     }
-                    self.last_scan_time = Some(header.log_time);
+                    self.last_scan_time = Some(log_time);
                     if self.laser_frame != scan.frame_id {
                         self.laser_frame = scan.frame_id.clone();
                     }
                     self.pending.push_back(PendingScan {
-                        log_time: header.log_time,
+                        log_time,
                         scan,
                     });
                     if !self.pose_mode {
