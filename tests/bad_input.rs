@@ -972,6 +972,104 @@ fn run_with_a_recording_that_is_not_mcap() {
     assert_fails(&o, 1, &["junk.mcap", "not an MCAP file"]);
 }
 
+// ---------------------------------------------------------------- rosbag2 bags (issue 22)
+
+/// A rosbag2 folder `name` listing `files` (written with their bytes).
+fn bag_folder(d: &Dir, name: &str, storage: &str, files: &[(&str, &[u8])]) -> PathBuf {
+    let folder = d.path(name);
+    std::fs::create_dir_all(&folder).unwrap();
+    let mut listed = String::new();
+    for (file, bytes) in files {
+        std::fs::write(folder.join(file), bytes).unwrap();
+        listed.push_str(&format!("    - {file}\n"));
+    }
+    std::fs::write(
+        folder.join("metadata.yaml"),
+        format!("rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: {storage}\n  relative_file_paths:\n{listed}"),
+    )
+    .unwrap();
+    folder
+}
+
+#[test]
+fn bag_split_with_a_listed_file_missing() {
+    let d = Dir::new();
+    let good = good_room_mcap(3);
+    let bag = bag_folder(&d, "split", "mcap", &[("split_0.mcap", &good)]);
+    let yaml = std::fs::read_to_string(bag.join("metadata.yaml")).unwrap();
+    std::fs::write(
+        bag.join("metadata.yaml"),
+        format!("{yaml}    - split_1.mcap\n"),
+    )
+    .unwrap();
+    for cmd in [&["info", s(&bag)][..], &["segment", s(&bag), "--out", s(&d.path("out"))]] {
+        let o = lintel(cmd);
+        assert_fails(&o, 1, &["metadata.yaml", "`split_1.mcap` is not in the folder"]);
+    }
+}
+
+#[test]
+fn bag_split_with_a_file_that_is_not_mcap() {
+    let d = Dir::new();
+    let good = good_room_mcap(3);
+    let bag = bag_folder(
+        &d,
+        "split",
+        "mcap",
+        &[("split_0.mcap", &good), ("split_1.mcap", b"not an mcap")],
+    );
+    let o = lintel(&["info", s(&bag)]);
+    assert_fails(&o, 1, &["split_1.mcap", "not an MCAP file"]);
+    let o = lintel(&["segment", s(&bag), "--out", s(&d.path("out"))]);
+    assert_fails(&o, 1, &["split_1.mcap", "not an MCAP file"]);
+}
+
+#[test]
+fn db3_that_is_not_sqlite() {
+    let d = Dir::new();
+    let f = d.file("text.db3", "FLASER 3 1 2 3 0 0 0 0 0 0 1.0\n".repeat(40));
+    let o = lintel(&["info", s(&f)]);
+    assert_fails(&o, 1, &["text.db3", "sqlite3 bag", "not an SQLite database"]);
+    let o = lintel(&["segment", s(&f), "--out", s(&d.path("out"))]);
+    assert_fails(&o, 1, &["text.db3", "not an SQLite database"]);
+    assert!(listing(&d.path("out")).is_empty());
+    // The same file in a sqlite3 bag folder.
+    let bytes = std::fs::read(&f).unwrap();
+    let bag = bag_folder(&d, "bag", "sqlite3", &[("bag_0.db3", &bytes)]);
+    let o = lintel(&["info", s(&bag)]);
+    assert_fails(&o, 1, &["bag_0.db3", "not an SQLite database"]);
+}
+
+#[test]
+fn db3_without_the_messages_table() {
+    let d = Dir::new();
+    let f = d.path("topics_only.db3");
+    rusqlite::Connection::open(&f)
+        .unwrap()
+        .execute_batch("CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT, type TEXT, serialization_format TEXT, offered_qos_profiles TEXT);")
+        .unwrap();
+    let o = lintel(&["info", s(&f)]);
+    assert_fails(&o, 1, &["topics_only.db3", "no `messages` table"]);
+    let o = lintel(&["segment", s(&f), "--out", s(&d.path("out"))]);
+    assert_fails(&o, 1, &["topics_only.db3", "no `messages` table"]);
+}
+
+#[test]
+fn run_with_a_db3_that_is_not_sqlite() {
+    require_services();
+    let d = Dir::new();
+    let f = d.file("junk.db3", b"definitely not a recording");
+    let o = lintel(&[
+        "run",
+        "-q",
+        "--recording",
+        s(&f),
+        "--out",
+        s(&d.path("runs")),
+    ]);
+    assert_fails(&o, 1, &["junk.db3", "not an SQLite database"]);
+}
+
 /// A 12-scan room recording in small uncompressed chunks with one byte of
 /// chunk `nth` flipped (its CRC no longer matches), and that chunk's offset.
 fn room_mcap_with_a_corrupt_chunk(nth: usize) -> (Vec<u8>, usize) {

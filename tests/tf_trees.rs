@@ -315,3 +315,100 @@ fn a_bag_folder_runs_like_its_mcap_file() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The messages of `source` written as a rosbag2 folder of `parts` files of
+/// `storage` (`mcap` or `sqlite3`), cut at even message counts.
+fn write_split_bag(source: &Path, folder: &Path, storage: &str, parts: usize) {
+    std::fs::create_dir_all(folder).unwrap();
+    let bytes = std::fs::read(source).unwrap();
+    let messages: Vec<mcap::Message> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .collect();
+    let per = messages.len().div_ceil(parts);
+    let mut listed = String::new();
+    for (k, part) in messages.chunks(per).enumerate() {
+        let ext = if storage == "mcap" { "mcap" } else { "db3" };
+        let name = format!("part_{k}.{ext}");
+        let path = folder.join(&name);
+        listed.push_str(&format!("    - {name}\n"));
+        if storage == "mcap" {
+            let mut w = mcap::WriteOptions::new()
+                .profile("ros2")
+                .create(Cursor::new(Vec::new()))
+                .unwrap();
+            for m in part {
+                w.write(m).unwrap();
+            }
+            w.finish().unwrap();
+            std::fs::write(&path, w.into_inner().into_inner()).unwrap();
+            continue;
+        }
+        let conn = rusqlite::Connection::open(&path).unwrap();
+        conn.execute_batch(
+            "CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL, serialization_format TEXT NOT NULL, offered_qos_profiles TEXT NOT NULL);
+             CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, timestamp INTEGER NOT NULL, data BLOB NOT NULL);",
+        )
+        .unwrap();
+        let tx = conn.unchecked_transaction().unwrap();
+        for m in part {
+            let schema = m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
+            tx.execute(
+                "INSERT OR IGNORE INTO topics VALUES (?1, ?2, ?3, ?4, '')",
+                rusqlite::params![m.channel.id, m.channel.topic, schema, m.channel.message_encoding],
+            )
+            .unwrap();
+            tx.execute(
+                "INSERT INTO messages(topic_id, timestamp, data) VALUES (?1, ?2, ?3)",
+                rusqlite::params![m.channel.id, m.log_time as i64, &m.data[..]],
+            )
+            .unwrap();
+        }
+        tx.commit().unwrap();
+    }
+    std::fs::write(
+        folder.join("metadata.yaml"),
+        format!("rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: {storage}\n  relative_file_paths:\n{listed}"),
+    )
+    .unwrap();
+}
+
+/// A split MCAP bag and a split sqlite3 bag (of the pose recording and of
+/// its robot-tree twin) segment and run like the one file they were cut from.
+#[test]
+fn split_and_sqlite3_bags_segment_and_run_like_their_file() {
+    let dir = tmp("split");
+    let pose = root().join("recordings/corridor.mcap");
+    let tree = dir.join("corridor-tree.mcap");
+    write_tree_bag(&pose, &tree);
+    let segment = |input: &Path, out: &str| {
+        let out = dir.join(out);
+        let o = lintel(&["segment", input.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", text(&o));
+        assert!(!text(&o).contains("left out"), "{}", text(&o));
+        segments(&out.join("labels.json"))
+    };
+    for (name, source) in [("pose", &pose), ("tree", &tree)] {
+        let want = segment(source, &format!("seg-{name}"));
+        for storage in ["mcap", "sqlite3"] {
+            let bag = dir.join(format!("{name}-{storage}-bag"));
+            write_split_bag(source, &bag, storage, 3);
+            let got = segment(&bag, &format!("seg-{name}-{storage}"));
+            assert_same_segments(&want, &got);
+            let o = lintel(&["info", bag.to_str().unwrap()]);
+            assert!(o.status.success(), "{}", text(&o));
+            assert!(text(&o).contains(&format!("storage:   {storage}, 3 file(s)")), "{}", text(&o));
+        }
+    }
+    let run = |input: &Path, out: &str| {
+        let out = dir.join(out);
+        let o = lintel(&["run", "-q", "--recording", input.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", text(&o));
+        segments(&std::fs::canonicalize(out.join("latest")).unwrap().join("labels.json"))
+    };
+    assert_same_segments(
+        &run(&tree, "run-tree"),
+        &run(&dir.join("tree-sqlite3-bag"), "run-tree-sqlite3"),
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
