@@ -412,3 +412,46 @@ fn split_and_sqlite3_bags_segment_and_run_like_their_file() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The smallest real log (`orebro`, 237 scans) converted with a pose per
+/// scan and as a robot's tree (`--tf-tree`) segments into the same map: the
+/// same segments, end points within 2 cm (measured: 3e-14 m, as the log's
+/// odometry fields repeat its corrected poses and it states no laser mount).
+#[test]
+fn a_real_log_converted_as_a_tree_segments_like_its_pose_conversion() {
+    let log = root().join("../shared/datasets/carmen/orebro.log.gz");
+    assert!(
+        log.exists(),
+        "dataset {} is missing (the real CARMEN logs live in ../shared/datasets/carmen)",
+        log.display()
+    );
+    let dir = tmp("real-tree");
+    let mut maps = Vec::new();
+    for (name, extra) in [("pose", None), ("tree", Some("--tf-tree"))] {
+        let mcap = dir.join(format!("orebro-{name}.mcap"));
+        let mut args = vec!["convert", "carmen"];
+        args.extend(extra);
+        args.extend([log.to_str().unwrap(), mcap.to_str().unwrap()]);
+        let o = lintel(&args);
+        assert!(o.status.success(), "{}", text(&o));
+        let out = dir.join(format!("seg-{name}"));
+        let o = lintel(&["segment", mcap.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", text(&o));
+        assert!(!text(&o).contains("left out"), "{}", text(&o));
+        maps.push(segments(&out.join("labels.json")));
+    }
+    let (a, b) = (&maps[0], &maps[1]);
+    assert_eq!(a.len(), b.len());
+    let mut worst = 0f64;
+    for (x, y) in a.iter().zip(b) {
+        assert_eq!(x["id"], y["id"]);
+        for (px, py) in [("x1", "y1"), ("x2", "y2")] {
+            let d = (x[px].as_f64().unwrap() - y[px].as_f64().unwrap())
+                .hypot(x[py].as_f64().unwrap() - y[py].as_f64().unwrap());
+            worst = worst.max(d);
+        }
+    }
+    eprintln!("orebro: {} segments, end points within {worst:.3e} m", a.len());
+    assert!(worst < 0.02, "end points {worst} m apart");
+    let _ = std::fs::remove_dir_all(&dir);
+}

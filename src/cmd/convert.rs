@@ -35,8 +35,15 @@ pub enum Format {
         output: PathBuf,
         /// Write poses as `tf2_msgs/msg/TFMessage` on `/tf` (map → laser)
         /// instead of `geometry_msgs/msg/PoseStamped` on `/pose`.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "tf_tree")]
         tf: bool,
+        /// Write the transform tree a robot records after SLAM instead of a
+        /// pose per scan: `/tf` map → odom at 2 Hz and odom → base_link (the
+        /// line's odometry) at every scan, `/tf_static` base_link → laser
+        /// (the log's `robot_frontlaser_*offset` PARAMs, identity without
+        /// them); no `/pose`.
+        #[arg(long)]
+        tf_tree: bool,
         /// Chunk compression.
         #[arg(long, value_enum, default_value = "zstd")]
         compression: CompressionArg,
@@ -55,6 +62,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             input,
             output,
             tf,
+            tf_tree,
             compression,
             timestamps,
         } => {
@@ -71,8 +79,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 TimestampsArg::Log => recordings::carmen::CarmenTimestamps::Log,
                 TimestampsArg::Index => recordings::carmen::CarmenTimestamps::Index,
             };
-            let report = recordings::convert_carmen_to_mcap(&input, &output, options, timestamps)
-                .with_context(|| {
+            let convert = if tf_tree {
+                recordings::convert_carmen_to_tf_tree
+            } else {
+                recordings::convert_carmen_to_mcap
+            };
+            let report = convert(&input, &output, options, timestamps).with_context(|| {
                 format!("converting {} to {}", input.display(), output.display())
             })?;
             if report.broken_stamps > 0 {

@@ -2,8 +2,10 @@
 //!
 //! Line format (old-style front laser):
 //! `FLASER n r1 .. rn x y theta odom_x odom_y odom_theta timestamp [host logger_timestamp]`.
-//! The corrected pose `x y theta` is used; odometry and every other message
-//! type (`ODOM`, `NEFF`, `RLASER`, ...) is skipped.
+//! The corrected pose `x y theta` (of the laser) is the scan's pose; the raw
+//! odometry `odom_x odom_y odom_theta` (of the robot) is kept aside
+//! ([`CarmenReader::odometry`]), and every other message type (`ODOM`,
+//! `NEFF`, `RLASER`, ...) is skipped.
 //!
 //! Beam geometry follows CARMEN's own reader (`carmen_laser_guess_*` in
 //! `readlog.c`): a SICK LMS starts at -90°; 180/181 beams are 1° apart,
@@ -66,9 +68,27 @@ pub struct CarmenLaserParams {
     pub fov: Option<f64>,
     /// `laser_front_laser_resolution`, degrees.
     pub resolution_deg: Option<f64>,
+    /// `robot_frontlaser_offset`: metres the laser sits ahead of the robot's
+    /// centre.
+    pub laser_offset: Option<f64>,
+    /// `robot_frontlaser_side_offset`: metres to the robot's left.
+    pub laser_side_offset: Option<f64>,
+    /// `robot_frontlaser_angular_offset`: radians, counter-clockwise.
+    pub laser_angular_offset: Option<f64>,
 }
 
 impl CarmenLaserParams {
+    /// The laser's pose on the robot (base_link → laser): the stated
+    /// offsets, each 0 when the log does not state it (or not finitely).
+    pub fn laser_mount(&self) -> Pose2 {
+        let or_zero = |v: Option<f64>| v.filter(|v| v.is_finite()).unwrap_or(0.0);
+        Pose2::new(
+            or_zero(self.laser_offset),
+            or_zero(self.laser_side_offset),
+            or_zero(self.laser_angular_offset),
+        )
+    }
+
     /// `(angle_min, angle_increment)` in radians for a scan of `n` beams.
     pub fn beam_geometry(&self, n: usize) -> (f32, f32) {
         use std::f64::consts::PI;
@@ -121,6 +141,8 @@ pub struct CarmenReader {
     scans: u64,
     timestamps: CarmenTimestamps,
     failed: bool,
+    /// `odom_x odom_y odom_theta` of the last scan, when numbers.
+    odometry: Option<Pose2>,
 }
 
 impl CarmenReader {
@@ -156,7 +178,14 @@ impl CarmenReader {
             scans: 0,
             timestamps: CarmenTimestamps::Log,
             failed: false,
+            odometry: None,
         }
+    }
+
+    /// The robot's raw odometry pose (`odom_x odom_y odom_theta`) of the
+    /// last scan read; `None` when those fields are not finite numbers.
+    pub fn odometry(&self) -> Option<Pose2> {
+        self.odometry
     }
 
     /// Chooses where scan times come from (the log's stamps by default).
@@ -209,6 +238,9 @@ impl CarmenReader {
             "laser_front_laser_resolution" | "laser_frontlaser_resolution" => {
                 self.params.resolution_deg = value
             }
+            "robot_frontlaser_offset" => self.params.laser_offset = value,
+            "robot_frontlaser_side_offset" => self.params.laser_side_offset = value,
+            "robot_frontlaser_angular_offset" => self.params.laser_angular_offset = value,
             _ => {}
         }
     }
@@ -278,6 +310,13 @@ impl CarmenReader {
         if !pose.is_finite() {
             return Err(self.line_error("x y theta", "pose is not finite"));
         }
+        // Odometry is not needed for the scan: kept when it reads, for
+        // whoever wants the robot's raw pose (`odometry`).
+        let odom = |i: usize| tail[i].parse::<f64>().ok();
+        let odometry = match (odom(3), odom(4), odom(5)) {
+            (Some(x), Some(y), Some(theta)) => Some(Pose2::new(x, y, theta)).filter(Pose2::is_finite),
+            _ => None,
+        };
         let t = number("timestamp", tail[6])?;
         if trailing == 9 {
             number("logger_timestamp", tail[8])?;
@@ -316,6 +355,7 @@ impl CarmenReader {
         };
         self.scans += 1;
         self.last_stamp_ns = Some(stamp_ns);
+        self.odometry = odometry;
         let (angle_min, angle_increment) = self.params.beam_geometry(n);
         Ok(LaserScan {
             stamp_ns,
@@ -507,6 +547,7 @@ mod tests {
         let with_params = CarmenLaserParams {
             fov: Some(std::f64::consts::PI / 2.0),
             resolution_deg: Some(0.5),
+            ..Default::default()
         };
         let (min, inc) = with_params.beam_geometry(181);
         assert!((deg(min) + 45.0).abs() < 1e-4 && (deg(inc) - 0.5).abs() < 1e-4);

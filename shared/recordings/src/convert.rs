@@ -1,10 +1,21 @@
-//! Format conversions: CARMEN log → MCAP recording.
+//! Format conversions: CARMEN log → MCAP recording, with a pose per scan
+//! or with the transform tree a robot records after SLAM.
 
 use std::path::Path;
 
 use crate::carmen::CarmenReader;
 use crate::error::RecordingError;
 use crate::mcap_io::{McapRecordingWriter, WriterOptions};
+use crate::tf::Transform3;
+
+/// How often `map → odom` is written in a tree conversion (ns): 2 Hz, as a
+/// SLAM node publishes its correction.
+pub const MAP_TO_ODOM_PERIOD_NS: u64 = 500_000_000;
+
+/// Frames of a tree conversion.
+pub const MAP_FRAME: &str = "map";
+pub const ODOM_FRAME: &str = "odom";
+pub const BASE_FRAME: &str = "base_link";
 
 /// What a conversion did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -26,8 +37,57 @@ pub fn convert_carmen_to_mcap(
     options: WriterOptions,
     timestamps: crate::carmen::CarmenTimestamps,
 ) -> Result<ConvertReport, RecordingError> {
+    convert(input, output, options, timestamps, false)
+}
+
+/// Streams the `FLASER` scans of a CARMEN log into an MCAP recording shaped
+/// as a robot's bag after SLAM, with no `/pose`:
+///
+/// * `/scan` in the scan's frame (`laser`);
+/// * `/tf_static` `base_link → laser`, once with the first scan: the laser's
+///   mount as the log's `PARAM robot_frontlaser_offset`, `_side_offset` and
+///   `_angular_offset` state it (each 0 when not stated: identity for a log
+///   that states none). A FLASER line's corrected `x y theta` is the
+///   laser's pose and `odom_x odom_y odom_theta` the robot's, but they are
+///   in different frames (map, odometry), so the mount cannot be read off
+///   the two;
+/// * `/tf` `odom → base_link` with every scan: the raw odometry of its line;
+/// * `/tf` `map → odom` at 2 Hz ([`MAP_TO_ODOM_PERIOD_NS`]) and with the
+///   last scan, each such that `map → odom ∘ odom → base_link ∘ base_link →
+///   laser` is the corrected laser pose at that scan. Between two of them a
+///   tf reader interpolates, so a scan's pose is exact when the correction
+///   (the odometry's drift) changes linearly between them.
+///
+/// A scan whose odometry fields are not finite numbers is an error naming
+/// the line.
+pub fn convert_carmen_to_tf_tree(
+    input: &Path,
+    output: &Path,
+    options: WriterOptions,
+    timestamps: crate::carmen::CarmenTimestamps,
+) -> Result<ConvertReport, RecordingError> {
+    convert(input, output, options, timestamps, true)
+}
+
+/// The tree state of a conversion: the mount, and the last `map → odom`.
+struct Tree {
+    mount: Transform3,
+    /// Stamp of the last `map → odom` written.
+    written_ns: Option<u64>,
+    /// The last scan's `map → odom` (stamp, transform), not written yet.
+    unwritten: Option<(u64, Transform3)>,
+}
+
+fn convert(
+    input: &Path,
+    output: &Path,
+    options: WriterOptions,
+    timestamps: crate::carmen::CarmenTimestamps,
+    tree: bool,
+) -> Result<ConvertReport, RecordingError> {
     let mut reader = CarmenReader::open(input)?.with_timestamps(timestamps);
     let mut writer = McapRecordingWriter::create(output, options)?;
+    let mut state: Option<Tree> = None;
     while let Some(scan) = reader.next() {
         let scan = scan?;
         // A CARMEN time the MCAP cannot hold is the log's fault: say where.
@@ -42,7 +102,52 @@ pub fn convert_carmen_to_mcap(
                 ),
             });
         }
-        writer.write_scan(&scan)?;
+        if !tree {
+            writer.write_scan(&scan)?;
+            continue;
+        }
+        let odometry = reader.odometry().ok_or_else(|| RecordingError::CarmenLine {
+            path: input.to_path_buf(),
+            line: reader.line(),
+            field: "odom_x odom_y odom_theta".into(),
+            problem: "not finite numbers: the robot's odometry is needed for odom → base_link"
+                .into(),
+        })?;
+        let t = scan.stamp_ns;
+        let tree = match &mut state {
+            Some(tree) => tree,
+            None => {
+                let m = reader.params().laser_mount();
+                let mount = Transform3::planar(m.x, m.y, m.theta);
+                writer.write_transforms(true, &[(BASE_FRAME, &scan.frame_id, t, mount)], t)?;
+                state.insert(Tree {
+                    mount,
+                    written_ns: None,
+                    unwritten: None,
+                })
+            }
+        };
+        let odom_base = Transform3::planar(odometry.x, odometry.y, odometry.theta);
+        let laser = Transform3::planar(scan.pose.x, scan.pose.y, scan.pose.theta);
+        let map_odom = laser
+            .compose(&tree.mount.inverse())
+            .compose(&odom_base.inverse());
+        if tree
+            .written_ns
+            .is_none_or(|w| t >= w.saturating_add(MAP_TO_ODOM_PERIOD_NS))
+        {
+            writer.write_transforms(false, &[(MAP_FRAME, ODOM_FRAME, t, map_odom)], t)?;
+            tree.written_ns = Some(t);
+            tree.unwritten = None;
+        } else {
+            tree.unwritten = Some((t, map_odom));
+        }
+        writer.write_transforms(false, &[(ODOM_FRAME, BASE_FRAME, t, odom_base)], t)?;
+        writer.write_scan_without_pose(&scan)?;
+    }
+    // The last scans need a `map → odom` at or after them to be posed.
+    if let Some((t, map_odom)) = state.and_then(|s| s.unwritten) {
+        writer.write_transforms(false, &[(MAP_FRAME, ODOM_FRAME, t, map_odom)], t)?;
     }
     let scans_written = writer.scans_written();
     if scans_written == 0 {

@@ -18,7 +18,7 @@ pub mod segment_map;
 mod source;
 pub mod tf;
 pub use carmen::{read_carmen_log, CarmenReader};
-pub use convert::{convert_carmen_to_mcap, ConvertReport};
+pub use convert::{convert_carmen_to_mcap, convert_carmen_to_tf_tree, ConvertReport};
 pub use error::RecordingError;
 pub use mcap_io::{
     read_json_channel, read_summary, McapRecordingWriter, McapScanReader, McapSummary, ScanTopics,

@@ -422,3 +422,99 @@ fn bad_bags_are_errors_naming_the_file() {
     let e = items[0].as_ref().unwrap_err().to_string();
     assert!(e.contains("PointCloud2") && e.contains("wrong.db3"), "{e}");
 }
+
+/// A CARMEN log whose odometry drifts from the corrected pose linearly in
+/// time (what 2 Hz map → odom samples interpolate exactly), with the laser
+/// mounted off the robot's centre (stated by PARAM lines).
+fn drifting_carmen_log(path: &Path, scans: usize) {
+    let mount = Transform3::planar(0.25, 0.05, 0.1);
+    let mut text = String::from(
+        "# synthetic\nPARAM robot_frontlaser_offset 0.25 nohost 0\nPARAM robot_frontlaser_side_offset 0.05 nohost 0\nPARAM robot_frontlaser_angular_offset 0.1 nohost 0\n",
+    );
+    for i in 0..scans {
+        let t = 100.0 + i as f64 * 0.1;
+        let s = i as f64 * 0.1;
+        let odom = Transform3::planar(0.4 * s, 0.1 * s * s, 0.3 * s);
+        let drift = Transform3::planar(0.02 * s, -0.01 * s, 0.005 * s);
+        let laser = drift.compose(&odom).compose(&mount).to_pose2();
+        let ranges: Vec<String> = (0..181).map(|k| format!("{:.3}", 2.0 + ((k + i) % 13) as f64 * 0.2)).collect();
+        let o = odom.to_pose2();
+        text.push_str(&format!(
+            "FLASER 181 {} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9} {t:.6} host {t:.6}\n",
+            ranges.join(" "),
+            laser.x,
+            laser.y,
+            laser.theta,
+            o.x,
+            o.y,
+            o.theta
+        ));
+    }
+    std::fs::write(path, text).unwrap();
+}
+
+#[test]
+fn a_tf_tree_conversion_poses_the_laser_as_the_pose_conversion() {
+    use recordings::carmen::CarmenTimestamps;
+    use recordings::mcap_io::WriterOptions;
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("drift.log");
+    drifting_carmen_log(&log, 57);
+    let (plain, tree) = (dir.path().join("plain.mcap"), dir.path().join("tree.mcap"));
+    recordings::convert_carmen_to_mcap(&log, &plain, WriterOptions::default(), CarmenTimestamps::Log)
+        .unwrap();
+    let report =
+        recordings::convert_carmen_to_tf_tree(&log, &tree, WriterOptions::default(), CarmenTimestamps::Log)
+            .unwrap();
+    assert_eq!(report.scans_written, 57);
+
+    // The robot's shape: no /pose; map → odom at 2 Hz and with the last scan.
+    let summary = recordings::read_summary(&tree).unwrap();
+    assert!(summary.channel("/pose").is_none());
+    assert_eq!(summary.channel("/tf_static").unwrap().message_count, 1);
+    // 5.6 s of scans: map → odom at 0, 0.5, ..., 5.5 s and at 5.6 s.
+    assert_eq!(summary.channel("/tf").unwrap().message_count, 57 + 12 + 1);
+
+    let (want, _) = read(&plain);
+    let (got, stats) = read(&tree);
+    assert_eq!(stats.poses, 0);
+    assert_eq!(stats.scans_without_transform, 0);
+    assert_eq!(got.len(), want.len());
+    let mut worst = (0f64, 0f64);
+    for (a, b) in got.iter().zip(&want) {
+        assert_eq!((a.stamp_ns, &a.ranges, &a.frame_id), (b.stamp_ns, &b.ranges, &b.frame_id));
+        let d = ((a.pose.x - b.pose.x).powi(2) + (a.pose.y - b.pose.y).powi(2)).sqrt();
+        let dtheta = (a.pose.theta - b.pose.theta + std::f64::consts::PI)
+            .rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        worst = (worst.0.max(d), worst.1.max(dtheta.abs()));
+    }
+    assert!(worst.0 < 1e-6 && worst.1 < 1e-6, "worst {worst:?}");
+
+    // Without the mount PARAMs the laser is the robot (identity), and poses
+    // still agree.
+    let text = std::fs::read_to_string(&log).unwrap();
+    let bare: String = text.lines().filter(|l| !l.starts_with("PARAM")).map(|l| format!("{l}\n")).collect();
+    std::fs::write(&log, bare).unwrap();
+    recordings::convert_carmen_to_tf_tree(&log, &tree, WriterOptions::default(), CarmenTimestamps::Index)
+        .unwrap();
+    let (got, stats) = read(&tree);
+    assert_eq!((got.len(), stats.scans_without_transform), (57, 0));
+
+    // Odometry that is not a number is an error naming the line.
+    let broken = text.lines().map(|l| {
+        if l.starts_with("FLASER") && l.contains("host 100.300000") {
+            let mut w: Vec<&str> = l.split(' ').collect();
+            let n = 2 + 181;
+            w[n + 3] = "nan";
+            w.join(" ")
+        } else {
+            l.to_string()
+        }
+    }).collect::<Vec<_>>().join("\n");
+    std::fs::write(&log, broken).unwrap();
+    let e = recordings::convert_carmen_to_tf_tree(&log, &tree, WriterOptions::default(), CarmenTimestamps::Log)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("drift.log:8") && e.contains("odom_x"), "{e}");
+}

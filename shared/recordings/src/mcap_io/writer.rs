@@ -60,6 +60,8 @@ pub struct McapRecordingWriter {
     writer: Option<mcap::Writer<BufWriter<File>>>,
     scan_channel: Option<ChannelIds>,
     pose_channel: Option<ChannelIds>,
+    tf_channel: Option<ChannelIds>,
+    tf_static_channel: Option<ChannelIds>,
     json_channels: BTreeMap<String, ChannelIds>,
     scans_written: u64,
 }
@@ -99,6 +101,8 @@ impl McapRecordingWriter {
             writer: Some(writer),
             scan_channel: None,
             pose_channel: None,
+            tf_channel: None,
+            tf_static_channel: None,
             json_channels: BTreeMap::new(),
             scans_written: 0,
         })
@@ -143,6 +147,8 @@ impl McapRecordingWriter {
         let ids = match &which {
             Channel::Scan => self.scan_channel.as_mut(),
             Channel::Pose => self.pose_channel.as_mut(),
+            Channel::Tf => self.tf_channel.as_mut(),
+            Channel::TfStatic => self.tf_static_channel.as_mut(),
             Channel::Json(topic) => self.json_channels.get_mut(topic.as_str()),
         }
         .expect("channel registered before writing");
@@ -159,15 +165,16 @@ impl McapRecordingWriter {
             .map_err(|e| self.write_error(e))
     }
 
-    /// Writes one scan on the scan topic and its pose (PoseStamped or TF) at
-    /// the scan's time, pose first so streaming readers have it in hand.
-    pub fn write_scan(&mut self, scan: &LaserScan) -> Result<(), RecordingError> {
-        let stamp = Time::from_ns(scan.stamp_ns).ok_or_else(|| {
+    fn scan_stamp(&self, scan: &LaserScan) -> Result<Time, RecordingError> {
+        Time::from_ns(scan.stamp_ns).ok_or_else(|| {
             self.write_error(format!(
                 "scan stamp {} ns does not fit a ROS 2 time (int32 seconds)",
                 scan.stamp_ns
             ))
-        })?;
+        })
+    }
+
+    fn ensure_scan_channel(&mut self) -> Result<(), RecordingError> {
         if self.scan_channel.is_none() {
             let topic = self.options.topics.scan.clone();
             let ch = self.add_channel(
@@ -178,6 +185,16 @@ impl McapRecordingWriter {
                 ros2::MESSAGE_ENCODING,
             )?;
             self.scan_channel = Some(ch);
+        }
+        Ok(())
+    }
+
+    /// Writes one scan on the scan topic and its pose (PoseStamped or TF) at
+    /// the scan's time, pose first so streaming readers have it in hand.
+    pub fn write_scan(&mut self, scan: &LaserScan) -> Result<(), RecordingError> {
+        let stamp = self.scan_stamp(scan)?;
+        if self.pose_channel.is_none() {
+            self.ensure_scan_channel()?;
             let ch = if self.options.pose_as_tf {
                 let topic = self.options.topics.tf.clone();
                 self.add_channel(
@@ -199,7 +216,6 @@ impl McapRecordingWriter {
             };
             self.pose_channel = Some(ch);
         }
-
         let pose = Pose {
             position: ros2::Vector3 {
                 x: scan.pose.x,
@@ -240,6 +256,18 @@ impl McapRecordingWriter {
         .map_err(|e| self.write_error(format!("encoding pose: {e}")))?;
         self.write_message(Channel::Pose, scan.stamp_ns, &pose_payload)?;
 
+        self.write_scan_message(scan, stamp)
+    }
+
+    /// Writes one scan on the scan topic alone (its pose is the transform
+    /// tree's: see [`write_transforms`](Self::write_transforms)).
+    pub fn write_scan_without_pose(&mut self, scan: &LaserScan) -> Result<(), RecordingError> {
+        let stamp = self.scan_stamp(scan)?;
+        self.ensure_scan_channel()?;
+        self.write_scan_message(scan, stamp)
+    }
+
+    fn write_scan_message(&mut self, scan: &LaserScan, stamp: Time) -> Result<(), RecordingError> {
         let n = scan.ranges.len();
         let msg = LaserScanMsg {
             header: Header {
@@ -261,6 +289,66 @@ impl McapRecordingWriter {
         self.write_message(Channel::Scan, scan.stamp_ns, &payload)?;
         self.scans_written += 1;
         Ok(())
+    }
+
+    /// Writes one `tf2_msgs/msg/TFMessage` of `transforms` (parent, child,
+    /// stamp in ns, transform) on the tf topic, or on the tf_static topic
+    /// when `is_static`, at log time `log_time_ns`.
+    pub fn write_transforms(
+        &mut self,
+        is_static: bool,
+        transforms: &[(&str, &str, u64, crate::tf::Transform3)],
+        log_time_ns: u64,
+    ) -> Result<(), RecordingError> {
+        let (slot, topic) = if is_static {
+            (&self.tf_static_channel, self.options.topics.tf_static.clone())
+        } else {
+            (&self.tf_channel, self.options.topics.tf.clone())
+        };
+        if slot.is_none() {
+            let ch = self.add_channel(
+                &topic,
+                ros2::TF_MESSAGE,
+                ros2::SCHEMA_ENCODING,
+                &ros2::tf_message_schema(),
+                ros2::MESSAGE_ENCODING,
+            )?;
+            if is_static {
+                self.tf_static_channel = Some(ch);
+            } else {
+                self.tf_channel = Some(ch);
+            }
+        }
+        let mut list = Vec::with_capacity(transforms.len());
+        for (parent, child, stamp_ns, t) in transforms {
+            let stamp = Time::from_ns(*stamp_ns).ok_or_else(|| {
+                self.write_error(format!(
+                    "transform stamp {stamp_ns} ns does not fit a ROS 2 time (int32 seconds)"
+                ))
+            })?;
+            let [x, y, z] = t.translation;
+            let [qx, qy, qz, qw] = t.rotation;
+            list.push(ros2::TransformStamped {
+                header: Header {
+                    stamp,
+                    frame_id: parent.to_string(),
+                },
+                child_frame_id: child.to_string(),
+                transform: ros2::Transform {
+                    translation: ros2::Vector3 { x, y, z },
+                    rotation: Quaternion {
+                        x: qx,
+                        y: qy,
+                        z: qz,
+                        w: qw,
+                    },
+                },
+            });
+        }
+        let payload = ros2::to_cdr(&ros2::TfMessage { transforms: list }, 64 + 128 * transforms.len())
+            .map_err(|e| self.write_error(format!("encoding transforms: {e}")))?;
+        let which = if is_static { Channel::TfStatic } else { Channel::Tf };
+        self.write_message(which, log_time_ns, &payload)
     }
 
     /// Writes a JSON message on `topic` (schema encoding `jsonschema`,
@@ -312,6 +400,8 @@ impl McapRecordingWriter {
 enum Channel {
     Scan,
     Pose,
+    Tf,
+    TfStatic,
     Json(String),
 }
 
