@@ -1002,9 +1002,16 @@ fn bag_split_with_a_listed_file_missing() {
         format!("{yaml}    - split_1.mcap\n"),
     )
     .unwrap();
-    for cmd in [&["info", s(&bag)][..], &["segment", s(&bag), "--out", s(&d.path("out"))]] {
+    for cmd in [
+        &["info", s(&bag)][..],
+        &["segment", s(&bag), "--out", s(&d.path("out"))],
+    ] {
         let o = lintel(cmd);
-        assert_fails(&o, 1, &["metadata.yaml", "`split_1.mcap` is not in the folder"]);
+        assert_fails(
+            &o,
+            1,
+            &["metadata.yaml", "`split_1.mcap` is not in the folder"],
+        );
     }
 }
 
@@ -1029,7 +1036,11 @@ fn db3_that_is_not_sqlite() {
     let d = Dir::new();
     let f = d.file("text.db3", "FLASER 3 1 2 3 0 0 0 0 0 0 1.0\n".repeat(40));
     let o = lintel(&["info", s(&f)]);
-    assert_fails(&o, 1, &["text.db3", "sqlite3 bag", "not an SQLite database"]);
+    assert_fails(
+        &o,
+        1,
+        &["text.db3", "sqlite3 bag", "not an SQLite database"],
+    );
     let o = lintel(&["segment", s(&f), "--out", s(&d.path("out"))]);
     assert_fails(&o, 1, &["text.db3", "not an SQLite database"]);
     assert!(listing(&d.path("out")).is_empty());

@@ -352,10 +352,20 @@ fn write_split_bag(source: &Path, folder: &Path, storage: &str, parts: usize) {
         .unwrap();
         let tx = conn.unchecked_transaction().unwrap();
         for m in part {
-            let schema = m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
+            let schema = m
+                .channel
+                .schema
+                .as_ref()
+                .map(|s| s.name.clone())
+                .unwrap_or_default();
             tx.execute(
                 "INSERT OR IGNORE INTO topics VALUES (?1, ?2, ?3, ?4, '')",
-                rusqlite::params![m.channel.id, m.channel.topic, schema, m.channel.message_encoding],
+                rusqlite::params![
+                    m.channel.id,
+                    m.channel.topic,
+                    schema,
+                    m.channel.message_encoding
+                ],
             )
             .unwrap();
             tx.execute(
@@ -383,7 +393,12 @@ fn split_and_sqlite3_bags_segment_and_run_like_their_file() {
     write_tree_bag(&pose, &tree);
     let segment = |input: &Path, out: &str| {
         let out = dir.join(out);
-        let o = lintel(&["segment", input.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        let o = lintel(&[
+            "segment",
+            input.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
         assert!(o.status.success(), "{}", text(&o));
         assert!(!text(&o).contains("left out"), "{}", text(&o));
         segments(&out.join("labels.json"))
@@ -397,14 +412,29 @@ fn split_and_sqlite3_bags_segment_and_run_like_their_file() {
             assert_same_segments(&want, &got);
             let o = lintel(&["info", bag.to_str().unwrap()]);
             assert!(o.status.success(), "{}", text(&o));
-            assert!(text(&o).contains(&format!("storage:   {storage}, 3 file(s)")), "{}", text(&o));
+            assert!(
+                text(&o).contains(&format!("storage:   {storage}, 3 file(s)")),
+                "{}",
+                text(&o)
+            );
         }
     }
     let run = |input: &Path, out: &str| {
         let out = dir.join(out);
-        let o = lintel(&["run", "-q", "--recording", input.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        let o = lintel(&[
+            "run",
+            "-q",
+            "--recording",
+            input.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
         assert!(o.status.success(), "{}", text(&o));
-        segments(&std::fs::canonicalize(out.join("latest")).unwrap().join("labels.json"))
+        segments(
+            &std::fs::canonicalize(out.join("latest"))
+                .unwrap()
+                .join("labels.json"),
+        )
     };
     assert_same_segments(
         &run(&tree, "run-tree"),
@@ -435,7 +465,12 @@ fn a_real_log_converted_as_a_tree_segments_like_its_pose_conversion() {
         let o = lintel(&args);
         assert!(o.status.success(), "{}", text(&o));
         let out = dir.join(format!("seg-{name}"));
-        let o = lintel(&["segment", mcap.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        let o = lintel(&[
+            "segment",
+            mcap.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
         assert!(o.status.success(), "{}", text(&o));
         assert!(!text(&o).contains("left out"), "{}", text(&o));
         maps.push(segments(&out.join("labels.json")));
@@ -451,7 +486,10 @@ fn a_real_log_converted_as_a_tree_segments_like_its_pose_conversion() {
             worst = worst.max(d);
         }
     }
-    eprintln!("orebro: {} segments, end points within {worst:.3e} m", a.len());
+    eprintln!(
+        "orebro: {} segments, end points within {worst:.3e} m",
+        a.len()
+    );
     assert!(worst < 0.02, "end points {worst} m apart");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -314,7 +314,9 @@ impl CarmenReader {
         // whoever wants the robot's raw pose (`odometry`).
         let odom = |i: usize| tail[i].parse::<f64>().ok();
         let odometry = match (odom(3), odom(4), odom(5)) {
-            (Some(x), Some(y), Some(theta)) => Some(Pose2::new(x, y, theta)).filter(Pose2::is_finite),
+            (Some(x), Some(y), Some(theta)) => {
+                Some(Pose2::new(x, y, theta)).filter(Pose2::is_finite)
+            }
             _ => None,
         };
         let t = number("timestamp", tail[6])?;

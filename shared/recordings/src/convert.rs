@@ -106,13 +106,15 @@ fn convert(
             writer.write_scan(&scan)?;
             continue;
         }
-        let odometry = reader.odometry().ok_or_else(|| RecordingError::CarmenLine {
-            path: input.to_path_buf(),
-            line: reader.line(),
-            field: "odom_x odom_y odom_theta".into(),
-            problem: "not finite numbers: the robot's odometry is needed for odom → base_link"
-                .into(),
-        })?;
+        let odometry = reader
+            .odometry()
+            .ok_or_else(|| RecordingError::CarmenLine {
+                path: input.to_path_buf(),
+                line: reader.line(),
+                field: "odom_x odom_y odom_theta".into(),
+                problem: "not finite numbers: the robot's odometry is needed for odom → base_link"
+                    .into(),
+            })?;
         let t = scan.stamp_ns;
         let tree = match &mut state {
             Some(tree) => tree,

@@ -65,13 +65,21 @@ fn connect(path: &Path) -> Result<Connection, RecordingError> {
 }
 
 /// The topics of a `.db3`: id, name, type, serialization format.
-fn topics_of(conn: &Connection, path: &Path) -> Result<Vec<(i64, String, String, String)>, RecordingError> {
+fn topics_of(
+    conn: &Connection,
+    path: &Path,
+) -> Result<Vec<(i64, String, String, String)>, RecordingError> {
     conn.prepare("SELECT id, name, type, serialization_format FROM topics ORDER BY id")
         .and_then(|mut st| {
             st.query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))?
                 .collect()
         })
-        .map_err(|e| sqlite_error(path, format!("reading the `topics` table: {}", describe(&e))))
+        .map_err(|e| {
+            sqlite_error(
+                path,
+                format!("reading the `topics` table: {}", describe(&e)),
+            )
+        })
 }
 
 struct Row {
@@ -85,7 +93,10 @@ struct Row {
 /// reader is gone. The statement borrows its connection, so both live here.
 fn send_rows(conn: Connection, path: PathBuf, tx: SyncSender<Result<Row, RecordingError>>) {
     let fail = |e: rusqlite::Error| {
-        sqlite_error(&path, format!("reading the `messages` table: {}", describe(&e)))
+        sqlite_error(
+            &path,
+            format!("reading the `messages` table: {}", describe(&e)),
+        )
     };
     let mut statement = match conn.prepare(MESSAGES_IN_ORDER) {
         Ok(s) => s,
@@ -157,8 +168,12 @@ impl Db3Messages {
             early_errors.extend(error);
         }
         // A query that cannot run (a `messages` table of other columns) fails here.
-        conn.prepare(MESSAGES_IN_ORDER)
-            .map_err(|e| sqlite_error(path, format!("reading the `messages` table: {}", describe(&e))))?;
+        conn.prepare(MESSAGES_IN_ORDER).map_err(|e| {
+            sqlite_error(
+                path,
+                format!("reading the `messages` table: {}", describe(&e)),
+            )
+        })?;
         let (tx, rows) = sync_channel(ROWS_AHEAD);
         let thread_path = path.to_path_buf();
         std::thread::Builder::new()
@@ -181,7 +196,10 @@ impl Db3Messages {
 impl MessageSource for Db3Messages {
     fn advance(&mut self) -> Option<Result<(), SourceError>> {
         if let Some(error) = self.early_errors.pop_front() {
-            return Some(Err(SourceError { error, fatal: false }));
+            return Some(Err(SourceError {
+                error,
+                fatal: false,
+            }));
         }
         if self.done {
             return None;
@@ -198,7 +216,12 @@ impl MessageSource for Db3Messages {
             }
             Ok(Ok(row)) => row,
         };
-        let soft = |error| Some(Err(SourceError { error, fatal: false }));
+        let soft = |error| {
+            Some(Err(SourceError {
+                error,
+                fatal: false,
+            }))
+        };
         let Some(channel) = self.channels.get_mut(&row.topic_id) else {
             return soft(sqlite_error(
                 &self.path,
@@ -247,7 +270,10 @@ impl MessageSource for Db3Messages {
 pub fn read_db3_summary(path: &Path) -> Result<McapSummary, RecordingError> {
     let conn = connect(path)?;
     let fail = |e: rusqlite::Error| {
-        sqlite_error(path, format!("reading the `messages` table: {}", describe(&e)))
+        sqlite_error(
+            path,
+            format!("reading the `messages` table: {}", describe(&e)),
+        )
     };
     let mut counts: HashMap<i64, u64> = HashMap::new();
     let mut st = conn

@@ -85,7 +85,12 @@ impl McapFileMessages {
 impl MessageSource for McapFileMessages {
     fn advance(&mut self) -> Option<Result<(), SourceError>> {
         let path = &self.path;
-        let soft = |error| Some(Err(SourceError { error, fatal: false }));
+        let soft = |error| {
+            Some(Err(SourceError {
+                error,
+                fatal: false,
+            }))
+        };
         loop {
             let rec = match self.walker.next(&self.data, path)? {
                 Ok(rec) => rec,

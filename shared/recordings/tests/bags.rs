@@ -168,8 +168,12 @@ fn write_mcap(path: &Path, messages: &[Msg]) {
             Some(id) => *id,
             None => {
                 let def = schema_of(m.type_name);
-                let sid = w.add_schema(m.type_name, "ros2msg", def.as_bytes()).unwrap();
-                let id = w.add_channel(sid, m.topic, "cdr", &BTreeMap::new()).unwrap();
+                let sid = w
+                    .add_schema(m.type_name, "ros2msg", def.as_bytes())
+                    .unwrap();
+                let id = w
+                    .add_channel(sid, m.topic, "cdr", &BTreeMap::new())
+                    .unwrap();
                 channels.insert(m.topic, id);
                 id
             }
@@ -288,7 +292,13 @@ fn a_split_bag_reads_as_its_messages_in_one_file() {
         assert!(want.len() >= 30, "{name}: {} scans", want.len());
         assert_eq!(want_stats.scans_without_transform, 0, "{name}");
         let cuts = cuts_between_scan_and_pose(&messages, 2);
-        let split = write_bag(dir.path(), &format!("{name}_split"), "mcap", &messages, &cuts);
+        let split = write_bag(
+            dir.path(),
+            &format!("{name}_split"),
+            "mcap",
+            &messages,
+            &cuts,
+        );
         let (got, got_stats) = read(&split);
         assert_eq!(got, want, "{name}: same scans and poses");
         assert_eq!(got_stats, want_stats, "{name}");
@@ -338,12 +348,24 @@ fn a_sqlite3_bag_reads_as_its_mcap_twin() {
         let (got, stats) = read(&db3);
         assert_eq!(got, want, "{name}: same scans and poses from the .db3");
         assert_eq!(stats, want_stats, "{name}");
-        let folder = write_bag(dir.path(), &format!("{name}_db3"), "sqlite3", &messages, &[]);
+        let folder = write_bag(
+            dir.path(),
+            &format!("{name}_db3"),
+            "sqlite3",
+            &messages,
+            &[],
+        );
         assert_eq!(read(&folder).0, want, "{name}: a sqlite3 bag folder");
 
         // Split sqlite3 bags, too.
         let cuts = cuts_between_scan_and_pose(&messages, 3);
-        let split = write_bag(dir.path(), &format!("{name}_db3_split"), "sqlite3", &messages, &cuts);
+        let split = write_bag(
+            dir.path(),
+            &format!("{name}_db3_split"),
+            "sqlite3",
+            &messages,
+            &cuts,
+        );
         assert_eq!(read(&split).0, want, "{name}: a split sqlite3 bag");
 
         let summed = read_recording_summary(&resolve_bag(&split).unwrap()).unwrap();
@@ -376,7 +398,10 @@ fn bad_bags_are_errors_naming_the_file() {
     let second = split.join("bad_part_1.mcap");
     std::fs::write(&second, b"not an mcap file at all").unwrap();
     let e = open_error(&split).to_string();
-    assert!(e.contains("bad_part_1.mcap") && e.contains("not an MCAP file"), "{e}");
+    assert!(
+        e.contains("bad_part_1.mcap") && e.contains("not an MCAP file"),
+        "{e}"
+    );
 
     // A listed file missing.
     std::fs::remove_file(&second).unwrap();
@@ -385,11 +410,18 @@ fn bad_bags_are_errors_naming_the_file() {
 
     // A .db3 that is not SQLite.
     let not_sqlite = dir.path().join("text.db3");
-    std::fs::write(&not_sqlite, "this is no database, just some words\n".repeat(100)).unwrap();
+    std::fs::write(
+        &not_sqlite,
+        "this is no database, just some words\n".repeat(100),
+    )
+    .unwrap();
     let e = open_error(&not_sqlite);
     assert!(matches!(e, RecordingError::Sqlite { .. }), "{e:?}");
     let e = e.to_string();
-    assert!(e.contains("text.db3") && e.contains("not an SQLite database"), "{e}");
+    assert!(
+        e.contains("text.db3") && e.contains("not an SQLite database"),
+        "{e}"
+    );
     let e = read_recording_summary(&resolve_bag(&not_sqlite).unwrap()).unwrap_err();
     assert!(e.to_string().contains("not an SQLite database"), "{e}");
 
@@ -400,7 +432,10 @@ fn bad_bags_are_errors_naming_the_file() {
         .execute_batch("CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT, type TEXT, serialization_format TEXT, offered_qos_profiles TEXT);")
         .unwrap();
     let e = open_error(&no_messages).to_string();
-    assert!(e.contains("topics_only.db3") && e.contains("no `messages` table"), "{e}");
+    assert!(
+        e.contains("topics_only.db3") && e.contains("no `messages` table"),
+        "{e}"
+    );
 
     // A missing .db3 is not created by opening it.
     let missing = dir.path().join("missing.db3");
@@ -437,7 +472,9 @@ fn drifting_carmen_log(path: &Path, scans: usize) {
         let odom = Transform3::planar(0.4 * s, 0.1 * s * s, 0.3 * s);
         let drift = Transform3::planar(0.02 * s, -0.01 * s, 0.005 * s);
         let laser = drift.compose(&odom).compose(&mount).to_pose2();
-        let ranges: Vec<String> = (0..181).map(|k| format!("{:.3}", 2.0 + ((k + i) % 13) as f64 * 0.2)).collect();
+        let ranges: Vec<String> = (0..181)
+            .map(|k| format!("{:.3}", 2.0 + ((k + i) % 13) as f64 * 0.2))
+            .collect();
         let o = odom.to_pose2();
         text.push_str(&format!(
             "FLASER 181 {} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9} {t:.6} host {t:.6}\n",
@@ -461,11 +498,20 @@ fn a_tf_tree_conversion_poses_the_laser_as_the_pose_conversion() {
     let log = dir.path().join("drift.log");
     drifting_carmen_log(&log, 57);
     let (plain, tree) = (dir.path().join("plain.mcap"), dir.path().join("tree.mcap"));
-    recordings::convert_carmen_to_mcap(&log, &plain, WriterOptions::default(), CarmenTimestamps::Log)
-        .unwrap();
-    let report =
-        recordings::convert_carmen_to_tf_tree(&log, &tree, WriterOptions::default(), CarmenTimestamps::Log)
-            .unwrap();
+    recordings::convert_carmen_to_mcap(
+        &log,
+        &plain,
+        WriterOptions::default(),
+        CarmenTimestamps::Log,
+    )
+    .unwrap();
+    let report = recordings::convert_carmen_to_tf_tree(
+        &log,
+        &tree,
+        WriterOptions::default(),
+        CarmenTimestamps::Log,
+    )
+    .unwrap();
     assert_eq!(report.scans_written, 57);
 
     // The robot's shape: no /pose; map → odom at 2 Hz and with the last scan.
@@ -482,7 +528,10 @@ fn a_tf_tree_conversion_poses_the_laser_as_the_pose_conversion() {
     assert_eq!(got.len(), want.len());
     let mut worst = (0f64, 0f64);
     for (a, b) in got.iter().zip(&want) {
-        assert_eq!((a.stamp_ns, &a.ranges, &a.frame_id), (b.stamp_ns, &b.ranges, &b.frame_id));
+        assert_eq!(
+            (a.stamp_ns, &a.ranges, &a.frame_id),
+            (b.stamp_ns, &b.ranges, &b.frame_id)
+        );
         let d = ((a.pose.x - b.pose.x).powi(2) + (a.pose.y - b.pose.y).powi(2)).sqrt();
         let dtheta = (a.pose.theta - b.pose.theta + std::f64::consts::PI)
             .rem_euclid(std::f64::consts::TAU)
@@ -494,27 +543,45 @@ fn a_tf_tree_conversion_poses_the_laser_as_the_pose_conversion() {
     // Without the mount PARAMs the laser is the robot (identity), and poses
     // still agree.
     let text = std::fs::read_to_string(&log).unwrap();
-    let bare: String = text.lines().filter(|l| !l.starts_with("PARAM")).map(|l| format!("{l}\n")).collect();
+    let bare: String = text
+        .lines()
+        .filter(|l| !l.starts_with("PARAM"))
+        .map(|l| format!("{l}\n"))
+        .collect();
     std::fs::write(&log, bare).unwrap();
-    recordings::convert_carmen_to_tf_tree(&log, &tree, WriterOptions::default(), CarmenTimestamps::Index)
-        .unwrap();
+    recordings::convert_carmen_to_tf_tree(
+        &log,
+        &tree,
+        WriterOptions::default(),
+        CarmenTimestamps::Index,
+    )
+    .unwrap();
     let (got, stats) = read(&tree);
     assert_eq!((got.len(), stats.scans_without_transform), (57, 0));
 
     // Odometry that is not a number is an error naming the line.
-    let broken = text.lines().map(|l| {
-        if l.starts_with("FLASER") && l.contains("host 100.300000") {
-            let mut w: Vec<&str> = l.split(' ').collect();
-            let n = 2 + 181;
-            w[n + 3] = "nan";
-            w.join(" ")
-        } else {
-            l.to_string()
-        }
-    }).collect::<Vec<_>>().join("\n");
+    let broken = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("FLASER") && l.contains("host 100.300000") {
+                let mut w: Vec<&str> = l.split(' ').collect();
+                let n = 2 + 181;
+                w[n + 3] = "nan";
+                w.join(" ")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
     std::fs::write(&log, broken).unwrap();
-    let e = recordings::convert_carmen_to_tf_tree(&log, &tree, WriterOptions::default(), CarmenTimestamps::Log)
-        .unwrap_err()
-        .to_string();
+    let e = recordings::convert_carmen_to_tf_tree(
+        &log,
+        &tree,
+        WriterOptions::default(),
+        CarmenTimestamps::Log,
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("drift.log:8") && e.contains("odom_x"), "{e}");
 }

@@ -10,10 +10,10 @@ use crate::bag::{RecordingFiles, Storage};
 use crate::db3::Db3Messages;
 use crate::error::RecordingError;
 use crate::mcap_io::records::{self, op, RecordWalker};
-use crate::source::{McapFileMessages, MessageSource, SequenceMessages, SourceError};
 use crate::mcap_io::ros2::{self, LaserScanMsg, PoseStampedMsg, TfMessage};
 use crate::mcap_io::ScanTopics;
 use crate::scan::LaserScan;
+use crate::source::{McapFileMessages, MessageSource, SequenceMessages, SourceError};
 use crate::tf::{TfBuffer, TfError, Transform3};
 
 /// Scans waiting for a pose after them (to interpolate) are released
@@ -740,10 +740,7 @@ impl McapScanReader {
                     if self.laser_frame != scan.frame_id {
                         self.laser_frame = scan.frame_id.clone();
                     }
-                    self.pending.push_back(PendingScan {
-                        log_time,
-                        scan,
-                    });
+                    self.pending.push_back(PendingScan { log_time, scan });
                     if !self.pose_mode {
                         self.release_from_tree(false);
                         if self.pending.len() > MAX_PENDING_TF_SCANS {

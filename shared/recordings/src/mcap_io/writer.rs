@@ -301,7 +301,10 @@ impl McapRecordingWriter {
         log_time_ns: u64,
     ) -> Result<(), RecordingError> {
         let (slot, topic) = if is_static {
-            (&self.tf_static_channel, self.options.topics.tf_static.clone())
+            (
+                &self.tf_static_channel,
+                self.options.topics.tf_static.clone(),
+            )
         } else {
             (&self.tf_channel, self.options.topics.tf.clone())
         };
@@ -345,9 +348,16 @@ impl McapRecordingWriter {
                 },
             });
         }
-        let payload = ros2::to_cdr(&ros2::TfMessage { transforms: list }, 64 + 128 * transforms.len())
-            .map_err(|e| self.write_error(format!("encoding transforms: {e}")))?;
-        let which = if is_static { Channel::TfStatic } else { Channel::Tf };
+        let payload = ros2::to_cdr(
+            &ros2::TfMessage { transforms: list },
+            64 + 128 * transforms.len(),
+        )
+        .map_err(|e| self.write_error(format!("encoding transforms: {e}")))?;
+        let which = if is_static {
+            Channel::TfStatic
+        } else {
+            Channel::Tf
+        };
         self.write_message(which, log_time_ns, &payload)
     }
 
