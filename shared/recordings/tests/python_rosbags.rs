@@ -154,11 +154,11 @@ fn python_rosbags_reads_lintel_bags_in_mcap_and_sqlite3() {
         )
         .unwrap();
         // lintel reads it back too.
-        let n = recordings::McapScanReader::open_bag(&bag, &Default::default(), Default::default())
-            .unwrap()
-            .map(|s| s.unwrap())
-            .count();
-        assert_eq!(n, SCANS, "{storage}");
+        let read: Result<Vec<_>, _> =
+            recordings::McapScanReader::open_bag(&bag, &Default::default(), Default::default())
+                .unwrap()
+                .collect();
+        assert_eq!(read.unwrap().len(), SCANS, "{storage}");
 
         let out = Command::new(&py)
             .args(["-c", CHECK])
