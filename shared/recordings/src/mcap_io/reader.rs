@@ -324,7 +324,9 @@ fn interpolate(a: (u64, Pose2), b: (u64, Pose2), t: u64) -> Pose2 {
 }
 
 /// Streams the scans of an MCAP recording, each paired with the robot pose
-/// at its time.
+/// at its time. The same for a rosbag2 sqlite3 file and for a bag split into
+/// several files ([`open_bag`](Self::open_bag)): the messages come from a
+/// [`MessageSource`], the pairing below is the same.
 ///
 /// * Order: file order, which is log-time order for files lintel writes;
 ///   a scan whose log time goes backwards is yielded all the same and
