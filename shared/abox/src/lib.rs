@@ -14,7 +14,9 @@
 //! * pair roles `first(p, a)`, `second(p, b)` and the observed pair concepts
 //!   `Neighbours`, `Aligned`, `Consecutive`, `NextAligned`,
 //!   `PreviousAligned`, plus `Neighbour` (the seed model's name for
-//!   `Neighbours`);
+//!   `Neighbours`) and [`RELATED`], true of every pair individual (a model
+//!   reads it to weigh how likely two segments of given types are to be
+//!   related at all: see `labelling::existence`);
 //! * `partOf(s, line)` and line attributes `length`, `aligned_length`;
 //! * labels, when given, as assertions of the `SegType` members `Door`,
 //!   `Wall`, `Other` ([`add_labels`]).
@@ -28,6 +30,9 @@ use geometry::{Label, Segment};
 pub const SEGMENT_SORT: &str = "Segment";
 pub const PAIR_SORT: &str = "Pair";
 pub const LINE_SORT: &str = "Line";
+/// The observed pair concept asserted on every pair individual: the pair
+/// exists because the feature builder related its two segments.
+pub const RELATED: &str = "Related";
 /// The partition of segment types, with members named as [`Label`]s capitalised.
 pub const TYPE_PARTITION: &str = "SegType";
 
@@ -155,6 +160,7 @@ fn build_abox(segments: &[Segment], features: &FeatureMap, reads: Option<&ModelR
             role(&mut abox, "first", p, a);
             role(&mut abox, "second", p, b);
         }
+        concept(&mut abox, RELATED, p);
         for k in kinds {
             concept(&mut abox, k.name(), p);
             if k == RelationKind::Neighbours {

@@ -7,6 +7,8 @@
 //!   and label it by MAP inference;
 //! * [`selection`]: learning on labelled maps, and choosing a template's
 //!   assessments by inner cross-validation;
+//! * [`existence`]: how likely two segments of given types are to be
+//!   related at all (the rows of the pair concept `Related`);
 //! * [`levels`]: `Length` level boundaries cut at the training maps' doors;
 //! * [`metrics`]: confusion matrices, accuracy, F1;
 //! * [`stitch_check`]: labels stitched from partitions against one whole
@@ -28,6 +30,7 @@
 
 pub mod bootstrap;
 pub mod classify;
+pub mod existence;
 pub mod levels;
 pub mod logistic;
 pub mod metrics;

@@ -148,10 +148,13 @@ pub fn learn_on_with_report(
             ab.restricted_to(template)
         })
         .collect();
-    cralc::learn_parameters(template, &data, opts).with_context(|| {
+    let names = || {
         let names: Vec<&str> = maps.iter().map(|m| m.name.as_str()).collect();
         format!("learning the model on maps {}", names.join(", "))
-    })
+    };
+    let (mut model, report) = cralc::learn_parameters(template, &data, opts).with_context(names)?;
+    crate::existence::learn_pair_existence(&mut model, maps).with_context(names)?;
+    Ok((model, report))
 }
 
 /// Classifies `map` collectively with `model` and scores its labelled
