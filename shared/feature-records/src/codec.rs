@@ -1,6 +1,8 @@
 //! The feature map as flat wire records ([`FeatureRecord`]), and back.
 //!
-//! Record layouts (`values` unused slots are 0; `NaN` means "none"):
+//! Record layouts (`values` slots are named in [`segment_value`],
+//! [`line_value`] and [`corridor_value`]; unused slots are 0; `NaN` means
+//! "none"):
 //! - segment: `a` id, `b` line id (`u64::MAX` none), `kind` truth label,
 //!   `flags` [`record_flag`]s, `revision`, `geom` endpoints, `values` =
 //!   length, orientation, depth, angle to line, angle to corridor,
@@ -16,7 +18,9 @@ use rustc_hash::FxHashMap as HashMap;
 
 use features::{Corridor, FeatureMap, Line, Relation, RelationKind, SegmentFeatures};
 use geometry::{Point2, Segment, Vector2};
-use wire::{record_flag, record_tag, FeatureRecord, NO_LABEL};
+use wire::{
+    corridor_value, line_value, record_flag, record_tag, segment_value, FeatureRecord, NO_LABEL,
+};
 
 const NONE: u64 = u64::MAX;
 
@@ -96,18 +100,21 @@ pub fn encode_each<E>(
             a: s.id,
             b: f.line.map(|l| l as u64).unwrap_or(NONE),
             geom: crate::convert::geom_of(&s.segment),
-            values: [
-                f.length,
-                f.orientation,
-                opt(f.depth),
-                opt(f.angle_to_line),
-                opt(f.angle_to_corridor),
-                f.single_aligned as u8 as f64,
-                f.sharp_turn as u8 as f64,
-                f.neighbours as f64,
-                f.line_position.map(|p| p as f64).unwrap_or(f64::NAN),
-                f.run_length,
-            ],
+            values: {
+                use segment_value as v;
+                let mut values = [0.0; 10];
+                values[v::LENGTH] = f.length;
+                values[v::ORIENTATION] = f.orientation;
+                values[v::DEPTH] = opt(f.depth);
+                values[v::ANGLE_TO_LINE] = opt(f.angle_to_line);
+                values[v::ANGLE_TO_CORRIDOR] = opt(f.angle_to_corridor);
+                values[v::SINGLE_ALIGNED] = f.single_aligned as u8 as f64;
+                values[v::SHARP_TURN] = f.sharp_turn as u8 as f64;
+                values[v::NEIGHBOURS] = f.neighbours as f64;
+                values[v::LINE_POSITION] = f.line_position.map(|p| p as f64).unwrap_or(f64::NAN);
+                values[v::RUN_LENGTH] = f.run_length;
+                values
+            },
         })?;
     }
     for r in &fm.relations {
@@ -124,18 +131,14 @@ pub fn encode_each<E>(
             tag: record_tag::LINE,
             a: i as u64,
             geom: [l.centroid.x, l.centroid.y, l.direction.x, l.direction.y],
-            values: [
-                l.length,
-                l.aligned_length,
-                l.corridor.map(|c| c as f64).unwrap_or(-1.0),
-                l.corridor_side as f64,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-            ],
+            values: {
+                let mut values = [0.0; 10];
+                values[line_value::LENGTH] = l.length;
+                values[line_value::ALIGNED_LENGTH] = l.aligned_length;
+                values[line_value::CORRIDOR] = l.corridor.map(|c| c as f64).unwrap_or(-1.0);
+                values[line_value::CORRIDOR_SIDE] = l.corridor_side as f64;
+                values
+            },
             ..Default::default()
         })?;
     }
@@ -143,18 +146,17 @@ pub fn encode_each<E>(
         out(FeatureRecord {
             tag: record_tag::CORRIDOR,
             a: i as u64,
-            values: [
-                c.lines[0] as f64,
-                c.lines[1] as f64,
-                c.direction.x,
-                c.direction.y,
-                c.width,
-                c.overlap,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-            ],
+            values: {
+                use corridor_value as v;
+                let mut values = [0.0; 10];
+                values[v::LINE_0] = c.lines[0] as f64;
+                values[v::LINE_1] = c.lines[1] as f64;
+                values[v::DIRECTION_X] = c.direction.x;
+                values[v::DIRECTION_Y] = c.direction.y;
+                values[v::WIDTH] = c.width;
+                values[v::OVERLAP] = c.overlap;
+                values
+            },
             ..Default::default()
         })?;
     }
@@ -239,17 +241,17 @@ pub fn decode(records: &[FeatureRecord]) -> Decoded {
                 feats.push((
                     r.b,
                     SegmentFeatures {
-                        length: v[0],
-                        orientation: v[1],
+                        length: v[segment_value::LENGTH],
+                        orientation: v[segment_value::ORIENTATION],
                         line: None,
-                        line_position: back(v[8]).map(|p| p as usize),
-                        depth: back(v[2]),
-                        angle_to_line: back(v[3]),
-                        angle_to_corridor: back(v[4]),
-                        single_aligned: v[5] != 0.0,
-                        sharp_turn: v[6] != 0.0,
-                        neighbours: v[7] as u32,
-                        run_length: v[9],
+                        line_position: back(v[segment_value::LINE_POSITION]).map(|p| p as usize),
+                        depth: back(v[segment_value::DEPTH]),
+                        angle_to_line: back(v[segment_value::ANGLE_TO_LINE]),
+                        angle_to_corridor: back(v[segment_value::ANGLE_TO_CORRIDOR]),
+                        single_aligned: v[segment_value::SINGLE_ALIGNED] != 0.0,
+                        sharp_turn: v[segment_value::SHARP_TURN] != 0.0,
+                        neighbours: v[segment_value::NEIGHBOURS] as u32,
+                        run_length: v[segment_value::RUN_LENGTH],
                     },
                 ));
             }
@@ -291,10 +293,11 @@ pub fn decode(records: &[FeatureRecord]) -> Decoded {
                         end: 0,
                         direction: Vector2::new(rec.geom[2], rec.geom[3]),
                         centroid: Point2::new(rec.geom[0], rec.geom[1]),
-                        length: rec.values[0],
-                        aligned_length: rec.values[1],
-                        corridor: (rec.values[2] >= 0.0).then_some(rec.values[2] as usize),
-                        corridor_side: rec.values[3] as i8,
+                        length: rec.values[line_value::LENGTH],
+                        aligned_length: rec.values[line_value::ALIGNED_LENGTH],
+                        corridor: (rec.values[line_value::CORRIDOR] >= 0.0)
+                            .then_some(rec.values[line_value::CORRIDOR] as usize),
+                        corridor_side: rec.values[line_value::CORRIDOR_SIDE] as i8,
                     });
                     lines.len() - 1
                 });
@@ -321,14 +324,20 @@ pub fn decode(records: &[FeatureRecord]) -> Decoded {
     let mut ids: Vec<(&u64, &&FeatureRecord)> = corridor_records.iter().collect();
     ids.sort_by_key(|(id, _)| **id);
     for (id, rec) in ids {
-        let (l0, l1) = (rec.values[0] as u64, rec.values[1] as u64);
+        let (l0, l1) = (
+            rec.values[corridor_value::LINE_0] as u64,
+            rec.values[corridor_value::LINE_1] as u64,
+        );
         if let (Some(&a), Some(&b)) = (line_local.get(&l0), line_local.get(&l1)) {
             corridor_local.insert(*id, corridors.len());
             corridors.push(Corridor {
                 lines: [a, b],
-                direction: Vector2::new(rec.values[2], rec.values[3]),
-                width: rec.values[4],
-                overlap: rec.values[5],
+                direction: Vector2::new(
+                    rec.values[corridor_value::DIRECTION_X],
+                    rec.values[corridor_value::DIRECTION_Y],
+                ),
+                width: rec.values[corridor_value::WIDTH],
+                overlap: rec.values[corridor_value::OVERLAP],
             });
         }
     }

@@ -190,6 +190,43 @@ pub mod record_tag {
     pub const CORRIDOR: u32 = 3;
 }
 
+/// Slots of [`FeatureRecord::values`] in a segment record.
+pub mod segment_value {
+    pub const LENGTH: usize = 0;
+    pub const ORIENTATION: usize = 1;
+    /// Signed distance to the segment's line (`NaN`: no line).
+    pub const DEPTH: usize = 2;
+    pub const ANGLE_TO_LINE: usize = 3;
+    pub const ANGLE_TO_CORRIDOR: usize = 4;
+    /// 0 or 1.
+    pub const SINGLE_ALIGNED: usize = 5;
+    /// 0 or 1.
+    pub const SHARP_TURN: usize = 6;
+    pub const NEIGHBOURS: usize = 7;
+    /// Position along the line (`NaN`: none).
+    pub const LINE_POSITION: usize = 8;
+    pub const RUN_LENGTH: usize = 9;
+}
+
+/// Slots of [`FeatureRecord::values`] in a line record.
+pub mod line_value {
+    pub const LENGTH: usize = 0;
+    pub const ALIGNED_LENGTH: usize = 1;
+    /// The corridor's id, −1 for none.
+    pub const CORRIDOR: usize = 2;
+    pub const CORRIDOR_SIDE: usize = 3;
+}
+
+/// Slots of [`FeatureRecord::values`] in a corridor record.
+pub mod corridor_value {
+    pub const LINE_0: usize = 0;
+    pub const LINE_1: usize = 1;
+    pub const DIRECTION_X: usize = 2;
+    pub const DIRECTION_Y: usize = 3;
+    pub const WIDTH: usize = 4;
+    pub const OVERLAP: usize = 5;
+}
+
 /// Flags of [`FeatureRecord::flags`].
 pub mod record_flag {
     /// In a partition: the segment belongs to the partition's core (the
