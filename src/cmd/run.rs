@@ -36,6 +36,13 @@ pub struct Args {
     /// (default `map`, or `odom` when the tree has no `map`).
     #[arg(long, value_name = "FRAME")]
     pub fixed_frame: Option<String>,
+    /// The segmenter's parameter set: `default` (real laser logs: rough scan
+    /// segments are kept, they explain clutter points) or `strict` (clean
+    /// geometry). Without it: what the manifest says, or else `strict` for a
+    /// recording made by `lintel simulate` (it has `/ground_truth`) and
+    /// `default` for any other.
+    #[arg(long, value_name = "PROFILE")]
+    pub segmenter_profile: Option<geometry::SegmenterProfile>,
     /// Root of run directories (`<out>/<run-id>/`, `<out>/latest`).
     #[arg(long, default_value = "out")]
     pub out: PathBuf,
@@ -71,6 +78,50 @@ pub fn default_manifest(segments: bool) -> PathBuf {
         "launch/segments.toml"
     } else {
         "launch/default.toml"
+    })
+}
+
+/// The segmenter profile to impose: the one asked for; else none when the
+/// manifest's segmenter says `--profile` itself; else `strict` for a
+/// simulated recording (clean geometry: the strict profile drops the rough,
+/// slanted pieces a door recess seen obliquely makes) and `default` for the
+/// logs of real robots.
+fn segmenter_profile(
+    args: &Args,
+    manifest: &manifest::Manifest,
+) -> Option<geometry::SegmenterProfile> {
+    use geometry::SegmenterProfile;
+    if let Some(p) = args.segmenter_profile {
+        return Some(p);
+    }
+    let service_is = |n: &manifest::NodeSpec, name: &str| matches!(&n.binary, manifest::BinarySource::Service(s) if s == name);
+    let segmenter_says = manifest.nodes.iter().any(|n| {
+        service_is(n, "segmenter")
+            && n.args
+                .iter()
+                .any(|a| a == "--profile" || a.starts_with("--profile="))
+    });
+    if segmenter_says {
+        return None;
+    }
+    let recording = args.recording.clone().or_else(|| {
+        let reader = manifest
+            .nodes
+            .iter()
+            .find(|n| service_is(n, "scan-reader"))?;
+        let at = reader.args.iter().position(|a| a == "--recording")?;
+        let p = PathBuf::from(reader.args.get(at + 1)?);
+        let dir = manifest.file.parent().unwrap_or(std::path::Path::new("."));
+        Some(if p.is_relative() { dir.join(p) } else { p })
+    })?;
+    let simulated = recording.is_file()
+        && recording.extension().is_some_and(|e| e == "mcap")
+        && recordings::mcap_io::read_summary(&recording)
+            .is_ok_and(|s| s.channel(sim::ground_truth::TOPIC).is_some());
+    Some(if simulated {
+        SegmenterProfile::Strict
+    } else {
+        SegmenterProfile::Default
     })
 }
 
@@ -113,6 +164,20 @@ pub fn run(args: Args) -> Result<ExitCode> {
     }
     if let Some(f) = &args.fixed_frame {
         overrides.push(("scan-reader".into(), "--fixed-frame".into(), f.clone()));
+    }
+    if let Some(p) = segmenter_profile(&args, &manifest) {
+        if args.segmenter_profile.is_none() && !args.quiet {
+            eprintln!(
+                "lintel: segmenter profile `{}` ({}; --segmenter-profile chooses)",
+                p.name(),
+                if p == geometry::SegmenterProfile::Strict {
+                    "a simulated recording: clean geometry"
+                } else {
+                    "a recording of a real laser"
+                }
+            );
+        }
+        overrides.push(("segmenter".into(), "--profile".into(), p.name().into()));
     }
     if let Some(s) = &args.segments {
         if !s.exists() {
@@ -173,4 +238,70 @@ pub fn run(args: Args) -> Result<ExitCode> {
         return Ok(ExitCode::from(3));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+    use geometry::SegmenterProfile;
+
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        run: Args,
+    }
+
+    fn args(argv: &[&str]) -> Args {
+        Cli::try_parse_from(std::iter::once("run").chain(argv.iter().copied()))
+            .unwrap()
+            .run
+    }
+
+    fn root(p: &str) -> String {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join(p)
+            .to_string_lossy()
+            .into_owned()
+    }
+
+    fn default_graph() -> manifest::Manifest {
+        manifest::load_manifest(std::path::Path::new(&root("launch/default.toml"))).unwrap()
+    }
+
+    #[test]
+    fn a_simulated_recording_is_segmented_strictly_and_a_real_log_by_default() {
+        let m = default_graph();
+        // The manifest's own recording, recordings/office.mcap, is simulated.
+        assert_eq!(
+            segmenter_profile(&args(&[]), &m),
+            Some(SegmenterProfile::Strict)
+        );
+        let log = root("../shared/datasets/carmen/aces.log.gz");
+        assert_eq!(
+            segmenter_profile(&args(&["--recording", &log]), &m),
+            Some(SegmenterProfile::Default)
+        );
+        assert_eq!(
+            segmenter_profile(&args(&["--segmenter-profile", "default"]), &m),
+            Some(SegmenterProfile::Default),
+            "asked for, it wins"
+        );
+    }
+
+    #[test]
+    fn a_manifest_that_names_the_profile_keeps_it() {
+        let mut m = default_graph();
+        let seg = m
+            .nodes
+            .iter_mut()
+            .find(|n| n.id == "segmenter")
+            .expect("the default graph has a segmenter");
+        seg.args = vec!["--profile".into(), "default".into()];
+        assert_eq!(segmenter_profile(&args(&[]), &m), None);
+        assert_eq!(
+            segmenter_profile(&args(&["--segmenter-profile", "strict"]), &m),
+            Some(SegmenterProfile::Strict)
+        );
+    }
 }

@@ -25,6 +25,10 @@ pub struct Args {
     /// Segmenter parameters as JSON (fields of `geometry::SegmenterParams`; missing ones default).
     #[arg(long)]
     pub params: Option<PathBuf>,
+    /// Parameter set without `--params`: `default` (real laser logs) or
+    /// `strict` (clean geometry, such as `lintel simulate`'s recordings).
+    #[arg(long, default_value = "default", conflicts_with = "params")]
+    pub profile: geometry::SegmenterProfile,
     /// Also report the share of valid points (0.05–30 m) near the map (slower on big logs).
     #[arg(long)]
     pub coverage: bool,
@@ -200,7 +204,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             serde_json::from_str::<SegmenterParams>(&text)
                 .with_context(|| format!("parsing segmenter parameters {}", p.display()))?
         }
-        None => SegmenterParams::default(),
+        None => args.profile.params(),
     };
     if let Some(n) = args.settle_scans {
         params.map.settle_scans = n;

@@ -24,7 +24,8 @@ pub use segment_map::{
 
 pub mod segmenter;
 pub use segmenter::{
-    latest_revisions, PoseCheckParams, ScanRef, Segmenter, SegmenterParams, SegmenterStats,
+    latest_revisions, PoseCheckParams, ScanRef, Segmenter, SegmenterParams, SegmenterProfile,
+    SegmenterStats,
 };
 
 pub mod coverage;

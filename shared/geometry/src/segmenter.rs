@@ -36,6 +36,44 @@ impl SegmenterParams {
     }
 }
 
+/// A named set of [`SegmenterParams`]: `default` for real laser logs (rough
+/// scan segments are kept, since they explain clutter points), `strict` for
+/// clean geometry such as lintel's own simulated recordings
+/// ([`SegmenterParams::strict`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SegmenterProfile {
+    Default,
+    Strict,
+}
+
+impl SegmenterProfile {
+    pub fn params(self) -> SegmenterParams {
+        match self {
+            SegmenterProfile::Default => SegmenterParams::default(),
+            SegmenterProfile::Strict => SegmenterParams::strict(),
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            SegmenterProfile::Default => "default",
+            SegmenterProfile::Strict => "strict",
+        }
+    }
+}
+
+impl std::str::FromStr for SegmenterProfile {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "default" => Ok(SegmenterProfile::Default),
+            "strict" => Ok(SegmenterProfile::Strict),
+            other => Err(format!(
+                "no segmenter profile `{other}` (known: default, strict)"
+            )),
+        }
+    }
+}
+
 /// When consecutive poses count as a jump (the scan is still used).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]

@@ -2,7 +2,7 @@
 
 use anyhow::Result;
 use bus::{Event, Node};
-use geometry::{MapSegment, ScanRef, Segmenter, SegmenterParams};
+use geometry::{MapSegment, ScanRef, Segmenter, SegmenterParams, SegmenterProfile};
 use wire::{segment_flag, Scans, SegmentBatchHeader, Segments, WireSegment};
 
 #[derive(clap::Parser, Debug, Clone)]
@@ -17,10 +17,15 @@ pub struct Args {
     /// Shortest segment extracted from one scan (m).
     #[arg(long)]
     pub min_length: Option<f64>,
+    /// Parameter set: `default` (real laser logs) or `strict` (clean
+    /// geometry: lintel's simulated recordings). `lintel run` chooses it by
+    /// the recording unless told.
+    #[arg(long, default_value = "default")]
+    pub profile: SegmenterProfile,
 }
 
 fn params(args: &Args) -> SegmenterParams {
-    let mut p = SegmenterParams::default();
+    let mut p: SegmenterParams = args.profile.params();
     if let Some(s) = args.settle_scans {
         p.map.settle_scans = s;
     }
