@@ -1130,6 +1130,9 @@ fn a_slow_worker_under_real_time_replay_loses_nothing() {
         manifest.to_str().unwrap(),
         "--rate",
         "1",
+        // the default profile's many small pieces make many small partitions
+        "--segmenter-profile",
+        "default",
         "--workers",
         "2",
         "-q",

@@ -193,6 +193,10 @@ fn a_robot_tree_bag_segments_and_runs_like_its_pose_twin() {
             input.to_str().unwrap(),
             "--out",
             out.to_str().unwrap(),
+            // the source is simulated (strict by default), its robot-shaped
+            // twin has no ground truth: compare them with one profile
+            "--profile",
+            "default",
         ]);
         assert!(o.status.success(), "{}", text(&o));
         assert!(!text(&o).contains("left out"), "{}", text(&o));
@@ -211,6 +215,8 @@ fn a_robot_tree_bag_segments_and_runs_like_its_pose_twin() {
             input.to_str().unwrap(),
             "--out",
             out.to_str().unwrap(),
+            "--segmenter-profile",
+            "default",
         ]);
         assert!(o.status.success(), "{}", text(&o));
     }

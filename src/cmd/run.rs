@@ -90,7 +90,6 @@ fn segmenter_profile(
     args: &Args,
     manifest: &manifest::Manifest,
 ) -> Option<geometry::SegmenterProfile> {
-    use geometry::SegmenterProfile;
     if let Some(p) = args.segmenter_profile {
         return Some(p);
     }
@@ -114,15 +113,26 @@ fn segmenter_profile(
         let dir = manifest.file.parent().unwrap_or(std::path::Path::new("."));
         Some(if p.is_relative() { dir.join(p) } else { p })
     })?;
-    let simulated = recording.is_file()
-        && recording.extension().is_some_and(|e| e == "mcap")
-        && recordings::mcap_io::read_summary(&recording)
+    Some(profile_for(&recording))
+}
+
+/// `strict` for a recording made by `lintel simulate` (it has
+/// `/ground_truth`: an MCAP file, or a bag folder or `.db3` holding one),
+/// `default` for any other (CARMEN logs, robots' bags).
+pub fn profile_for(recording: &std::path::Path) -> geometry::SegmenterProfile {
+    let bag_like = recording.is_dir()
+        || recording
+            .extension()
+            .is_some_and(|e| e == "mcap" || e == "db3");
+    let simulated = bag_like
+        && recordings::bag::resolve_bag(recording)
+            .and_then(|files| recordings::bag::read_recording_summary(&files))
             .is_ok_and(|s| s.channel(sim::ground_truth::TOPIC).is_some());
-    Some(if simulated {
-        SegmenterProfile::Strict
+    if simulated {
+        geometry::SegmenterProfile::Strict
     } else {
-        SegmenterProfile::Default
-    })
+        geometry::SegmenterProfile::Default
+    }
 }
 
 pub fn run(args: Args) -> Result<ExitCode> {

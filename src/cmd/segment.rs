@@ -26,9 +26,10 @@ pub struct Args {
     #[arg(long)]
     pub params: Option<PathBuf>,
     /// Parameter set without `--params`: `default` (real laser logs) or
-    /// `strict` (clean geometry, such as `lintel simulate`'s recordings).
-    #[arg(long, default_value = "default", conflicts_with = "params")]
-    pub profile: geometry::SegmenterProfile,
+    /// `strict` (clean geometry). Without either: `strict` for a recording
+    /// made by `lintel simulate`, `default` for any other (as `lintel run`).
+    #[arg(long, conflicts_with = "params")]
+    pub profile: Option<geometry::SegmenterProfile>,
     /// Also report the share of valid points (0.05–30 m) near the map (slower on big logs).
     #[arg(long)]
     pub coverage: bool,
@@ -197,18 +198,27 @@ fn valid_points(scans: &[recordings::LaserScan]) -> Vec<Point2<f64>> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let mut params = match &args.params {
+    // One parameter set for every input when asked for; else by each recording.
+    let asked: Option<SegmenterParams> = match &args.params {
         Some(p) => {
             let text =
                 std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            serde_json::from_str::<SegmenterParams>(&text)
-                .with_context(|| format!("parsing segmenter parameters {}", p.display()))?
+            Some(
+                serde_json::from_str::<SegmenterParams>(&text)
+                    .with_context(|| format!("parsing segmenter parameters {}", p.display()))?,
+            )
         }
-        None => args.profile.params(),
+        None => args.profile.map(|p| p.params()),
     };
-    if let Some(n) = args.settle_scans {
-        params.map.settle_scans = n;
-    }
+    let params_for = |input: &std::path::Path| {
+        let mut params = asked
+            .clone()
+            .unwrap_or_else(|| crate::cmd::run::profile_for(input).params());
+        if let Some(n) = args.settle_scans {
+            params.map.settle_scans = n;
+        }
+        params
+    };
     let several = args.inputs.len() > 1;
     let mut data_loss = false;
     println!(
@@ -217,7 +227,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     );
     for input in &args.inputs {
         let scans = read_recording(input, args.fixed_frame.as_deref())?;
-        let run = segment_scans(&scans.scans, &params);
+        let run = segment_scans(&scans.scans, &params_for(input));
         let name = input
             .file_name()
             .map(|n| {
