@@ -94,6 +94,9 @@ fn segmenter_profile(
         return Some(p);
     }
     let service_is = |n: &manifest::NodeSpec, name: &str| matches!(&n.binary, manifest::BinarySource::Service(s) if s == name);
+    if args.segments.is_some() || !manifest.nodes.iter().any(|n| service_is(n, "segmenter")) {
+        return None; // nothing is segmented
+    }
     let segmenter_says = manifest.nodes.iter().any(|n| {
         service_is(n, "segmenter")
             && n.args
@@ -297,6 +300,13 @@ mod tests {
             Some(SegmenterProfile::Default),
             "asked for, it wins"
         );
+    }
+
+    #[test]
+    fn a_segment_map_is_not_segmented() {
+        let m = default_graph();
+        let map = root("../shared/datasets/radish-rm/a.map");
+        assert_eq!(segmenter_profile(&args(&["--segments", &map]), &m), None);
     }
 
     #[test]
