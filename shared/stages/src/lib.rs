@@ -4,8 +4,10 @@
 //!
 //! A stage is `run(node, args)`: open its ports, loop over events, close its
 //! outputs at end of stream. Algorithms live in the library crates
-//! (`geometry`, `features`, `partition`, `cralc`, `inference`); a stage only
-//! moves data between them and the bus.
+//! (`geometry`, `features`, `partition`, `cralc`, `inference`; `labelling`
+//! classifies and scores, `feature-records` encodes the feature map and
+//! cuts and stitches its partitions); a stage only moves data between them
+//! and the bus.
 
 use std::process::ExitCode;
 
