@@ -51,6 +51,8 @@ pub(crate) struct McapFileMessages {
     current: Option<(u16, u64, u64)>,
     payload: Vec<u8>,
     pose_channel: bool,
+    /// Bytes before this were given back to the kernel (see [`FileBytes::release`]).
+    released: usize,
 }
 
 impl McapFileMessages {
@@ -78,12 +80,18 @@ impl McapFileMessages {
             current: None,
             payload: Vec::new(),
             pose_channel,
+            released: 0,
         })
     }
 }
 
 impl MessageSource for McapFileMessages {
     fn advance(&mut self) -> Option<Result<(), SourceError>> {
+        // The previous message was copied out: what lies before the walk's
+        // place is not read again, so it need not stay resident.
+        self.released = self
+            .data
+            .release(self.released, self.walker.consumed() as usize);
         let path = &self.path;
         let soft = |error| {
             Some(Err(SourceError {

@@ -48,6 +48,36 @@ pub(crate) enum FileBytes {
     Read(Vec<u8>),
 }
 
+/// Pages already read are given back to the kernel in steps of this much:
+/// mapped pages count as the process's resident memory (RssFile) until
+/// unmapped or dropped, so without it replaying a 2 GB file would end with
+/// 2 GB resident.
+const RELEASE_STEP: usize = 16 << 20;
+
+impl FileBytes {
+    /// Drops the mapping's pages of bytes `from..to` from resident memory,
+    /// when `to` is at least [`RELEASE_STEP`] past `from`; returns where the
+    /// next release starts (`from` when nothing was released). The bytes
+    /// stay readable: a later access reads them from the page cache again.
+    pub(crate) fn release(&self, from: usize, to: usize) -> usize {
+        let FileBytes::Mapped(map) = self else {
+            return from;
+        };
+        let to = to.min(map.len());
+        if to < from.saturating_add(RELEASE_STEP) {
+            return from;
+        }
+        // SAFETY: the mapping is read-only and of a file that is not written
+        // while read (see `open_bytes`): MADV_DONTNEED only unmaps its pages,
+        // whose contents come back unchanged from the file on the next access.
+        #[cfg(unix)]
+        unsafe {
+            let _ = map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, from, to - from);
+        }
+        to
+    }
+}
+
 impl std::ops::Deref for FileBytes {
     type Target = [u8];
     fn deref(&self) -> &[u8] {
@@ -68,6 +98,9 @@ pub(crate) fn open_bytes(path: &Path) -> Result<FileBytes, RecordingError> {
         // SAFETY: the file is opened read-only; recordings are not rewritten
         // in place while read (writers create `<name>.partial` and rename).
         if let Ok(map) = unsafe { memmap2::Mmap::map(&file) } {
+            // Read front to back: let the kernel read ahead.
+            #[cfg(unix)]
+            let _ = map.advise(memmap2::Advice::Sequential);
             return Ok(FileBytes::Mapped(map));
         }
     }

@@ -290,6 +290,15 @@ impl RecordWalker {
         self.pos as u64
     }
 
+    /// File offset before which the walk reads nothing again: the chunk
+    /// being handed out (an uncompressed one is read in place), else
+    /// [`offset`](Self::offset).
+    pub fn consumed(&self) -> u64 {
+        self.chunk
+            .as_ref()
+            .map_or(self.pos as u64, |c| c.file_offset)
+    }
+
     fn finish_with(&mut self, e: RecordingError) -> Option<Result<Record<'_>, RecordingError>> {
         self.done = true;
         self.chunk = None;
