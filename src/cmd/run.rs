@@ -32,6 +32,21 @@ pub struct Args {
     /// Replay the recording in a loop until stopped.
     #[arg(long = "loop")]
     pub loop_playback: bool,
+    /// Skip the first SECONDS of the recording, counted from its first
+    /// message (as `ros2 bag play --start-offset`).
+    #[arg(long, value_name = "SECONDS", allow_negative_numbers = true, value_parser = stages::scan_reader::parse_seconds)]
+    pub start_offset: Option<f64>,
+    /// Stop after SECONDS of recording time (as `ros2 bag play --playback-duration`).
+    #[arg(long, value_name = "SECONDS", allow_negative_numbers = true, value_parser = stages::scan_reader::parse_seconds)]
+    pub playback_duration: Option<f64>,
+    /// The LaserScan topic to replay (after `--remap`) when the recording has
+    /// several; default `/scan`.
+    #[arg(long, value_name = "TOPIC")]
+    pub scan_topic: Option<String>,
+    /// Rename a recording topic before anything else reads it, ros2 syntax:
+    /// `--remap /base_scan:=/scan`. Repeatable.
+    #[arg(long, value_name = "FROM:=TO", value_parser = parse_remap)]
+    pub remap: Vec<String>,
     /// The TF frame scans are posed in, when the recording has no `/pose`
     /// (default `map`, or `odom` when the tree has no `map`).
     #[arg(long, value_name = "FRAME")]
@@ -63,6 +78,19 @@ fn parse_workers(s: &str) -> Result<usize, String> {
             manifest::MAX_REPLICAS
         )),
         n => Ok(n as usize),
+    }
+}
+
+/// `--remap FROM:=TO`: two topic names (a comma would split the list the
+/// scan reader is given).
+fn parse_remap(s: &str) -> Result<String, String> {
+    match s.split_once(":=") {
+        Some((from, to)) if !from.is_empty() && !to.is_empty() && !s.contains(',') => {
+            Ok(s.to_string())
+        }
+        _ => Err(format!(
+            "'{s}': expected FROM:=TO, two topic names (e.g. /base_scan:=/scan)"
+        )),
     }
 }
 
@@ -110,6 +138,23 @@ pub fn run(args: Args) -> Result<ExitCode> {
     }
     if args.loop_playback {
         overrides.push(("scan-reader".into(), "--loop".into(), String::new()));
+    }
+    if let Some(s) = args.start_offset {
+        overrides.push(("scan-reader".into(), "--start-offset".into(), s.to_string()));
+    }
+    if let Some(d) = args.playback_duration {
+        overrides.push((
+            "scan-reader".into(),
+            "--playback-duration".into(),
+            d.to_string(),
+        ));
+    }
+    if let Some(t) = &args.scan_topic {
+        overrides.push(("scan-reader".into(), "--scan-topic".into(), t.clone()));
+    }
+    if !args.remap.is_empty() {
+        // One value: a repeated flag would be overridden to its last.
+        overrides.push(("scan-reader".into(), "--remap".into(), args.remap.join(",")));
     }
     if let Some(f) = &args.fixed_frame {
         overrides.push(("scan-reader".into(), "--fixed-frame".into(), f.clone()));

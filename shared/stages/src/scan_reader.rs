@@ -26,15 +26,22 @@ pub struct Args {
     /// Play the recording again and again until stopped.
     #[arg(long = "loop")]
     pub loop_playback: bool,
-    /// Start this many seconds into the recording.
-    #[arg(long, default_value_t = 0.0)]
+    /// Skip the first SECONDS of the recording, counted from its first
+    /// message (as `ros2 bag play --start-offset`).
+    #[arg(long, default_value_t = 0.0, value_name = "SECONDS", allow_negative_numbers = true, value_parser = parse_seconds)]
     pub start_offset: f64,
-    /// Play only this many seconds (of recording time).
-    #[arg(long)]
+    /// Play only SECONDS of recording time (after the start offset).
+    #[arg(long = "playback-duration", alias = "duration", value_name = "SECONDS", allow_negative_numbers = true, value_parser = parse_seconds)]
     pub duration: Option<f64>,
-    /// Topic remapping `FROM:=TO`, e.g. `/base_scan:=/scan` reads `/base_scan` as the scan topic.
-    #[arg(long, value_name = "FROM:=TO")]
+    /// Topic remapping `FROM:=TO`, applied to the recording's topic names
+    /// first, e.g. `/base_scan:=/scan` reads `/base_scan` as the scan
+    /// topic. Repeatable, or several separated by commas.
+    #[arg(long, value_name = "FROM:=TO", value_delimiter = ',')]
     pub remap: Vec<String>,
+    /// The LaserScan topic to replay (after `--remap`), when the recording
+    /// has several; default `/scan`.
+    #[arg(long, value_name = "TOPIC")]
+    pub scan_topic: Option<String>,
     /// Print `@progress done total` lines on stdout for the launcher's progress bar.
     #[arg(long)]
     pub progress: bool,
@@ -52,6 +59,17 @@ fn parse_rate(s: &str) -> Result<f64, String> {
             "the rate must be a finite number, 0 (as fast as possible) or more, not {r}"
         )),
         Err(_) => Err(format!("'{s}' is not a number")),
+    }
+}
+
+/// `--start-offset`, `--playback-duration`: a finite number of seconds, 0 or more.
+pub fn parse_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        Ok(v) => Err(format!(
+            "expected a finite number of seconds, 0 or more, not {v}"
+        )),
+        Err(_) => Err(format!("'{s}' is not a number of seconds")),
     }
 }
 
@@ -183,38 +201,98 @@ fn pace(node: &Node, start: Instant, due_secs: f64) -> Result<()> {
     }
 }
 
-/// Where the scans come from. An MCAP recording is read into memory once
-/// (its reader pairs scans with poses over the whole file); a CARMEN log is
-/// read line by line on every pass, so the scan reader's memory does not
-/// grow with the log.
+/// Where the scans come from, read again on every pass: a recording is never
+/// held in memory, so the scan reader's memory does not grow with it (an
+/// MCAP or sqlite3 bag of several GB replays in the same few MiB as a short
+/// one; see `lintel bench big-recording`).
 pub enum ScanSource {
-    InMemory(Vec<LaserScan>),
+    /// A bag (MCAP or sqlite3, one file or split), posed as it is read.
+    Bag {
+        recording: PathBuf,
+        /// The first message's log time (ns), when the summary says.
+        start_ns: Option<u64>,
+        files: recordings::bag::RecordingFiles,
+        topics: recordings::mcap_io::ScanTopics,
+        tf_options: recordings::mcap_io::TfOptions,
+    },
     Carmen(PathBuf),
 }
 
 impl ScanSource {
-    /// The recording's source, and the error that cut an MCAP short (a
-    /// truncated file still yields the scans before the cut).
-    pub fn open(args: &Args) -> Result<(ScanSource, Option<String>)> {
+    pub fn open(args: &Args) -> Result<ScanSource> {
         // A rosbag2 folder is read as its files (MCAP or sqlite3, one or split).
         let files = recordings::bag::resolve_bag(&args.recording)
             .with_context(|| format!("opening {}", args.recording.display()))?;
         if files.storage != recordings::bag::Storage::Other {
-            let (scans, cut) = load_mcap(args, files)?;
-            Ok((ScanSource::InMemory(scans), cut))
+            let mut topics = topics(&args.remap)?;
+            // Without a summary (a cut file) the reader finds out what it has.
+            let summary = recordings::bag::read_recording_summary(&files).ok();
+            if let Some(summary) = &summary {
+                topics.scan = choose_scan_topic(
+                    &args.recording,
+                    summary,
+                    &args.remap,
+                    args.scan_topic.as_deref(),
+                )?;
+            }
+            let source = ScanSource::Bag {
+                recording: args.recording.clone(),
+                start_ns: summary.and_then(|s| s.start_time_ns),
+                files,
+                topics,
+                tf_options: recordings::mcap_io::TfOptions {
+                    fixed_frame: args.fixed_frame.clone(),
+                    ..Default::default()
+                },
+            };
+            // Opened once here so a missing or foreign file is an error
+            // before anything starts.
+            source.open_bag()?;
+            Ok(source)
         } else {
             let path = &args.recording;
-            // Opened once here so a missing file is an error before anything starts.
+            if let Some(t) = &args.scan_topic {
+                anyhow::bail!(
+                    "--scan-topic {t}: {} is a CARMEN log, it has no topics",
+                    path.display()
+                );
+            }
             recordings::CarmenReader::open(path)
                 .with_context(|| format!("reading {}", path.display()))?;
-            Ok((ScanSource::Carmen(path.clone()), None))
+            Ok(ScanSource::Carmen(path.clone()))
         }
     }
 
-    /// One pass over the scans, in log order.
+    fn open_bag(&self) -> Result<recordings::McapScanReader> {
+        let ScanSource::Bag {
+            recording,
+            files,
+            topics,
+            tf_options,
+            ..
+        } = self
+        else {
+            unreachable!("open_bag on a bag source");
+        };
+        recordings::McapScanReader::open_files(recording, files.clone(), topics, tf_options.clone())
+            .with_context(|| format!("opening {}", recording.display()))
+    }
+
+    /// One pass over the scans, in log order. A bag's unreadable parts (a
+    /// bad chunk, a cut end) are skipped: [`survey`](Self::survey) reported them.
     pub fn pass(&self) -> Result<Box<dyn Iterator<Item = Result<Cow<'_, LaserScan>>> + '_>> {
         Ok(match self {
-            ScanSource::InMemory(v) => Box::new(v.iter().map(|s| Ok(Cow::Borrowed(s)))),
+            ScanSource::Bag { recording, .. } => {
+                let reader = self.open_bag()?;
+                let shown = recording.display().to_string();
+                Box::new(reader.filter_map(move |r| match r {
+                    Ok(s) => Some(Ok(Cow::Owned(s))),
+                    Err(e) if e.is_data_loss() => None,
+                    Err(e) => Some(Err(
+                        anyhow::Error::new(e).context(format!("reading {shown}")),
+                    )),
+                }))
+            }
             ScanSource::Carmen(path) => {
                 let reader = recordings::CarmenReader::open(path)
                     .with_context(|| format!("reading {}", path.display()))?;
@@ -227,14 +305,169 @@ impl ScanSource {
         })
     }
 
-    /// A first pass: how many scans, and their steps. A log that cannot be
-    /// read to its end fails here, before any scan is sent.
-    pub fn survey(&self) -> Result<StepSurvey> {
+    /// A first pass: how many scans, and their steps, and the error that
+    /// cut a bag short (a truncated file still yields the scans before the
+    /// cut). A recording that cannot be read fails here, before any scan is
+    /// sent.
+    pub fn survey(&self) -> Result<(StepSurvey, Option<String>)> {
         let mut survey = StepSurvey::default();
-        for scan in self.pass()? {
-            survey.add(scan?.stamp_ns);
+        let ScanSource::Bag { recording, .. } = self else {
+            for scan in self.pass()? {
+                survey.add(scan?.stamp_ns);
+            }
+            return Ok((survey, None));
+        };
+        let mut reader = self.open_bag()?;
+        // A damaged part (a bad chunk, one bad message) costs what it holds, not
+        // the rest of the recording: read on, count, report.
+        let (mut lost, mut first_loss): (usize, Option<String>) = (0, None);
+        for item in reader.by_ref() {
+            match item {
+                Ok(s) => survey.add(s.stamp_ns),
+                Err(e) if e.is_data_loss() => {
+                    lost += 1;
+                    first_loss.get_or_insert_with(|| e.to_string());
+                }
+                Err(e) => {
+                    return Err(
+                        anyhow::Error::new(e).context(format!("reading {}", recording.display()))
+                    )
+                }
+            }
         }
-        Ok(survey)
+        warn_about(recording, &reader);
+        let cut = match first_loss {
+            Some(e) if survey.scans == 0 => {
+                anyhow::bail!("{}: no readable scan ({e})", recording.display())
+            }
+            Some(e) if lost > 1 => Some(format!("{e} (and {} more unreadable parts)", lost - 1)),
+            other => other,
+        };
+        Ok((survey, cut))
+    }
+}
+
+impl ScanSource {
+    /// How long (ns) after the recording's first message its first scan
+    /// comes: `--start-offset` counts from the first message, the replay
+    /// clock from the first scan. 0 for a CARMEN log, or when the stamps
+    /// are not on the log-time clock (more than an hour apart).
+    pub fn first_scan_lead_ns(&self, first_scan_stamp: Option<u64>) -> u64 {
+        match (self, first_scan_stamp) {
+            (
+                ScanSource::Bag {
+                    start_ns: Some(start),
+                    ..
+                },
+                Some(first),
+            ) if first >= *start && first - start < 3_600_000_000_000 => first - start,
+            _ => 0,
+        }
+    }
+}
+
+/// The recording topic read as the scans: the LaserScan topic named
+/// `chosen` after `--remap`, or `/scan`; an error listing the LaserScan
+/// topics when that one is missing.
+pub fn choose_scan_topic(
+    recording: &std::path::Path,
+    summary: &recordings::McapSummary,
+    remap: &[String],
+    chosen: Option<&str>,
+) -> Result<String> {
+    let renamed = |topic: &str| -> String {
+        remap
+            .iter()
+            .filter_map(|r| r.split_once(":="))
+            .find(|(from, _)| *from == topic)
+            .map_or(topic.to_string(), |(_, to)| to.to_string())
+    };
+    let mut scans: Vec<(String, String)> = summary
+        .channels
+        .iter()
+        .filter(|c| c.schema_name == recordings::mcap_io::ros2::LASER_SCAN)
+        .map(|c| (c.topic.clone(), renamed(&c.topic)))
+        .collect();
+    scans.dedup();
+    let listed = || {
+        scans
+            .iter()
+            .map(|(from, to)| {
+                if from == to {
+                    from.clone()
+                } else {
+                    format!("{from} (as {to})")
+                }
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let want = chosen.unwrap_or("/scan");
+    if let Some((from, _)) = scans.iter().find(|(_, to)| to == want) {
+        return Ok(from.clone());
+    }
+    if scans.is_empty() {
+        if chosen.is_some() {
+            anyhow::bail!(
+                "{}: --scan-topic {want}: the recording has no LaserScan topic",
+                recording.display()
+            );
+        }
+        // Nothing to choose from: the reader says what is missing.
+        return topics(remap).map(|t| t.scan);
+    }
+    match chosen {
+        Some(_) => anyhow::bail!(
+            "{}: no LaserScan topic `{want}`; its LaserScan topics: {}",
+            recording.display(),
+            listed()
+        ),
+        None if scans.len() > 1 => anyhow::bail!(
+            "{}: {} LaserScan topics and none is `/scan`: choose one with --scan-topic TOPIC (or --remap TOPIC:=/scan): {}",
+            recording.display(),
+            scans.len(),
+            listed()
+        ),
+        None => anyhow::bail!(
+            "{}: no LaserScan topic `/scan`; its LaserScan topic is {}: replay it with --scan-topic {} or --remap {}:=/scan",
+            recording.display(),
+            listed(),
+            scans[0].1,
+            scans[0].0
+        ),
+    }
+}
+
+/// What the reader tolerated is not an error, but the user hears of it (as
+/// from `lintel segment`; backward times are the replay's to count).
+fn warn_about(recording: &std::path::Path, reader: &recordings::McapScanReader) {
+    let st = reader.stats();
+    for (n, what) in [
+        (
+            st.scans_before_first_pose,
+            "before the first pose (given the first pose)",
+        ),
+        (
+            st.scans_without_next_pose,
+            "without a later pose to interpolate to (given the latest pose)",
+        ),
+    ] {
+        if n > 0 {
+            eprintln!("warning: {}: {n} scan(s) {what}", recording.display());
+        }
+    }
+    if let Some(e) = reader.first_transform_error() {
+        eprintln!(
+            "warning: {}: {} scan(s) left out, their pose could not be composed from the transforms (first: {e})",
+            recording.display(),
+            st.scans_without_transform
+        );
+    }
+    if st.fixed_frame_is_odom {
+        eprintln!(
+            "note: {}: no `map` frame in the transforms: scan poses are in `odom`",
+            recording.display()
+        );
     }
 }
 
@@ -260,83 +493,6 @@ pub fn topics(remap: &[String]) -> Result<recordings::mcap_io::ScanTopics> {
     Ok(t)
 }
 
-fn load_mcap(
-    args: &Args,
-    files: recordings::bag::RecordingFiles,
-) -> Result<(Vec<LaserScan>, Option<String>)> {
-    let tf_options = recordings::mcap_io::TfOptions {
-        fixed_frame: args.fixed_frame.clone(),
-        ..Default::default()
-    };
-    let mut reader = recordings::mcap_io::McapScanReader::open_files(
-        &args.recording,
-        files,
-        &topics(&args.remap)?,
-        tf_options,
-    )
-    .with_context(|| format!("opening {}", args.recording.display()))?;
-    let mut scans = Vec::new();
-    // A damaged part (a bad chunk, one bad message) costs what it holds, not
-    // the rest of the recording: read on, count, report.
-    let (mut lost, mut first_loss): (usize, Option<String>) = (0, None);
-    for item in reader.by_ref() {
-        match item {
-            Ok(s) => scans.push(s),
-            Err(e) if e.is_data_loss() => {
-                lost += 1;
-                first_loss.get_or_insert_with(|| e.to_string());
-            }
-            Err(e) => {
-                return Err(
-                    anyhow::Error::new(e).context(format!("reading {}", args.recording.display()))
-                )
-            }
-        }
-    }
-    // What the reader tolerated is not an error, but the user hears of it
-    // (as from `lintel segment`; backward times are the replay's to count).
-    let st = reader.stats();
-    for (n, what) in [
-        (
-            st.scans_before_first_pose,
-            "before the first pose (given the first pose)",
-        ),
-        (
-            st.scans_without_next_pose,
-            "without a later pose to interpolate to (given the latest pose)",
-        ),
-    ] {
-        if n > 0 {
-            eprintln!("warning: {}: {n} scan(s) {what}", args.recording.display());
-        }
-    }
-    if let Some(e) = reader.first_transform_error() {
-        eprintln!(
-            "warning: {}: {} scan(s) left out, their pose could not be composed from the transforms (first: {e})",
-            args.recording.display(),
-            st.scans_without_transform
-        );
-    }
-    if st.fixed_frame_is_odom {
-        eprintln!(
-            "note: {}: no `map` frame in the transforms: scan poses are in `odom`",
-            args.recording.display()
-        );
-    }
-    match first_loss {
-        Some(e) if scans.is_empty() => Err(anyhow::anyhow!(
-            "{}: no readable scan ({e})",
-            args.recording.display()
-        )),
-        Some(e) if lost > 1 => Ok((
-            scans,
-            Some(format!("{e} (and {} more unreadable parts)", lost - 1)),
-        )),
-        Some(e) => Ok((scans, Some(e))),
-        None => Ok((scans, None)),
-    }
-}
-
 fn scan_header(scan: &LaserScan, index: u64, stamp_ns: u64) -> ScanHeader {
     ScanHeader {
         scan_index: index,
@@ -353,8 +509,8 @@ fn scan_header(scan: &LaserScan, index: u64, stamp_ns: u64) -> ScanHeader {
 }
 
 pub fn run(node: &Node, args: Args) -> Result<()> {
-    let (source, cut) = ScanSource::open(&args)?;
-    let survey = source.survey()?;
+    let source = ScanSource::open(&args)?;
+    let (survey, cut) = source.survey()?;
     let scans = survey.scans;
     if let Some(e) = &cut {
         // Replay what was readable; the run completes "with data loss" (exit 3).
@@ -374,15 +530,19 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     }
     node.count("backward_scan_times", backward);
     let first = survey.first_stamp.unwrap_or(0);
-    let start_ns = (args.start_offset.max(0.0) * 1e9) as u64;
+    let start_ns = (args.start_offset * 1e9) as u64;
     let end_ns = args
         .duration
-        .map(|d| start_ns.saturating_add((d.max(0.0) * 1e9) as u64))
+        .map(|d| start_ns.saturating_add((d * 1e9) as u64))
         .unwrap_or(u64::MAX);
-    let in_range = |t: u64| t >= start_ns && t <= end_ns;
-    // `--start-offset` and `--duration` select on the replay clock, so they
-    // choose a stretch of the log, never scans out of it. With a range, one
-    // more pass counts the scans in it (for the progress bar).
+    let lead = source.first_scan_lead_ns(survey.first_stamp);
+    let in_range = |t: u64| {
+        let t = t.saturating_add(lead);
+        t >= start_ns && t <= end_ns
+    };
+    // `--start-offset` and `--playback-duration` select on the replay
+    // clock, so they choose a stretch of the log, never scans out of it.
+    // With a range, one more pass counts the scans in it (for the progress bar).
     let total = if start_ns == 0 && end_ns == u64::MAX {
         scans
     } else {

@@ -1,0 +1,230 @@
+//! Issue 22: `lintel run` replays a bag with the flags of `ros2 bag play`:
+//! `--start-offset`, `--playback-duration`, `--remap FROM:=TO` and the
+//! choice of a LaserScan topic (`--scan-topic`), through the real scan-reader
+//! process (scan reader → segmenter).
+//!
+//! The service binaries must be built next to `lintel`
+//! (`cargo build --release --workspace`).
+
+mod common;
+
+use std::collections::{BTreeMap, HashMap};
+use std::io::Cursor;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::Duration;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lintel-replay-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+const MANIFEST: &str = r#"[graph]
+name = "replay-flags"
+
+[[node]]
+id = "scan-reader"
+service = "scan-reader"
+args = ["--recording", "placeholder.mcap"]
+outputs = { scans = "scans" }
+
+[[node]]
+id = "segmenter"
+service = "segmenter"
+inputs = { scans = "scan-reader/scans" }
+"#;
+
+/// `lintel run` of `recording` with `flags` through a scan reader →
+/// segmenter graph: the output, and the scans the reader sent (`None` when
+/// it wrote no stats).
+fn run(dir: &Path, name: &str, recording: &Path, flags: &[&str]) -> (Output, Option<u64>) {
+    let manifest = dir.join("replay.toml");
+    std::fs::write(&manifest, MANIFEST).unwrap();
+    let out = dir.join(name);
+    let mut c = Command::new(env!("CARGO_BIN_EXE_lintel"));
+    c.current_dir(root())
+        .arg("run")
+        .arg("-q")
+        .arg("--manifest")
+        .arg(&manifest)
+        .arg("--recording")
+        .arg(recording)
+        .arg("--out")
+        .arg(&out)
+        .args(flags);
+    let o = common::output_within(&mut c, Duration::from_secs(120), Duration::from_secs(8));
+    let scans = std::fs::canonicalize(out.join("latest"))
+        .ok()
+        .and_then(|d| std::fs::read(d.join("scan-reader.stats.json")).ok())
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .and_then(|v| v["counters"]["scans"].as_u64());
+    (o, scans)
+}
+
+/// `source` rewritten with its `/scan` messages on each of `scan_topics`
+/// (the other topics as they are).
+fn with_scan_topics(source: &Path, out: &Path, scan_topics: &[&str]) {
+    let bytes = std::fs::read(source).unwrap();
+    let mut w = mcap::WriteOptions::new()
+        .profile("ros2")
+        .create(Cursor::new(Vec::new()))
+        .unwrap();
+    let mut ids: HashMap<String, u16> = HashMap::new();
+    let mut seq = 0;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let topics: Vec<&str> = if m.channel.topic == "/scan" {
+            scan_topics.to_vec()
+        } else {
+            vec![m.channel.topic.as_str()]
+        };
+        for topic in topics {
+            let id = *ids.entry(topic.to_string()).or_insert_with(|| {
+                let sid = match &m.channel.schema {
+                    Some(s) => w.add_schema(&s.name, &s.encoding, &s.data).unwrap(),
+                    None => 0,
+                };
+                w.add_channel(sid, topic, &m.channel.message_encoding, &BTreeMap::new())
+                    .unwrap()
+            });
+            seq += 1;
+            let header = mcap::records::MessageHeader {
+                channel_id: id,
+                sequence: seq,
+                log_time: m.log_time,
+                publish_time: m.publish_time,
+            };
+            w.write_to_known_channel(&header, &m.data).unwrap();
+        }
+    }
+    w.finish().unwrap();
+    std::fs::write(out, w.into_inner().into_inner()).unwrap();
+}
+
+/// corridor.mcap: 401 scans at 5 Hz over 80 s, from its first message on.
+#[test]
+fn start_offset_and_playback_duration_choose_the_scans_read() {
+    let dir = tmp("offset");
+    let rec = root().join("recordings/corridor.mcap");
+    let (o, all) = run(&dir, "all", &rec, &[]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(all, Some(401), "{}", text(&o));
+
+    let (o, offset) = run(&dir, "offset", &rec, &["--start-offset", "40"]);
+    assert!(o.status.success(), "{}", text(&o));
+    // Scans at 40.0 … 80.0 s.
+    assert_eq!(offset, Some(201), "{}", text(&o));
+
+    let (o, duration) = run(&dir, "duration", &rec, &["--playback-duration", "10"]);
+    assert!(o.status.success(), "{}", text(&o));
+    // Scans at 0.0 … 10.0 s.
+    assert_eq!(duration, Some(51), "{}", text(&o));
+
+    let (o, both) = run(
+        &dir,
+        "both",
+        &rec,
+        &["--start-offset", "20", "--playback-duration", "2.5"],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    // Scans at 20.0 … 22.4 s.
+    assert_eq!(both, Some(13), "{}", text(&o));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A negative or NaN time is a usage error, before anything starts.
+#[test]
+fn negative_or_nan_times_are_usage_errors() {
+    let dir = tmp("usage");
+    let rec = root().join("recordings/corridor.mcap");
+    for flags in [
+        ["--start-offset", "-1"],
+        ["--start-offset", "NaN"],
+        ["--playback-duration", "-0.5"],
+        ["--playback-duration", "inf"],
+        ["--remap", "/base_scan"],
+    ] {
+        let (o, _) = run(&dir, "usage", &rec, &flags);
+        assert_eq!(o.status.code(), Some(2), "{flags:?}: {}", text(&o));
+        let t = text(&o);
+        assert!(
+            t.contains(flags[0]) && t.contains(flags[1]),
+            "{flags:?}: the error names the flag and value: {t}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A robot's bag with `/base_scan`: an error naming it without a remap,
+/// every scan with `--remap /base_scan:=/scan` (or `--scan-topic`).
+#[test]
+fn remap_makes_a_base_scan_bag_run() {
+    let dir = tmp("remap");
+    let bag = dir.join("base_scan.mcap");
+    with_scan_topics(
+        &root().join("recordings/corridor.mcap"),
+        &bag,
+        &["/base_scan"],
+    );
+    let (o, _) = run(&dir, "plain", &bag, &[]);
+    assert!(!o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("/base_scan") && text(&o).contains("--remap"),
+        "{}",
+        text(&o)
+    );
+    let (o, scans) = run(&dir, "remapped", &bag, &["--remap", "/base_scan:=/scan"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(scans, Some(401), "{}", text(&o));
+    let (o, scans) = run(&dir, "chosen", &bag, &["--scan-topic", "/base_scan"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(scans, Some(401), "{}", text(&o));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Two LaserScan topics and no `/scan`: `--scan-topic` chooses; without
+/// it, or with one the bag lacks, the error lists both.
+#[test]
+fn a_bag_with_two_laser_scan_topics_needs_scan_topic() {
+    let dir = tmp("two");
+    let bag = dir.join("two.mcap");
+    with_scan_topics(
+        &root().join("recordings/corridor.mcap"),
+        &bag,
+        &["/front/scan", "/rear/scan"],
+    );
+    for (name, flags) in [
+        ("none", &[][..]),
+        ("missing", &["--scan-topic", "/top/scan"][..]),
+    ] {
+        let (o, _) = run(&dir, name, &bag, flags);
+        assert!(!o.status.success(), "{}", text(&o));
+        let t = text(&o);
+        assert!(
+            t.contains("/front/scan") && t.contains("/rear/scan"),
+            "{name}: the error lists the LaserScan topics: {t}"
+        );
+    }
+    let (o, scans) = run(&dir, "rear", &bag, &["--scan-topic", "/rear/scan"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(scans, Some(401), "{}", text(&o));
+    // With a remap to `/scan`, that one is read without being named.
+    let (o, scans) = run(&dir, "remap", &bag, &["--remap", "/front/scan:=/scan"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(scans, Some(401), "{}", text(&o));
+    let _ = std::fs::remove_dir_all(&dir);
+}
