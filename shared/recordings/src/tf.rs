@@ -205,6 +205,9 @@ pub struct TfBuffer {
     /// How far (ns) a dynamic link may be used before its first or after its
     /// last sample, holding that sample. 0 (tf2's behaviour) by default.
     pub max_extrapolation_ns: u64,
+    /// Bumped when the tree's shape changes (a frame, a link, a parent, a
+    /// static transform), not when a sample is added.
+    shape: u64,
 }
 
 /// Longest parent chain walked before a lookup gives up with
@@ -216,11 +219,26 @@ impl TfBuffer {
         Self::default()
     }
 
+    /// The frame named `name`. A robot's tree has a handful of frames:
+    /// comparing names beats hashing one (SipHash) on every transform and
+    /// every lookup; the map serves big trees.
+    fn find(&self, name: &str) -> Option<FrameIndex> {
+        if self.frames.len() <= 16 {
+            return self
+                .frames
+                .iter()
+                .position(|f| f.name == name)
+                .map(|i| i as FrameIndex);
+        }
+        self.index.get(name).copied()
+    }
+
     fn intern(&mut self, name: &str) -> FrameIndex {
-        if let Some(&i) = self.index.get(name) {
+        if let Some(i) = self.find(name) {
             return i;
         }
         let i = self.frames.len() as FrameIndex;
+        self.shape += 1;
         self.frames.push(Frame {
             name: name.to_string(),
             parent: None,
@@ -231,7 +249,7 @@ impl TfBuffer {
 
     /// Whether some transform names `frame` (as parent or child).
     pub fn has_frame(&self, frame: &str) -> bool {
-        self.index.contains_key(frame)
+        self.find(frame).is_some()
     }
 
     /// Number of links (frames with a parent).
@@ -255,6 +273,14 @@ impl TfBuffer {
         let p = self.intern(parent);
         let c = self.intern(child);
         self.frames[c as usize].parent = Some((p, Samples::Static(transform)));
+        self.shape += 1;
+    }
+
+    /// Changes when the tree's shape does (frames, links, parents, static
+    /// transforms) but not with new samples of its dynamic links: a lookup
+    /// that failed for its shape may succeed once this changed.
+    pub fn shape(&self) -> u64 {
+        self.shape
     }
 
     /// Adds the sample `parent ← child` at `stamp_ns`. A sample at a stamp
@@ -267,6 +293,7 @@ impl TfBuffer {
             Some((q, Samples::Dynamic(s))) if *q == p => s,
             _ => {
                 // A new link, a new parent, or a static link turned dynamic.
+                self.shape += 1;
                 *link = Some((p, Samples::Dynamic(VecDeque::new())));
                 match link {
                     Some((_, Samples::Dynamic(s))) => s,
@@ -305,7 +332,7 @@ impl TfBuffer {
     /// and `target`, the earliest of them (`None`: no dynamic link, or no
     /// chain).
     pub fn chain_end_ns(&self, fixed: &str, target: &str) -> Option<u64> {
-        let (f, t) = (*self.index.get(fixed)?, *self.index.get(target)?);
+        let (f, t) = (self.find(fixed)?, self.find(target)?);
         let (up_t, up_f) = self.chains(f, t).ok()?;
         up_t.iter()
             .chain(up_f.iter())
@@ -426,12 +453,9 @@ impl TfBuffer {
             return Ok(Transform3::IDENTITY);
         }
         let index = |name: &str| {
-            self.index
-                .get(name)
-                .copied()
-                .ok_or_else(|| TfError::UnknownFrame {
-                    frame: name.to_string(),
-                })
+            self.find(name).ok_or_else(|| TfError::UnknownFrame {
+                frame: name.to_string(),
+            })
         };
         let (f, t) = (index(fixed)?, index(target)?);
         let (up_target, up_fixed) = self.chains(f, t)?;

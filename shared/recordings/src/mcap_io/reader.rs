@@ -405,6 +405,8 @@ pub struct McapScanReader {
     /// Scans that came out with a pose from the tree.
     tf_posed: u64,
     missing_reported: bool,
+    /// Transform samples before this were last forgotten (ns).
+    forgotten_before: u64,
 }
 
 enum Decoded {
@@ -502,6 +504,7 @@ impl McapScanReader {
             first_transform_error: None,
             tf_posed: 0,
             missing_reported: false,
+            forgotten_before: 0,
         })
     }
 
@@ -527,27 +530,36 @@ impl McapScanReader {
     /// comes out (posed, or counted).
     fn release_from_tree(&mut self, force: bool) {
         while let Some(front) = self.pending.front() {
-            let fixed = match &self.fixed_frame {
-                Some(f) => f.clone(),
-                None if self.tf.has_frame("map") => {
+            if self.fixed_frame.is_none() {
+                if self.tf.has_frame("map") {
                     self.fixed_frame = Some("map".into());
-                    "map".into()
-                }
-                // Decided only when a scan must come out: `map` may appear
-                // a little after `odom` (SLAM starting up).
-                None if force && self.tf.has_frame("odom") => {
+                } else if !force {
+                    // Decided only when a scan must come out: `map` may
+                    // appear a little after `odom` (SLAM starting up).
+                    return;
+                } else if self.tf.has_frame("odom") {
                     self.stats.fixed_frame_is_odom = true;
                     self.fixed_frame = Some("odom".into());
-                    "odom".into()
                 }
-                None if force => "map".into(),
-                None => return,
-            };
+            }
+            // Forced without a frame: looked up from `map`, for its error.
+            let fixed = self.fixed_frame.as_deref().unwrap_or("map");
             let stamp = front.scan.stamp_ns;
-            match self
-                .tf
-                .lookup(&fixed, frame_name(&front.scan.frame_id), stamp)
-            {
+            let target = frame_name(&front.scan.frame_id);
+            if !force {
+                // A link whose last sample is before the scan will be
+                // completed by a later one: wait, without a full lookup
+                // that would only build its error (most transform messages
+                // find the front scan waiting for `map → odom`).
+                let waits = self
+                    .tf
+                    .chain_end_ns(fixed, target)
+                    .is_some_and(|end| end.saturating_add(self.tf.max_extrapolation_ns) < stamp);
+                if waits {
+                    break;
+                }
+            }
+            match self.tf.lookup(fixed, target, stamp) {
                 Ok(pose) => {
                     let p = self.pending.pop_front().expect("front exists");
                     self.tf_posed += 1;
@@ -580,8 +592,12 @@ impl McapScanReader {
             .front()
             .map(|p| p.scan.stamp_ns)
             .or(self.last_scan_time);
-        if let Some(h) = horizon {
-            self.tf.forget_before(h.saturating_sub(TF_HISTORY_NS));
+        // Forgotten a second at a time: each call walks every link.
+        if let Some(h) = horizon.map(|h| h.saturating_sub(TF_HISTORY_NS)) {
+            if h >= self.forgotten_before.saturating_add(1_000_000_000) {
+                self.tf.forget_before(h);
+                self.forgotten_before = h;
+            }
         }
     }
 
@@ -735,16 +751,31 @@ impl McapScanReader {
                     if let Some(e) = problem {
                         self.ready.push_back(Err(e));
                     }
+                    let shape = self.tf.shape();
+                    let mut latest = 0;
                     for (parent, child, stamp, tr) in transforms {
                         self.stats.transforms += 1;
                         let (parent, child) = (frame_name(&parent), frame_name(&child));
                         if is_static {
                             self.tf.set_static(parent, child, tr);
                         } else {
+                            latest = latest.max(stamp);
                             self.tf.set_dynamic(parent, child, stamp, tr);
                         }
                     }
-                    self.release_from_tree(false);
+                    // The waiting scans can only be completed by a new
+                    // shape or a sample at or after the oldest of them
+                    // (most `/tf` messages are neither while `map → odom`
+                    // is awaited): then only is the tree asked.
+                    let reach = latest.saturating_add(self.tf.max_extrapolation_ns);
+                    if self.tf.shape() != shape
+                        || self
+                            .pending
+                            .front()
+                            .is_some_and(|p| reach >= p.scan.stamp_ns)
+                    {
+                        self.release_from_tree(false);
+                    }
                 }
                 Ok(Decoded::Pose(pose)) => {
                     self.stats.poses += 1;
@@ -1041,7 +1072,7 @@ impl Iterator for McapScanReader {
     }
 }
 
-fn summary_of(data: &[u8], path: &Path) -> Result<McapSummary, RecordingError> {
+fn summary_of(data: &FileBytes, path: &Path) -> Result<McapSummary, RecordingError> {
     if let Some((schemas, channels, stats)) = records::summary_section(data) {
         let schema_of: HashMap<u16, &records::SchemaRecord> =
             schemas.iter().map(|s| (s.id, s)).collect();
@@ -1073,7 +1104,13 @@ fn summary_of(data: &[u8], path: &Path) -> Result<McapSummary, RecordingError> {
     let mut walker = RecordWalker::new();
     let mut channels = Channels::default();
     let (mut start, mut end, mut total) = (None::<u64>, None::<u64>, 0u64);
-    while let Some(rec) = walker.next(data, path) {
+    let mut released = 0;
+    loop {
+        // What the walk has passed need not stay resident (a big file).
+        released = data.release(released, walker.consumed() as usize);
+        let Some(rec) = walker.next(data, path) else {
+            break;
+        };
         let rec = rec?;
         match rec.opcode {
             op::SCHEMA | op::CHANNEL => channels.add(&rec, None, path)?,
@@ -1134,7 +1171,12 @@ pub fn read_json_channel(
     let mut walker = RecordWalker::new();
     let mut channels = Channels::with_fallback(&data);
     let mut last: Option<(u64, u64, Vec<u8>)> = None;
-    while let Some(rec) = walker.next(&data, path) {
+    let mut released = 0;
+    loop {
+        released = data.release(released, walker.consumed() as usize);
+        let Some(rec) = walker.next(&data, path) else {
+            break;
+        };
         let rec = rec?;
         match rec.opcode {
             op::SCHEMA | op::CHANNEL => channels.add(&rec, None, path)?,
