@@ -44,6 +44,10 @@ pub enum Which {
     Hang(super::bench_hang::HangArgs),
     /// The scan reader's peak memory on CARMEN logs of growing length.
     Reader(super::bench_reader::ReaderArgs),
+    /// The scan reader's peak memory on MCAP recordings of 0.25 to 2 GiB.
+    BigRecording(super::bench_bags::BigArgs),
+    /// The scan reader's loop on a bag with `/pose` against one with a TF tree.
+    TfReplay(super::bench_bags::TfReplayArgs),
 }
 
 #[derive(clap::Args)]
@@ -168,6 +172,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Which::Soak(a) => run_soak(a),
         Which::Hang(a) => super::bench_hang::run_hang(a),
         Which::Reader(a) => super::bench_reader::run_reader(a),
+        Which::BigRecording(a) => super::bench_bags::run_big(a),
+        Which::TfReplay(a) => super::bench_bags::run_tf_replay(a),
     }
 }
 

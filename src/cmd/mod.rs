@@ -1,5 +1,6 @@
 //! One module per subcommand; each has `Args` and `run(Args) -> anyhow::Result<ExitCode>`.
 pub mod bench;
+pub mod bench_bags;
 pub mod bench_hang;
 pub mod bench_reader;
 pub mod clean;
