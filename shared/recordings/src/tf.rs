@@ -332,15 +332,22 @@ impl TfBuffer {
     /// and `target`, the earliest of them (`None`: no dynamic link, or no
     /// chain).
     pub fn chain_end_ns(&self, fixed: &str, target: &str) -> Option<u64> {
+        self.chain_end(fixed, target).map(|(t, _)| t)
+    }
+
+    /// [`chain_end_ns`](Self::chain_end_ns), and the child frame of the
+    /// link that ends first.
+    pub fn chain_end(&self, fixed: &str, target: &str) -> Option<(u64, &str)> {
         let (f, t) = (self.find(fixed)?, self.find(target)?);
         let (up_t, up_f) = self.chains(f, t).ok()?;
         up_t.iter()
             .chain(up_f.iter())
             .filter_map(|&i| match &self.frames[i as usize].parent {
-                Some((_, Samples::Dynamic(s))) => s.back().map(|(t, _)| *t),
+                Some((_, Samples::Dynamic(s))) => s.back().map(|(t, _)| (*t, i)),
                 _ => None,
             })
             .min()
+            .map(|(t, i)| (t, self.frames[i as usize].name.as_str()))
     }
 
     /// The frames whose links lead from `target` and from `fixed` up to

@@ -407,9 +407,18 @@ pub struct McapScanReader {
     missing_reported: bool,
     /// Transform samples before this were last forgotten (ns).
     forgotten_before: u64,
+    /// The oldest waiting scan waits for a sample of this child frame's
+    /// link, in the tree of this shape ([`TfBuffer::shape`]).
+    blocked_on: Option<(String, u64)>,
 }
 
-enum Decoded {
+enum Decoded<'a> {
+    /// A little-endian `TFMessage` whose every transform is usable, read in
+    /// place by [`TfInPlace`] (no allocation: one comes with every scan).
+    TransformsInPlace {
+        is_static: bool,
+        payload: &'a [u8],
+    },
     Scan(LaserScan),
     Pose(Pose2),
     /// Transforms of a TFMessage (static or not), and the problem with any
@@ -505,6 +514,7 @@ impl McapScanReader {
             tf_posed: 0,
             missing_reported: false,
             forgotten_before: 0,
+            blocked_on: None,
         })
     }
 
@@ -546,16 +556,19 @@ impl McapScanReader {
             let fixed = self.fixed_frame.as_deref().unwrap_or("map");
             let stamp = front.scan.stamp_ns;
             let target = frame_name(&front.scan.frame_id);
+            self.blocked_on = None;
             if !force {
                 // A link whose last sample is before the scan will be
                 // completed by a later one: wait, without a full lookup
-                // that would only build its error (most transform messages
-                // find the front scan waiting for `map → odom`).
-                let waits = self
+                // that would only build its error; and until that link
+                // gets a sample, or the tree changes, do not ask again.
+                let extrapolation = self.tf.max_extrapolation_ns;
+                if let Some((_, child)) = self
                     .tf
-                    .chain_end_ns(fixed, target)
-                    .is_some_and(|end| end.saturating_add(self.tf.max_extrapolation_ns) < stamp);
-                if waits {
+                    .chain_end(fixed, target)
+                    .filter(|(end, _)| end.saturating_add(extrapolation) < stamp)
+                {
+                    self.blocked_on = Some((child.to_string(), self.tf.shape()));
                     break;
                 }
             }
@@ -743,6 +756,22 @@ impl McapScanReader {
             match decoded {
                 Err(e) => self.ready.push_back(Err(e)),
                 Ok(Decoded::Nothing) => {}
+                Ok(Decoded::TransformsInPlace { is_static, payload }) => {
+                    let shape = self.tf.shape();
+                    let transforms = TfInPlace::new(payload)
+                        .into_iter()
+                        .flatten()
+                        .flatten()
+                        .map(|t| (t.parent, t.child, t.stamp_ns, t.transform));
+                    let (latest, unblocks) = add_transforms(
+                        &mut self.tf,
+                        &mut self.stats,
+                        self.blocked_on.as_ref(),
+                        is_static,
+                        transforms,
+                    );
+                    self.after_transforms(shape, latest, unblocks);
+                }
                 Ok(Decoded::Transforms {
                     is_static,
                     transforms,
@@ -752,30 +781,16 @@ impl McapScanReader {
                         self.ready.push_back(Err(e));
                     }
                     let shape = self.tf.shape();
-                    let mut latest = 0;
-                    for (parent, child, stamp, tr) in transforms {
-                        self.stats.transforms += 1;
-                        let (parent, child) = (frame_name(&parent), frame_name(&child));
-                        if is_static {
-                            self.tf.set_static(parent, child, tr);
-                        } else {
-                            latest = latest.max(stamp);
-                            self.tf.set_dynamic(parent, child, stamp, tr);
-                        }
-                    }
-                    // The waiting scans can only be completed by a new
-                    // shape or a sample at or after the oldest of them
-                    // (most `/tf` messages are neither while `map → odom`
-                    // is awaited): then only is the tree asked.
-                    let reach = latest.saturating_add(self.tf.max_extrapolation_ns);
-                    if self.tf.shape() != shape
-                        || self
-                            .pending
-                            .front()
-                            .is_some_and(|p| reach >= p.scan.stamp_ns)
-                    {
-                        self.release_from_tree(false);
-                    }
+                    let (latest, unblocks) = add_transforms(
+                        &mut self.tf,
+                        &mut self.stats,
+                        self.blocked_on.as_ref(),
+                        is_static,
+                        transforms
+                            .iter()
+                            .map(|(p, c, t, tr)| (p.as_str(), c.as_str(), *t, *tr)),
+                    );
+                    self.after_transforms(shape, latest, unblocks);
                 }
                 Ok(Decoded::Pose(pose)) => {
                     self.stats.poses += 1;
@@ -808,7 +823,10 @@ impl McapScanReader {
                     }
                     self.pending.push_back(PendingScan { log_time, scan });
                     if !self.pose_mode {
-                        self.release_from_tree(false);
+                        // Behind a blocked scan a new one waits as well.
+                        if self.blocked_on.is_none() {
+                            self.release_from_tree(false);
+                        }
                         if self.pending.len() > MAX_PENDING_TF_SCANS {
                             self.release_oldest_from_tree();
                         }
@@ -820,6 +838,29 @@ impl McapScanReader {
         }
         if self.finished && self.ready.is_empty() {
             self.flush_pending();
+        }
+    }
+
+    /// After transforms went into the tree (`shape` its shape before,
+    /// `latest` their latest stamp, `unblocks` one was of the blocking
+    /// link): the waiting scans can only be completed by a new shape, or by
+    /// a sample of the blocking link at or after the oldest of them (most
+    /// `/tf` messages are neither while `map → odom` is awaited): then only
+    /// is the tree asked.
+    fn after_transforms(&mut self, shape: u64, latest: u64, unblocks: bool) {
+        let reach = latest.saturating_add(self.tf.max_extrapolation_ns);
+        let reshaped = self
+            .blocked_on
+            .as_ref()
+            .map_or(self.tf.shape() != shape, |(_, s)| *s != self.tf.shape());
+        if reshaped
+            || (unblocks
+                && self
+                    .pending
+                    .front()
+                    .is_some_and(|p| reach >= p.scan.stamp_ns))
+        {
+            self.release_from_tree(false);
         }
     }
 
@@ -846,6 +887,146 @@ impl McapScanReader {
                 break;
             }
         }
+    }
+}
+
+/// Puts `transforms` (parent, child, stamp, transform) in the tree: their
+/// latest dynamic stamp, and whether one was of the link of child frame
+/// `blocked` (any, when none is).
+fn add_transforms<'s>(
+    tf: &mut TfBuffer,
+    stats: &mut ReadStats,
+    blocked: Option<&(String, u64)>,
+    is_static: bool,
+    transforms: impl Iterator<Item = (&'s str, &'s str, u64, Transform3)>,
+) -> (u64, bool) {
+    let (mut latest, mut unblocks) = (0, blocked.is_none());
+    for (parent, child, stamp, tr) in transforms {
+        stats.transforms += 1;
+        let (parent, child) = (frame_name(parent), frame_name(child));
+        if is_static {
+            tf.set_static(parent, child, tr);
+        } else {
+            latest = latest.max(stamp);
+            unblocks |= blocked.is_some_and(|(c, _)| c == child);
+            tf.set_dynamic(parent, child, stamp, tr);
+        }
+    }
+    (latest, unblocks)
+}
+
+/// One transform of a `TFMessage` read in place.
+struct RawTransform<'a> {
+    parent: &'a str,
+    child: &'a str,
+    stamp_ns: u64,
+    /// Normalised, as the full decoder leaves it.
+    transform: Transform3,
+}
+
+/// The transforms of a little-endian CDR `TFMessage`, read in place: each
+/// `Some` when it parses and is usable (a rotation, finite, a stamp after
+/// the epoch), else `None`, and the message is left to the full decoder,
+/// which accepts and describes as before.
+struct TfInPlace<'a> {
+    /// The CDR body (after the 4-byte encapsulation header): alignment is
+    /// counted from its start, as the full decoder counts it.
+    body: &'a [u8],
+    pos: usize,
+    left: u32,
+}
+
+impl<'a> TfInPlace<'a> {
+    fn new(payload: &'a [u8]) -> Option<Self> {
+        if payload.len() < 4 || payload[..2] != [0x00, 0x01] {
+            return None;
+        }
+        let mut t = TfInPlace {
+            body: &payload[4..],
+            pos: 0,
+            left: 0,
+        };
+        t.left = t.u32()?;
+        Some(t)
+    }
+
+    fn take(&mut self, align: usize, n: usize) -> Option<&'a [u8]> {
+        let start = self.pos.checked_next_multiple_of(align)?;
+        let out = self.body.get(start..start.checked_add(n)?)?;
+        self.pos = start + n;
+        Some(out)
+    }
+
+    fn u32(&mut self) -> Option<u32> {
+        Some(u32::from_le_bytes(self.take(4, 4)?.try_into().ok()?))
+    }
+
+    fn f64(&mut self) -> Option<f64> {
+        Some(f64::from_le_bytes(self.take(8, 8)?.try_into().ok()?))
+    }
+
+    fn str(&mut self) -> Option<&'a str> {
+        let n = self.u32()? as usize;
+        // The length counts the NUL terminator; a string without one is the
+        // full decoder's to accept.
+        let (&nul, text) = self.take(1, n)?.split_last()?;
+        if nul != 0 {
+            return None;
+        }
+        std::str::from_utf8(text).ok()
+    }
+
+    fn one(&mut self) -> Option<RawTransform<'a>> {
+        let sec = self.u32()? as i32;
+        let nanosec = self.u32()?;
+        let parent = self.str()?;
+        let child = self.str()?;
+        let mut v = [0f64; 7];
+        for x in &mut v {
+            *x = self.f64()?;
+        }
+        let q = ros2::Quaternion {
+            x: v[3],
+            y: v[4],
+            z: v[5],
+            w: v[6],
+        };
+        let transform = Transform3 {
+            translation: [v[0], v[1], v[2]],
+            rotation: [v[3], v[4], v[5], v[6]],
+        };
+        if quaternion_problem(&q).is_some() || !transform.is_finite() {
+            return None;
+        }
+        let stamp_ns = ros2::Time { sec, nanosec }.to_ns()?;
+        // Normalised as the full decoder does (tf2 accepts a norm off 1 by up to 1 %).
+        let n = (q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w).sqrt();
+        Some(RawTransform {
+            parent,
+            child,
+            stamp_ns,
+            transform: Transform3 {
+                rotation: transform.rotation.map(|v| v / n),
+                ..transform
+            },
+        })
+    }
+}
+
+impl<'a> Iterator for TfInPlace<'a> {
+    type Item = Option<RawTransform<'a>>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.left == 0 {
+            return None;
+        }
+        self.left -= 1;
+        let one = self.one();
+        if one.is_none() {
+            // Nothing is read after a transform that does not parse.
+            self.left = 0;
+        }
+        Some(one)
     }
 }
 
@@ -918,15 +1099,15 @@ pub fn quaternion_problem(q: &ros2::Quaternion) -> Option<String> {
     None
 }
 
-fn decode(
+fn decode<'a>(
     channel: &ChannelState,
     index: u64,
     log_time: u64,
-    payload: &[u8],
+    payload: &'a [u8],
     laser_frame: &str,
     pose_mode: bool,
     path: &Path,
-) -> Result<Decoded, RecordingError> {
+) -> Result<Decoded<'a>, RecordingError> {
     let decode_error = |problem: String| RecordingError::Decode {
         path: path.to_path_buf(),
         topic: channel.topic.clone(),
@@ -983,6 +1164,12 @@ fn decode(
         }
         Kind::TfStatic if pose_mode => Ok(Decoded::Nothing),
         Kind::Tf | Kind::TfStatic if !pose_mode => {
+            let is_static = channel.kind == Kind::TfStatic;
+            if TfInPlace::new(payload).is_some_and(|mut t| t.all(|t| t.is_some())) {
+                return Ok(Decoded::TransformsInPlace { is_static, payload });
+            }
+            // Anything else (big-endian, a bad transform, a cut message):
+            // decoded in full, and described.
             let msg: TfMessage = ros2::from_cdr(payload).map_err(decode_error)?;
             let mut problem = None;
             let mut transforms = Vec::with_capacity(msg.transforms.len());
@@ -1223,4 +1410,85 @@ pub fn read_json_channel(
             log_time_ns: log_time,
             problem: e.to_string(),
         })
+}
+
+#[cfg(test)]
+mod in_place_tests {
+    use super::*;
+    use crate::mcap_io::ros2::{Header, Quaternion, Time, Transform, TransformStamped, Vector3};
+
+    fn stamped(parent: &str, child: &str, sec: i32, q: Quaternion) -> TransformStamped {
+        TransformStamped {
+            header: Header {
+                stamp: Time { sec, nanosec: 7 },
+                frame_id: parent.into(),
+            },
+            child_frame_id: child.into(),
+            transform: Transform {
+                translation: Vector3 {
+                    x: 1.5,
+                    y: -2.0,
+                    z: 0.25,
+                },
+                rotation: q,
+            },
+        }
+    }
+
+    /// The in-place reader gives what the full decoder gives, and leaves
+    /// what it cannot use (a bad rotation, a cut message) to it.
+    #[test]
+    fn tf_in_place_reads_as_the_full_decoder_and_leaves_the_rest() {
+        let q = Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.6,
+            w: 0.805,
+        };
+        let msg = TfMessage {
+            transforms: vec![
+                stamped("/map", "odom", 10, q),
+                stamped("odom", "a_longer_frame_name", 11, Quaternion::from_yaw(0.3)),
+                stamped("", "x", 0, Quaternion::from_yaw(-2.0)),
+            ],
+        };
+        let payload = ros2::to_cdr(&msg, 256).unwrap();
+        let fast: Vec<_> = TfInPlace::new(&payload)
+            .unwrap()
+            .map(|t| t.expect("usable"))
+            .collect();
+        assert_eq!(fast.len(), 3);
+        for (f, m) in fast.iter().zip(&msg.transforms) {
+            assert_eq!(f.parent, m.header.frame_id);
+            assert_eq!(f.child, m.child_frame_id);
+            assert_eq!(Some(f.stamp_ns), m.header.stamp.to_ns());
+            let r = m.transform.rotation;
+            let n = (r.x * r.x + r.y * r.y + r.z * r.z + r.w * r.w).sqrt();
+            assert_eq!(f.transform.rotation, [r.x / n, r.y / n, r.z / n, r.w / n]);
+            assert_eq!(f.transform.translation, [1.5, -2.0, 0.25]);
+        }
+        // Cut anywhere: never more than a prefix, and no panic.
+        for cut in 0..payload.len() {
+            if let Some(t) = TfInPlace::new(&payload[..cut]) {
+                let parsed: Vec<_> = t.collect();
+                assert!(parsed.last().is_none_or(|l| l.is_none()), "cut {cut}");
+            }
+        }
+        // A zero quaternion is not a rotation: the full decoder describes it.
+        let bad = TfMessage {
+            transforms: vec![stamped(
+                "map",
+                "odom",
+                1,
+                Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.0,
+                    w: 0.0,
+                },
+            )],
+        };
+        let payload = ros2::to_cdr(&bad, 256).unwrap();
+        assert!(TfInPlace::new(&payload).unwrap().any(|t| t.is_none()));
+    }
 }
