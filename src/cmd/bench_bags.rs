@@ -10,7 +10,7 @@
 //!   same scans posed from `/pose` and from a full TF tree, alternating.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, ExitCode, Stdio};
+use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{bail, Context};
@@ -37,22 +37,6 @@ pub struct BigArgs {
     #[arg(long)]
     pub markdown: Option<PathBuf>,
 }
-
-const MANIFEST: &str = r#"# lintel bench big-recording: the scan reader and one consumer.
-[graph]
-name = "bench-big-recording"
-
-[[node]]
-id = "scan-reader"
-service = "scan-reader"
-args = ["--recording", "placeholder.mcap"]
-outputs = { scans = "scans" }
-
-[[node]]
-id = "segmenter"
-service = "segmenter"
-inputs = { scans = "scan-reader/scans" }
-"#;
 
 /// A sweep of `beams` over 270° from the middle of a 20 m × 12 m room.
 fn sweep(beams: usize) -> Vec<f32> {
@@ -105,7 +89,6 @@ fn write_big(
 }
 
 pub fn run_big(a: BigArgs) -> anyhow::Result<ExitCode> {
-    let exe = std::env::current_exe().context("locating the lintel executable")?;
     let tmp = match &a.dir {
         Some(d) => {
             let d = d.join(format!("lintel-bench-big-{}", std::process::id()));
@@ -114,8 +97,6 @@ pub fn run_big(a: BigArgs) -> anyhow::Result<ExitCode> {
         }
         None => super::bench::tempdir()?,
     };
-    let manifest = tmp.join("big.toml");
-    std::fs::write(&manifest, MANIFEST)?;
     let compression = if a.zstd {
         McapCompression::Zstd
     } else {
@@ -135,39 +116,17 @@ pub fn run_big(a: BigArgs) -> anyhow::Result<ExitCode> {
             compression,
         )?;
         let size = std::fs::metadata(&path)?.len();
-        let out = tmp.join(format!("run-{gib}"));
         eprintln!("big-recording: replaying its {n} scans...");
-        let t = Instant::now();
-        let o = Command::new(&exe)
-            .arg("run")
-            .arg("--manifest")
-            .arg(&manifest)
-            .arg("--recording")
-            .arg(&path)
-            .args(["--rate", "0", "-q", "--out"])
-            .arg(&out)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .output()
-            .context("running lintel run")?;
-        let wall = t.elapsed().as_secs_f64();
+        let r = super::bench_reader::replay_through_reader(
+            &tmp,
+            &path,
+            &["--rate", "0"],
+            &tmp.join(format!("run-{gib}")),
+            &format!("{gib} GiB"),
+        );
         let _ = std::fs::remove_file(&path);
-        if !o.status.success() {
-            bail!(
-                "the replay of {gib} GiB failed with {}: {}",
-                o.status,
-                String::from_utf8_lossy(&o.stderr).trim()
-            );
-        }
-        let stats = super::bench::read_run_stats(&out.join("latest"))?;
-        let reader = stats
-            .iter()
-            .find(|s| s.instance_id == "scan-reader")
-            .context("no stats of the scan reader")?;
-        let sent = reader.counters.get("scans").copied().unwrap_or(0);
-        rows.push((size, n, sent, reader.max_rss_kib, wall));
-        let _ = std::fs::remove_dir_all(&out);
+        let r = r?;
+        rows.push((size, n, r.sent, r.max_rss_kib, r.wall_s));
     }
     let mut t = format!(
         "The scan reader's peak RSS replaying simulated MCAP recordings of growing size ({} beams a scan, {} chunks, written by lintel's writer), `--rate 0`, scan reader → segmenter\n\n",

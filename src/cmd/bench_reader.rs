@@ -25,7 +25,7 @@ pub struct ReaderArgs {
     pub markdown: Option<PathBuf>,
 }
 
-const MANIFEST: &str = r#"# lintel bench reader: the scan reader and one consumer.
+const MANIFEST: &str = r#"# lintel bench reader / big-recording: the scan reader and one consumer.
 [graph]
 name = "bench-reader"
 
@@ -40,6 +40,68 @@ id = "segmenter"
 service = "segmenter"
 inputs = { scans = "scan-reader/scans" }
 "#;
+
+/// What one replay of a recording through [`MANIFEST`]'s graph measured.
+pub struct ReaderReplay {
+    /// Scans the scan reader sent.
+    pub sent: u64,
+    /// The scan-reader process's peak resident memory.
+    pub max_rss_kib: u64,
+    pub wall_s: f64,
+}
+
+/// Replays `recording` through the scan reader and one consumer
+/// (`lintel run --manifest MANIFEST`, `extra` flags) into `out`, and reads
+/// the scan reader's own figures from the run's stats; `what` names the
+/// replay in an error. The run directory is removed afterwards.
+pub fn replay_through_reader(
+    tmp: &Path,
+    recording: &Path,
+    extra: &[&str],
+    out: &Path,
+    what: &str,
+) -> anyhow::Result<ReaderReplay> {
+    let exe = std::env::current_exe().context("locating the lintel executable")?;
+    let manifest = tmp.join("reader.toml");
+    if !manifest.is_file() {
+        std::fs::write(&manifest, MANIFEST)?;
+    }
+    let t = Instant::now();
+    let o = Command::new(&exe)
+        .arg("run")
+        .arg("--manifest")
+        .arg(&manifest)
+        .arg("--recording")
+        .arg(recording)
+        .args(extra)
+        .args(["-q", "--out"])
+        .arg(out)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .output()
+        .context("running lintel run")?;
+    let wall_s = t.elapsed().as_secs_f64();
+    if !o.status.success() {
+        bail!(
+            "the replay of {what} failed with {}: {}",
+            o.status,
+            String::from_utf8_lossy(&o.stderr).trim()
+        );
+    }
+    let stats = super::bench::read_run_stats(&out.join("latest"))?;
+    let reader = stats
+        .iter()
+        .find(|s| s.instance_id == "scan-reader")
+        .context("no stats of the scan reader")?;
+    let r = ReaderReplay {
+        sent: reader.counters.get("scans").copied().unwrap_or(0),
+        max_rss_kib: reader.max_rss_kib,
+        wall_s,
+    };
+    let _ = std::fs::remove_dir_all(out);
+    Ok(r)
+}
 
 /// Writes a gzipped log of `scans` FLASER scans: the source's lines again
 /// and again (its PARAM lines once, first).
@@ -72,48 +134,22 @@ fn repeated_log(source: &Path, scans: usize, out: &Path) -> anyhow::Result<()> {
 }
 
 pub fn run_reader(a: ReaderArgs) -> anyhow::Result<ExitCode> {
-    let exe = std::env::current_exe().context("locating the lintel executable")?;
     let tmp = super::bench::tempdir()?;
-    let manifest = tmp.join("reader.toml");
-    std::fs::write(&manifest, MANIFEST)?;
     let mut rows = Vec::new();
     for &n in &a.scans {
         let log = tmp.join(format!("repeated-{n}.log.gz"));
         eprintln!("reader: writing a log of {n} scans...");
         repeated_log(&a.log, n, &log)?;
         let gz_bytes = std::fs::metadata(&log)?.len();
-        let out = tmp.join(format!("run-{n}"));
         eprintln!("reader: replaying it...");
-        let t = Instant::now();
-        let o = Command::new(&exe)
-            .arg("run")
-            .arg("--manifest")
-            .arg(&manifest)
-            .arg("--recording")
-            .arg(&log)
-            .args(["-q", "--out"])
-            .arg(&out)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .output()
-            .context("running lintel run")?;
-        let wall = t.elapsed().as_secs_f64();
-        if !o.status.success() {
-            bail!(
-                "the replay of {n} scans failed with {}: {}",
-                o.status,
-                String::from_utf8_lossy(&o.stderr).trim()
-            );
-        }
-        let stats = super::bench::read_run_stats(&out.join("latest"))?;
-        let reader = stats
-            .iter()
-            .find(|s| s.instance_id == "scan-reader")
-            .context("no stats of the scan reader")?;
-        let sent = reader.counters.get("scans").copied().unwrap_or(0);
-        rows.push((n, gz_bytes, sent, reader.max_rss_kib, wall));
-        let _ = std::fs::remove_dir_all(&out);
+        let r = replay_through_reader(
+            &tmp,
+            &log,
+            &[],
+            &tmp.join(format!("run-{n}")),
+            &format!("{n} scans"),
+        )?;
+        rows.push((n, gz_bytes, r.sent, r.max_rss_kib, r.wall_s));
         let _ = std::fs::remove_file(&log);
     }
     let mut t = format!(
