@@ -49,19 +49,7 @@ fn transform(parent: &str, child: &str, t: u64, tr: Transform3) -> TransformStam
             frame_id: parent.into(),
         },
         child_frame_id: child.into(),
-        transform: ros2::Transform {
-            translation: ros2::Vector3 {
-                x: tr.translation[0],
-                y: tr.translation[1],
-                z: tr.translation[2],
-            },
-            rotation: ros2::Quaternion {
-                x: tr.rotation[0],
-                y: tr.rotation[1],
-                z: tr.rotation[2],
-                w: tr.rotation[3],
-            },
-        },
+        transform: tr.into(),
     }
 }
 

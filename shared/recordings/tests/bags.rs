@@ -80,23 +80,13 @@ fn pose(t: u64) -> Msg {
 }
 
 fn transform(parent: &str, child: &str, t: u64, tr: Transform3) -> TransformStamped {
-    let [x, y, z] = tr.translation;
-    let [qx, qy, qz, qw] = tr.rotation;
     TransformStamped {
         header: Header {
             stamp: stamp(t),
             frame_id: parent.into(),
         },
         child_frame_id: child.into(),
-        transform: ros2::Transform {
-            translation: ros2::Vector3 { x, y, z },
-            rotation: Quaternion {
-                x: qx,
-                y: qy,
-                z: qz,
-                w: qw,
-            },
-        },
+        transform: tr.into(),
     }
 }
 

@@ -220,6 +220,22 @@ pub struct Transform {
     pub rotation: Quaternion,
 }
 
+impl From<crate::tf::Transform3> for Transform {
+    fn from(t: crate::tf::Transform3) -> Self {
+        let [x, y, z] = t.translation;
+        let [qx, qy, qz, qw] = t.rotation;
+        Transform {
+            translation: Vector3 { x, y, z },
+            rotation: Quaternion {
+                x: qx,
+                y: qy,
+                z: qz,
+                w: qw,
+            },
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TransformStamped {
     pub header: Header,

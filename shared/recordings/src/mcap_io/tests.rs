@@ -785,19 +785,7 @@ fn tf_msg(links: &[(&str, &str, u64, Transform3)]) -> Vec<u8> {
                     frame_id: parent.to_string(),
                 },
                 child_frame_id: child.to_string(),
-                transform: ros2::Transform {
-                    translation: ros2::Vector3 {
-                        x: tr.translation[0],
-                        y: tr.translation[1],
-                        z: tr.translation[2],
-                    },
-                    rotation: ros2::Quaternion {
-                        x: tr.rotation[0],
-                        y: tr.rotation[1],
-                        z: tr.rotation[2],
-                        w: tr.rotation[3],
-                    },
-                },
+                transform: (*tr).into(),
             })
             .collect(),
     };

@@ -329,23 +329,13 @@ impl McapRecordingWriter {
                     "transform stamp {stamp_ns} ns does not fit a ROS 2 time (int32 seconds)"
                 ))
             })?;
-            let [x, y, z] = t.translation;
-            let [qx, qy, qz, qw] = t.rotation;
             list.push(ros2::TransformStamped {
                 header: Header {
                     stamp,
                     frame_id: parent.to_string(),
                 },
                 child_frame_id: child.to_string(),
-                transform: ros2::Transform {
-                    translation: ros2::Vector3 { x, y, z },
-                    rotation: Quaternion {
-                        x: qx,
-                        y: qy,
-                        z: qz,
-                        w: qw,
-                    },
-                },
+                transform: (*t).into(),
             });
         }
         let payload = ros2::to_cdr(
