@@ -305,7 +305,8 @@ fn ground_partitions(
     let mut variables = 0;
     for p in &plan.partitions {
         let decoded = decode(&partition_records(&records, &index, &p.core, &p.halo));
-        // Exactly as the map worker grounds it.
+        // As the map worker grounds it, with every observed variable kept
+        // (the worker folds the observed leaves into factors: the same MAP).
         let g = labelling::classify::ground_map(&onto, &decoded.geometry(), &decoded.features)
             .with_context(|| format!("grounding {} over partition {}", model.display(), p.id))?;
         let net = if g.network.is_credal() && !credal {

@@ -17,6 +17,23 @@ pub const MAX_DETERMINISTIC_PARENTS: usize = 4;
 /// Limit on the parents of a CPT variable.
 pub const MAX_CPT_PARENTS: usize = 10;
 
+/// How to ground.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct GroundOptions {
+    /// Fold every observed leaf into a factor over its parents: the CPT's
+    /// slice at the observed value, with no variable, no evidence and no
+    /// entry in `node_vars`. A leaf is a node no other node's assessment,
+    /// definition or inclusion mentions (a feature, or a relation between
+    /// two segments' types). MAP, its log-probability and the max-marginals
+    /// of the hidden variables are those of the full network, which the
+    /// solver would reduce in the same way; the map workers ground millions
+    /// of such leaves, so not creating them is most of their grounding
+    /// time. The network is then one of potentials
+    /// ([`NetworkKind::Markov`]): it is applied to precise models only, and
+    /// a credal model is grounded whole.
+    pub absorb_observed_leaves: bool,
+}
+
 /// A grounded network, its evidence, and where every ground atom lives.
 #[derive(Debug, Clone)]
 pub struct GroundNetwork {
@@ -149,6 +166,77 @@ struct Grounder<'a> {
     aux: usize,
     /// CPT by [`cpt_shape`].
     cpt_cache: IdMap<Vec<u64>, Table>,
+    /// Scratch space for [`cpt_shape`]'s key (one per ground node otherwise).
+    shape_key: Vec<u64>,
+    /// Per node, its [`slots`] (computed on first use; `None` inside: the
+    /// node has no template and is always grounded in full).
+    templates: Vec<Option<Option<Vec<Slot>>>>,
+    /// CPT by node and the order of its slots' variables.
+    template_tables: IdMap<(NodeId, u64), Table>,
+}
+
+/// An atom a node's conditions read: `node` at the individual reached from
+/// the node's own by following `path`, a chain of observed functional roles.
+type Slot = (Vec<RoleId>, NodeId);
+
+/// The slots of a node whose conditions read nothing else, in first-seen
+/// order; `None` when the node must be grounded in full (a definition,
+/// inclusions, a role that is not observed and functional, a quantifier
+/// whose filler is not a single atom, or too many slots).
+///
+/// Such a node's CPT at an individual depends only on the order of its
+/// slots' variables (grounding builds no variable of its own for it: each
+/// quantifier over one filler of a functional role is a test of one
+/// variable), so individuals with the same order share one table and their
+/// conditions need not be grounded again. Pairs' relations and segments'
+/// features are such nodes, and they are most of a map's nodes.
+fn slots(o: &Ontology, id: NodeId) -> Option<Vec<Slot>> {
+    // A concept that grounds to one test of one variable at the end of `path`.
+    fn single(o: &Ontology, c: &Concept, path: &mut Vec<RoleId>, out: &mut Vec<Slot>) -> bool {
+        match c {
+            Concept::Atom { node, .. } => {
+                if !out.iter().any(|(p, n)| p == path && n == node) {
+                    out.push((path.clone(), *node));
+                }
+                true
+            }
+            Concept::Not(b) => single(o, b, path, out),
+            Concept::Exists(r, b) | Concept::Forall(r, b) => {
+                let role = &o.roles[*r];
+                if !(role.observed && role.functional) {
+                    return false;
+                }
+                path.push(*r);
+                let ok = single(o, b, path, out);
+                path.pop();
+                ok
+            }
+            _ => false,
+        }
+    }
+    // Boolean combinations of such concepts (they make no variables).
+    fn walk(o: &Ontology, c: &Concept, out: &mut Vec<Slot>) -> bool {
+        match c {
+            Concept::Top | Concept::Bottom => true,
+            Concept::And(bs) | Concept::Or(bs) => bs.iter().all(|b| walk(o, b, out)),
+            Concept::Not(b) => walk(o, b, out),
+            _ => single(o, c, &mut Vec::new(), out),
+        }
+    }
+    let node = &o.nodes[id];
+    if node.definition.is_some() || !node.inclusions.is_empty() {
+        return None;
+    }
+    let mut out = Vec::new();
+    for row in &node.rows {
+        if let Some(c) = &row.condition {
+            if !walk(o, c, &mut out) {
+                return None;
+            }
+        }
+    }
+    // Positions are packed 4 bits each into the key; more would also need reduce.
+    (out.len() <= MAX_CPT_PARENTS.min(15)).then_some(out)
 }
 
 /// What a node's CPT at one individual depends on: the node, its parents'
@@ -160,7 +248,8 @@ fn cpt_shape(
     cards: &[usize],
     conds: &[Option<G>],
     incl: &G,
-) -> Vec<u64> {
+    key: &mut Vec<u64>,
+) {
     fn encode(g: &G, parents: &[VarId], out: &mut Vec<u64>) {
         match g {
             G::Const(b) => out.extend([0, *b as u64]),
@@ -176,16 +265,16 @@ fn cpt_shape(
             }
         }
     }
-    let mut key = vec![id as u64, cards.len() as u64];
+    key.clear();
+    key.extend([id as u64, cards.len() as u64]);
     key.extend(cards.iter().map(|&c| c as u64));
     for c in conds {
         match c {
             None => key.push(4),
-            Some(g) => encode(g, parents, &mut key),
+            Some(g) => encode(g, parents, key),
         }
     }
-    encode(incl, parents, &mut key);
-    key
+    encode(incl, parents, key);
 }
 
 /// Enumerates configurations of `cards` with the last position fastest (UAI order).
@@ -364,17 +453,34 @@ impl Grounder<'_> {
         }
     }
 
-    fn ground_node(&mut self, id: NodeId, x: IndividualId) -> Result<(), GroundError> {
+    /// Grounds `id` at `x`: its variable, or with `absorb` (the node's
+    /// observed value at `x`) a factor over its parents only and `None`.
+    fn ground_node(
+        &mut self,
+        id: NodeId,
+        x: IndividualId,
+        absorb: Option<usize>,
+    ) -> Result<Option<VarId>, GroundError> {
         let node = &self.o.nodes[id];
-        let name = format!("{}({})", node.name, self.ind(x));
+        // Names only for the variables made (reduce's chains name theirs from it).
+        let abox = self.abox;
+        let name = || format!("{}({})", node.name, abox.individuals[x].name);
         if let Some((d, _)) = &node.definition {
+            let name = name();
             let g = self.ground(d, x);
             let g = self.reduce(g, &name);
             let v = self.deterministic(name, &g);
             self.node_vars.insert((id, x), v);
-            return Ok(());
+            return Ok(Some(v));
         }
         let k = node.cardinality();
+        let templated = self.template_key(id, x);
+        if let Some((parents, key)) = &templated {
+            if let Some(t) = self.template_tables.get(key) {
+                let table = t.clone();
+                return Ok(self.emit(id, x, parents.clone(), table, k, absorb));
+            }
+        }
         let mut conds: Vec<Option<G>> = Vec::new();
         for row in &node.rows {
             if row.probs.contains(&Prob::Learn) {
@@ -398,6 +504,7 @@ impl Grounder<'_> {
             v.len()
         };
         if count(&conds, &incl) > MAX_CPT_PARENTS {
+            let name = name();
             for c in conds.iter_mut().flatten() {
                 if c.var_list().len() > 1 {
                     let g = self.reduce(c.clone(), &name);
@@ -427,9 +534,12 @@ impl Grounder<'_> {
         let cards: Vec<usize> = parents.iter().map(|&v| self.card(v)).collect();
         // Individuals of one node whose conditions have the same shape over
         // their parents (every pair's `Neighbour`, say) share one table.
-        let shape = cpt_shape(id, &parents, &cards, &conds, &incl);
-        let table = if let Some(t) = self.cpt_cache.get(&shape) {
-            t.clone()
+        let mut shape = std::mem::take(&mut self.shape_key);
+        cpt_shape(id, &parents, &cards, &conds, &incl, &mut shape);
+        let cached = self.cpt_cache.get(shape.as_slice()).cloned();
+        self.shape_key = shape;
+        let table = if let Some(t) = cached {
+            t
         } else {
             let default = node.rows.iter().position(|r| r.condition.is_none());
             let mut lower = Vec::new();
@@ -505,20 +615,116 @@ impl Grounder<'_> {
             } else {
                 Table::Interval { lower, upper }
             };
-            self.cpt_cache.insert(shape, table.clone());
+            self.cpt_cache.insert(self.shape_key.clone(), table.clone());
             table
         };
+        if let Some((slot_parents, key)) = templated {
+            // The template's variables are the full grounding's (checked,
+            // as a guard); individuals with this order of them share the table.
+            if slot_parents == parents {
+                self.template_tables.insert(key, table.clone());
+            }
+        }
+        Ok(self.emit(id, x, parents, table, k, absorb))
+    }
+
+    /// The variables of `id`'s slots at `x`, sorted, and the table key of
+    /// their order; `None` when the node has no template or a slot cannot
+    /// be followed at `x` (a role without its one filler).
+    fn template_key(&mut self, id: NodeId, x: IndividualId) -> Option<(Vec<VarId>, (NodeId, u64))> {
+        if self.templates[id].is_none() {
+            self.templates[id] = Some(slots(self.o, id));
+        }
+        let slots = self.templates[id].as_ref().unwrap().as_ref()?;
+        let mut vars = Vec::with_capacity(slots.len());
+        for (path, node) in slots {
+            let mut y = x;
+            for &r in path {
+                match self.facts.successors(r, y) {
+                    [only] => y = *only,
+                    _ => return None,
+                }
+            }
+            vars.push(*self.node_vars.get(&(*node, y))?);
+        }
+        let mut parents = vars.clone();
+        parents.sort_unstable();
+        parents.dedup();
+        if parents.len() != vars.len() {
+            return None; // two slots on one variable: the full grounding merges them
+        }
+        let order = vars.iter().fold(0u64, |acc, v| {
+            acc << 4 | parents.binary_search(v).expect("a slot's variable") as u64
+        });
+        Some((parents, (id, order)))
+    }
+
+    /// `id` at `x` with its CPT over `parents`: a variable, or with
+    /// `absorb` the CPT's slice at that value and no variable.
+    fn emit(
+        &mut self,
+        id: NodeId,
+        x: IndividualId,
+        parents: Vec<VarId>,
+        table: Table,
+        k: usize,
+        absorb: Option<usize>,
+    ) -> Option<VarId> {
+        if let (Some(val), Table::Point(t)) = (absorb, &table) {
+            // The child is last in the table's order: its value `val` is
+            // every k-th entry from `val`.
+            let slice: Vec<f64> = t.iter().skip(val).step_by(k).copied().collect();
+            self.net.add_factor(parents, Table::Point(slice));
+            return None;
+        }
+        let name = format!("{}({})", self.o.nodes[id].name, self.ind(x));
         let v = self.net.add_variable(name, k);
         let mut scope = parents;
         scope.push(v);
         self.net.add_factor(scope, table);
         self.node_vars.insert((id, x), v);
-        Ok(())
+        Some(v)
     }
 }
 
 /// Grounds `onto` over the individuals of `abox` (see the module docs).
 pub fn ground_ontology(onto: &Ontology, abox: &ABox) -> Result<GroundNetwork, GroundError> {
+    ground_ontology_with(onto, abox, &GroundOptions::default())
+}
+
+/// The nodes no other node's assessments, definition or inclusions mention.
+fn leaf_nodes(onto: &Ontology) -> Vec<bool> {
+    let mut leaf = vec![true; onto.nodes.len()];
+    let mut seen = Vec::new();
+    for (id, n) in onto.nodes.iter().enumerate() {
+        seen.clear();
+        n.definition.iter().for_each(|(c, _)| c.nodes(&mut seen));
+        n.inclusions.iter().for_each(|(c, _)| c.nodes(&mut seen));
+        n.rows
+            .iter()
+            .filter_map(|r| r.condition.as_ref())
+            .for_each(|c| c.nodes(&mut seen));
+        for &m in &seen {
+            if m != id {
+                leaf[m] = false;
+            }
+        }
+    }
+    leaf
+}
+
+/// [`ground_ontology`] with options.
+pub fn ground_ontology_with(
+    onto: &Ontology,
+    abox: &ABox,
+    opts: &GroundOptions,
+) -> Result<GroundNetwork, GroundError> {
+    let absorb = opts.absorb_observed_leaves && !onto.is_credal();
+    let leaf = if absorb {
+        leaf_nodes(onto)
+    } else {
+        vec![false; onto.nodes.len()]
+    };
     let facts = resolve_facts(onto, abox)?;
     let mut g = Grounder {
         o: onto,
@@ -533,6 +739,9 @@ pub fn ground_ontology(onto: &Ontology, abox: &ABox) -> Result<GroundNetwork, Gr
         labels: Vec::new(),
         aux: 0,
         cpt_cache: Default::default(),
+        shape_key: Vec::new(),
+        templates: vec![None; onto.nodes.len()],
+        template_tables: IdMap::default(),
     };
     let mut evidence = Evidence::new();
     for (r, role) in onto.roles.iter().enumerate() {
@@ -568,12 +777,19 @@ pub fn ground_ontology(onto: &Ontology, abox: &ABox) -> Result<GroundNetwork, Gr
         }
     }
     for &id in &onto.order {
+        let definition = onto.nodes[id].definition.is_some();
         for x in g.facts.by_sort[onto.nodes[id].sort].clone() {
-            g.ground_node(id, x)?;
-            if let Some(&val) = g.facts.values.get(&(id, x)) {
-                evidence.push((g.node_vars[&(id, x)], val));
+            let value = g.facts.values.get(&(id, x)).copied();
+            let fold = value.filter(|_| leaf[id] && !definition);
+            if let Some(var) = g.ground_node(id, x, fold)? {
+                if let Some(val) = value {
+                    evidence.push((var, val));
+                }
             }
         }
+    }
+    if absorb {
+        g.net.kind = NetworkKind::Markov;
     }
     Ok(GroundNetwork {
         network: g.net,

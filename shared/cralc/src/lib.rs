@@ -27,7 +27,10 @@ pub use abox::{
     ModelReads, RoleAssertion,
 };
 pub use facts::GroundError;
-pub use ground::{ground_ontology, GroundNetwork, MAX_CPT_PARENTS, MAX_DETERMINISTIC_PARENTS};
+pub use ground::{
+    ground_ontology, ground_ontology_with, GroundNetwork, GroundOptions, MAX_CPT_PARENTS,
+    MAX_DETERMINISTIC_PARENTS,
+};
 
 mod learn;
 pub use learn::{choose_bins, learn_parameters, LearnError, LearnOptions, LearnReport, LearnedRow};

@@ -890,3 +890,146 @@ fn a_bad_kernel_is_a_clear_error() {
         "{e}"
     );
 }
+
+/// A model of segment types and an asymmetric relation between the two
+/// segments of a pair, with a feature per segment.
+const PAIR_MODEL: &str = "sort Seg, Pair
+partition T : Seg = {X, Y, Z}
+feature L : Seg from \"len\" bins [1.0, 2.0]
+observed concept R : Pair
+observed functional role fst : Pair -> Seg
+observed functional role snd : Pair -> Seg
+P(T) = (0.5, 0.3, 0.2)
+P(L | X) = (0.2, 0.3, 0.5)
+P(L | Y) = (0.5, 0.3, 0.2)
+P(L | Z) = (0.1, 0.8, 0.1)
+P(R | some fst.X and some snd.Y) = 0.9
+P(R | some fst.Y and some snd.X) = 0.2
+P(R | some fst.Z and not (some snd.Z)) = 0.6
+P(R) = 0.05
+";
+
+/// Segments a..e with lengths, and pairs over them in both orders.
+fn pair_abox() -> (ABox, Vec<(IndividualId, IndividualId, IndividualId)>) {
+    let mut abox = ABox::new();
+    let segs: Vec<IndividualId> = ["a", "b", "c", "d", "e"]
+        .iter()
+        .map(|n| abox.add_individual(*n, "Seg").unwrap())
+        .collect();
+    for (i, &s) in segs.iter().enumerate() {
+        abox.set_attribute("len", s, 0.5 + 0.7 * i as f64);
+    }
+    let mut pairs = Vec::new();
+    for (k, (f, s)) in [(0, 1), (1, 0), (2, 3), (3, 2), (0, 4), (4, 3)]
+        .into_iter()
+        .enumerate()
+    {
+        let p = abox.add_individual(format!("p{k}"), "Pair").unwrap();
+        abox.assert_role("fst", p, segs[f]);
+        abox.assert_role("snd", p, segs[s]);
+        if k % 2 == 0 {
+            abox.assert_concept("R", p, true);
+        }
+        pairs.push((p, segs[f], segs[s]));
+    }
+    (abox, pairs)
+}
+
+#[test]
+fn a_pair_relation_reads_its_segments_in_the_pairs_order_whichever_variable_comes_first() {
+    let o = onto(PAIR_MODEL);
+    let (abox, pairs) = pair_abox();
+    let g = ground_ontology(&o, &abox).unwrap();
+    let (t, r) = (o.node_by_name("T").unwrap(), o.node_by_name("R").unwrap());
+    let want = |i: usize, j: usize| match (i, j) {
+        (0, 1) => 0.9,
+        (1, 0) => 0.2,
+        (2, 0) | (2, 1) => 0.6,
+        _ => 0.05,
+    };
+    for (p, f, s) in pairs {
+        let rv = g.var(r, p).unwrap();
+        let (fv, sv) = (g.var(t, f).unwrap(), g.var(t, s).unwrap());
+        let factor = g
+            .network
+            .factors
+            .iter()
+            .find(|x| x.scope.last() == Some(&rv))
+            .unwrap();
+        let Table::Point(table) = &factor.table else {
+            panic!("a point table")
+        };
+        assert_eq!(factor.scope.len(), 3);
+        for i in 0..3 {
+            for j in 0..3 {
+                let val = |v: VarId| {
+                    if v == fv {
+                        i
+                    } else if v == sv {
+                        j
+                    } else {
+                        1
+                    }
+                };
+                let idx = factor
+                    .scope
+                    .iter()
+                    .fold(0, |acc, &v| acc * if v == rv { 2 } else { 3 } + val(v));
+                assert!(
+                    (table[idx] - want(i, j)).abs() < 1e-12,
+                    "P(R(p) | T(fst) = {i}, T(snd) = {j}) = {}, want {}",
+                    table[idx],
+                    want(i, j)
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn absorbing_observed_leaves_keeps_the_map_labels_and_max_marginals() {
+    let o = onto(PAIR_MODEL);
+    let (abox, _) = pair_abox();
+    let full = ground_ontology(&o, &abox).unwrap();
+    let opts = GroundOptions {
+        absorb_observed_leaves: true,
+    };
+    let folded = ground_ontology_with(&o, &abox, &opts).unwrap();
+    let (t, r, l) = (
+        o.node_by_name("T").unwrap(),
+        o.node_by_name("R").unwrap(),
+        o.node_by_name("L").unwrap(),
+    );
+    // The leaves are factors now: no variables, no evidence.
+    assert!(folded.var(r, abox.individual("p0").unwrap()).is_none());
+    assert!(folded.var(l, 0).is_none());
+    assert_eq!(folded.network.variables.len(), 5);
+    assert!(folded.evidence.is_empty());
+    assert_eq!(full.network.variables.len(), 5 + 5 + 6);
+    let so = inference::SolveOptions::default();
+    let a = inference::solve_map(&full.network, &full.evidence, &so).unwrap();
+    let b = inference::solve_map(&folded.network, &folded.evidence, &so).unwrap();
+    assert!(
+        (a.log_prob - b.log_prob).abs() < 1e-9,
+        "{} vs {}",
+        a.log_prob,
+        b.log_prob
+    );
+    for s in 0..5 {
+        let (va, vb) = (full.var(t, s).unwrap(), folded.var(t, s).unwrap());
+        assert_eq!(a.assignment[va], b.assignment[vb], "segment {s}");
+        for (x, y) in a.max_marginals[va].iter().zip(&b.max_marginals[vb]) {
+            assert!(
+                (x - y).abs() < 1e-9,
+                "segment {s}: {:?} vs {:?}",
+                a.max_marginals[va],
+                b.max_marginals[vb]
+            );
+        }
+    }
+    // A credal model is grounded whole, leaves and all.
+    let credal = onto(&PAIR_MODEL.replace("P(R) = 0.05", "P(R) = [0.01, 0.1]"));
+    let g = ground_ontology_with(&credal, &abox, &opts).unwrap();
+    assert_eq!(g.network.variables.len(), full.network.variables.len());
+    assert!(g.var(r, abox.individual("p0").unwrap()).is_some());
+}

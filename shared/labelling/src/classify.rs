@@ -103,6 +103,23 @@ pub fn ground_map(
     cralc::ground_ontology(onto, &abox).context("grounding the model over the map")
 }
 
+/// [`ground_map`] as the solver needs it: every observed leaf (a feature, a
+/// relation between two segments' types) folded into a factor over its
+/// parents (`cralc::GroundOptions::absorb_observed_leaves`). The same MAP
+/// and max-marginals, without the millions of observed variables a large
+/// map's pairs would otherwise ground.
+pub fn ground_map_for_solving(
+    onto: &Ontology,
+    segments: &[Segment],
+    fm: &FeatureMap,
+) -> Result<cralc::GroundNetwork> {
+    let abox = abox::segment_map_abox_for(onto, segments, fm);
+    let opts = cralc::GroundOptions {
+        absorb_observed_leaves: true,
+    };
+    cralc::ground_ontology_with(onto, &abox, &opts).context("grounding the model over the map")
+}
+
 pub fn classify(
     onto: &Ontology,
     segments: &[Segment],
@@ -124,7 +141,7 @@ pub fn classify_with(
 ) -> Result<Classification> {
     let n = segments.len();
     let t0 = std::time::Instant::now();
-    let g = ground_map(onto, segments, fm)?;
+    let g = ground_map_for_solving(onto, segments, fm)?;
     let ground_ns = t0.elapsed().as_nanos() as u64;
     let t1 = std::time::Instant::now();
     let type_node = onto.node_by_name(abox::TYPE_PARTITION).with_context(|| {

@@ -13,7 +13,7 @@ use inference::{Method, SolveOptions};
 use wire::FeatureRecord;
 
 use crate::classify::partition_labels;
-use crate::classify::{classify, ground_map};
+use crate::classify::{classify, ground_map_for_solving};
 use feature_records::codec::decode;
 use feature_records::Stitcher;
 use feature_records::{partition_records, RecordIndex};
@@ -60,7 +60,7 @@ pub fn compare_stitched_with_whole(
 
     // One solve of the whole map.
     let t0 = Instant::now();
-    let g = ground_map(onto, &geometry, &whole.features)?;
+    let g = ground_map_for_solving(onto, &geometry, &whole.features)?;
     let sol = inference::solve_map(&g.network, &g.evidence, opts).context("whole-map MAP")?;
     let whole_ms = t0.elapsed().as_secs_f64() * 1e3;
     let whole_labels = abox::labels_from_assignment(onto, &g, &sol.assignment, n);

@@ -16,8 +16,8 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use feature_records::codec::{decode, segment_map_records};
+use feature_records::partitions::{partition_records, RecordIndex};
 use labelling::classify::classify;
-use stages::partitioner::{partition_records, RecordIndex};
 
 /// CPU time this thread has run, from `/proc/thread-self/schedstat` (the
 /// machine is shared: wall time would count other processes' turns).
@@ -85,7 +85,8 @@ fn main() {
         let mut wtime = std::collections::BTreeMap::<usize, (f64, f64)>::new();
         let (mut vars, mut hidden, mut entries) = (0usize, 0usize, 0usize);
         for d in &parts {
-            let g = labelling::classify::ground_map(&onto, &d.geometry(), &d.features).unwrap();
+            let g = labelling::classify::ground_map_for_solving(&onto, &d.geometry(), &d.features)
+                .unwrap();
             let t = Instant::now();
             let sol = inference::solve_map(&g.network, &g.evidence, &opts).unwrap();
             let el = t.elapsed().as_secs_f64();
@@ -110,6 +111,22 @@ fn main() {
         }
         println!("variables {vars}, hidden {hidden}, largest cluster {entries} entries, partitions by induced width {widths:?}");
     }
+    if std::env::var("LINTEL_GROUND_ONLY").is_ok() {
+        // For a profiler: grounding alone, once per partition.
+        let c0 = thread_cpu_s();
+        for d in &parts {
+            std::hint::black_box(
+                labelling::classify::ground_map_for_solving(&onto, &d.geometry(), &d.features)
+                    .expect("ground"),
+            );
+        }
+        println!(
+            "ground only: {:.3} s CPU over {} partitions",
+            thread_cpu_s() - c0,
+            parts.len()
+        );
+        return;
+    }
     let (mut ground, mut solve, mut total) = (Vec::new(), Vec::new(), Vec::new());
     let (mut ground_cpu, mut total_cpu) = (Vec::new(), Vec::new());
     let mut checksum = 0u64;
@@ -123,7 +140,8 @@ fn main() {
         let c0 = thread_cpu_s();
         for d in &parts {
             std::hint::black_box(
-                labelling::classify::ground_map(&onto, &d.geometry(), &d.features).expect("ground"),
+                labelling::classify::ground_map_for_solving(&onto, &d.geometry(), &d.features)
+                    .expect("ground"),
             );
         }
         let c1 = thread_cpu_s();
