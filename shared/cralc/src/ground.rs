@@ -20,18 +20,19 @@ pub const MAX_CPT_PARENTS: usize = 10;
 /// How to ground.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct GroundOptions {
-    /// Fold every observed leaf into a factor over its parents: the CPT's
-    /// slice at the observed value, with no variable, no evidence and no
-    /// entry in `node_vars`. A leaf is a node no other node's assessment,
-    /// definition or inclusion mentions (a feature, or a relation between
-    /// two segments' types). MAP, its log-probability and the max-marginals
-    /// of the hidden variables are those of the full network, which the
-    /// solver would reduce in the same way; the map workers ground millions
-    /// of such leaves, so not creating them is most of their grounding
-    /// time. The network is then one of potentials
-    /// ([`NetworkKind::Markov`]): it is applied to precise models only, and
-    /// a credal model is grounded whole.
-    pub absorb_observed_leaves: bool,
+    /// Fold every leaf (a node no other node's assessments, definition or
+    /// inclusions mention: a feature, a relation between two segments'
+    /// types) into a factor over its parents, with no variable, no evidence
+    /// and no entry in `node_vars`: an observed leaf as its CPT's slice at
+    /// the observed value, a hidden one (a feature the map has no value of)
+    /// as its most probable value given the parents, since MAP maximises
+    /// over it as over every hidden variable. MAP, its log-probability and
+    /// the other variables' max-marginals are the full network's: the
+    /// solver would eliminate these leaves in the same way, but the map
+    /// workers would first ground millions of them. The network is then
+    /// one of potentials ([`NetworkKind::Markov`]), so only a precise model
+    /// is folded; a credal one is grounded whole.
+    pub fold_leaves: bool,
 }
 
 /// A grounded network, its evidence, and where every ground atom lives.
@@ -453,13 +454,13 @@ impl Grounder<'_> {
         }
     }
 
-    /// Grounds `id` at `x`: its variable, or with `absorb` (the node's
-    /// observed value at `x`) a factor over its parents only and `None`.
+    /// Grounds `id` at `x`: its variable, or with `absorb` a factor over
+    /// its parents only and `None`.
     fn ground_node(
         &mut self,
         id: NodeId,
         x: IndividualId,
-        absorb: Option<usize>,
+        absorb: Option<Fold>,
     ) -> Result<Option<VarId>, GroundError> {
         let node = &self.o.nodes[id];
         // Names only for the variables made (reduce's chains name theirs from it).
@@ -660,7 +661,7 @@ impl Grounder<'_> {
     }
 
     /// `id` at `x` with its CPT over `parents`: a variable, or with
-    /// `absorb` the CPT's slice at that value and no variable.
+    /// `absorb` a factor of the parents only and no variable.
     fn emit(
         &mut self,
         id: NodeId,
@@ -668,13 +669,19 @@ impl Grounder<'_> {
         parents: Vec<VarId>,
         table: Table,
         k: usize,
-        absorb: Option<usize>,
+        absorb: Option<Fold>,
     ) -> Option<VarId> {
-        if let (Some(val), Table::Point(t)) = (absorb, &table) {
-            // The child is last in the table's order: its value `val` is
-            // every k-th entry from `val`.
-            let slice: Vec<f64> = t.iter().skip(val).step_by(k).copied().collect();
-            self.net.add_factor(parents, Table::Point(slice));
+        if let (Some(fold), Table::Point(t)) = (absorb, &table) {
+            // The child is last in the table's order: k entries per
+            // configuration of the parents.
+            let folded: Vec<f64> = match fold {
+                Fold::Observed(val) => t.iter().skip(val).step_by(k).copied().collect(),
+                Fold::Maximised => t
+                    .chunks_exact(k)
+                    .map(|row| row.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+                    .collect(),
+            };
+            self.net.add_factor(parents, Table::Point(folded));
             return None;
         }
         let name = format!("{}({})", self.o.nodes[id].name, self.ind(x));
@@ -690,6 +697,17 @@ impl Grounder<'_> {
 /// Grounds `onto` over the individuals of `abox` (see the module docs).
 pub fn ground_ontology(onto: &Ontology, abox: &ABox) -> Result<GroundNetwork, GroundError> {
     ground_ontology_with(onto, abox, &GroundOptions::default())
+}
+
+/// How a leaf is folded into a factor over its parents.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Fold {
+    /// Observed: the CPT's slice at its value.
+    Observed(usize),
+    /// Hidden (a feature the map has no value of): the most probable value
+    /// per configuration of the parents, which is what MAP's elimination
+    /// of the leaf computes.
+    Maximised,
 }
 
 /// The nodes no other node's assessments, definition or inclusions mention.
@@ -719,7 +737,7 @@ pub fn ground_ontology_with(
     abox: &ABox,
     opts: &GroundOptions,
 ) -> Result<GroundNetwork, GroundError> {
-    let absorb = opts.absorb_observed_leaves && !onto.is_credal();
+    let absorb = opts.fold_leaves && !onto.is_credal();
     let leaf = if absorb {
         leaf_nodes(onto)
     } else {
@@ -780,7 +798,10 @@ pub fn ground_ontology_with(
         let definition = onto.nodes[id].definition.is_some();
         for x in g.facts.by_sort[onto.nodes[id].sort].clone() {
             let value = g.facts.values.get(&(id, x)).copied();
-            let fold = value.filter(|_| leaf[id] && !definition);
+            let fold = (leaf[id] && !definition).then_some(match value {
+                Some(v) => Fold::Observed(v),
+                None => Fold::Maximised,
+            });
             if let Some(var) = g.ground_node(id, x, fold)? {
                 if let Some(val) = value {
                     evidence.push((var, val));

@@ -916,7 +916,8 @@ fn pair_abox() -> (ABox, Vec<(IndividualId, IndividualId, IndividualId)>) {
         .iter()
         .map(|n| abox.add_individual(*n, "Seg").unwrap())
         .collect();
-    for (i, &s) in segs.iter().enumerate() {
+    // The last segment has no length: its feature is a hidden leaf.
+    for (i, &s) in segs.iter().enumerate().take(4) {
         abox.set_attribute("len", s, 0.5 + 0.7 * i as f64);
     }
     let mut pairs = Vec::new();
@@ -991,9 +992,7 @@ fn absorbing_observed_leaves_keeps_the_map_labels_and_max_marginals() {
     let o = onto(PAIR_MODEL);
     let (abox, _) = pair_abox();
     let full = ground_ontology(&o, &abox).unwrap();
-    let opts = GroundOptions {
-        absorb_observed_leaves: true,
-    };
+    let opts = GroundOptions { fold_leaves: true };
     let folded = ground_ontology_with(&o, &abox, &opts).unwrap();
     let (t, r, l) = (
         o.node_by_name("T").unwrap(),
@@ -1005,6 +1004,13 @@ fn absorbing_observed_leaves_keeps_the_map_labels_and_max_marginals() {
     assert!(folded.var(l, 0).is_none());
     assert_eq!(folded.network.variables.len(), 5);
     assert!(folded.evidence.is_empty());
+    assert!(
+        full.var(l, 4).is_some()
+            && !full
+                .evidence
+                .iter()
+                .any(|&(v, _)| v == full.var(l, 4).unwrap())
+    );
     assert_eq!(full.network.variables.len(), 5 + 5 + 6);
     let so = inference::SolveOptions::default();
     let a = inference::solve_map(&full.network, &full.evidence, &so).unwrap();

@@ -103,9 +103,9 @@ pub fn ground_map(
     cralc::ground_ontology(onto, &abox).context("grounding the model over the map")
 }
 
-/// [`ground_map`] as the solver needs it: every observed leaf (a feature, a
+/// [`ground_map`] as the solver needs it: every leaf (a feature, a
 /// relation between two segments' types) folded into a factor over its
-/// parents (`cralc::GroundOptions::absorb_observed_leaves`). The same MAP
+/// parents (`cralc::GroundOptions::fold_leaves`). The same MAP
 /// and max-marginals, without the millions of observed variables a large
 /// map's pairs would otherwise ground.
 pub fn ground_map_for_solving(
@@ -114,9 +114,7 @@ pub fn ground_map_for_solving(
     fm: &FeatureMap,
 ) -> Result<cralc::GroundNetwork> {
     let abox = abox::segment_map_abox_for(onto, segments, fm);
-    let opts = cralc::GroundOptions {
-        absorb_observed_leaves: true,
-    };
+    let opts = cralc::GroundOptions { fold_leaves: true };
     cralc::ground_ontology_with(onto, &abox, &opts).context("grounding the model over the map")
 }
 

@@ -12,6 +12,9 @@
 //! confidences and indeterminate flags, so two builds can be compared side
 //! by side for speed and for byte-identical results.
 
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -130,6 +133,9 @@ fn main() {
     let (mut ground, mut solve, mut total) = (Vec::new(), Vec::new(), Vec::new());
     let (mut ground_cpu, mut total_cpu) = (Vec::new(), Vec::new());
     let mut checksum = 0u64;
+    // The labels alone: a change of summation order may move the last bits
+    // of the confidences and log-probabilities, never the labels.
+    let mut label_sum = 0xcbf2_9ce4_8422_2325u64;
     for round in 0..=rounds {
         let (mut g, mut s) = (0u64, 0u64);
         let mut h = 0xcbf2_9ce4_8422_2325u64;
@@ -151,6 +157,10 @@ fn main() {
             g += c.ground_ns;
             s += c.solve_ns;
             for i in 0..c.labels.len() {
+                if round == 0 {
+                    label_sum ^= c.labels[i].index() as u64;
+                    label_sum = label_sum.wrapping_mul(0x0100_0000_01b3);
+                }
                 mix(c.labels[i].index() as u64);
                 mix(c.confidence[i].to_bits());
                 mix(c.indeterminate[i] as u64);
@@ -196,5 +206,5 @@ fn main() {
         tc - gc,
         (tc - gc) * 1e6 / n
     );
-    println!("checksum {checksum:016x}");
+    println!("checksum {checksum:016x}, labels only {label_sum:016x}");
 }
