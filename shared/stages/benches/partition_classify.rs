@@ -12,6 +12,7 @@
 //! confidences and indeterminate flags, so two builds can be compared side
 //! by side for speed and for byte-identical results.
 
+// The map worker's allocator (services/map-worker).
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
