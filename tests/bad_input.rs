@@ -1081,6 +1081,173 @@ fn run_with_a_db3_that_is_not_sqlite() {
     assert_fails(&o, 1, &["junk.db3", "not an SQLite database"]);
 }
 
+/// A rosbag2 sqlite3 file of `n` room scans (pose then scan, 0.1 s apart),
+/// as the recorder writes it (with the timestamp index); `edit(i)` may
+/// replace the scan's `data` value of scan `i` (any SQL value).
+fn room_db3(path: &Path, n: u64, mut edit: impl FnMut(u64) -> Option<rusqlite::types::Value>) {
+    let conn = rusqlite::Connection::open(path).unwrap();
+    conn.execute_batch(
+        "CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL, serialization_format TEXT NOT NULL, offered_qos_profiles TEXT NOT NULL);
+         CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, timestamp INTEGER NOT NULL, data BLOB);
+         CREATE INDEX timestamp_idx ON messages (timestamp ASC);",
+    )
+    .unwrap();
+    conn.execute(
+        "INSERT INTO topics VALUES (1, '/scan', ?1, 'cdr', ''), (2, '/pose', ?2, 'cdr', '')",
+        rusqlite::params![ros2::LASER_SCAN, ros2::POSE_STAMPED],
+    )
+    .unwrap();
+    let tx = conn.unchecked_transaction().unwrap();
+    for i in 0..n {
+        let t = SECOND + i * SECOND / 10;
+        let scan = edit(i).unwrap_or(rusqlite::types::Value::Blob(scan_payload(
+            t,
+            room_ranges(),
+            ONE_DEGREE,
+        )));
+        tx.execute(
+            "INSERT INTO messages(topic_id, timestamp, data) VALUES (2, ?1, ?2)",
+            rusqlite::params![t as i64, pose_payload(t, 0.0, 0.0, 0.0)],
+        )
+        .unwrap();
+        tx.execute(
+            "INSERT INTO messages(topic_id, timestamp, data) VALUES (1, ?1, ?2)",
+            rusqlite::params![t as i64, scan],
+        )
+        .unwrap();
+    }
+    tx.commit().unwrap();
+}
+
+/// The scans `lintel segment` read (its table's `scans` column).
+fn segmented_scans(o: &Out) -> u64 {
+    let line = o.stdout.lines().nth(1).unwrap_or_default();
+    line.split_whitespace()
+        .nth(1)
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no scan count in\n{}", o.all()))
+}
+
+#[test]
+fn db3_truncated_mid_file_keeps_the_messages_before() {
+    // Cut at 60 %: the messages in the pages kept are read, then the file
+    // ends in the middle of the table; exit 3 (data loss), the place named.
+    let d = Dir::new();
+    let whole = d.path("whole.db3");
+    room_db3(&whole, 60, |_| None);
+    let bytes = std::fs::read(&whole).unwrap();
+    let f = d.file("cut.db3", &bytes[..bytes.len() * 6 / 10]);
+    let out = d.path("out");
+    let o = lintel(&["segment", s(&f), "--out", s(&out)]);
+    assert_fails(
+        &o,
+        3,
+        &[
+            "cut.db3",
+            "damaged sqlite3 bag after message #",
+            "timestamp",
+            "malformed",
+        ],
+    );
+    let read = segmented_scans(&o);
+    assert!(
+        read > 5 && read < 60,
+        "the scans before the cut: {read}\n{}",
+        o.all()
+    );
+    let labels: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("labels.json")).unwrap()).unwrap();
+    assert!(!labels["segments"].as_array().unwrap().is_empty());
+    // The whole file reads clean (the control).
+    let o = lintel(&["segment", s(&whole), "--out", s(&d.path("out_whole"))]);
+    assert_eq!(o.code, Some(0), "{}", o.all());
+    assert_eq!(segmented_scans(&o), 60);
+}
+
+#[test]
+fn db3_with_a_corrupt_page_mid_file_keeps_the_messages_before() {
+    let d = Dir::new();
+    let whole = d.path("whole.db3");
+    room_db3(&whole, 60, |_| None);
+    let mut bytes = std::fs::read(&whole).unwrap();
+    let page = u16::from_be_bytes([bytes[16], bytes[17]]) as usize;
+    let pages = bytes.len() / page;
+    // A page past the middle overwritten with garbage (its b-tree header too).
+    let at = pages * 2 / 3 * page;
+    bytes[at..at + page].fill(0xA5);
+    let f = d.file("corrupt.db3", &bytes);
+    let o = lintel(&["segment", s(&f), "--out", s(&d.path("out"))]);
+    assert_fails(
+        &o,
+        3,
+        &[
+            "corrupt.db3",
+            "damaged sqlite3 bag",
+            "after message #",
+            "malformed",
+        ],
+    );
+    let read = segmented_scans(&o);
+    assert!(
+        read > 5 && read < 60,
+        "the scans before the bad page: {read}\n{}",
+        o.all()
+    );
+}
+
+#[test]
+fn db3_row_with_a_garbage_cdr_blob_or_a_data_that_is_not_a_blob() {
+    use rusqlite::types::Value;
+    let d = Dir::new();
+    let f = d.path("garbage.db3");
+    room_db3(&f, 8, |i| match i {
+        3 => Some(Value::Blob(
+            b"\x00\x01\x00\x00garbage, not a LaserScan".to_vec(),
+        )),
+        5 => Some(Value::Text("a text".into())),
+        _ => None,
+    });
+    let o = lintel(&["segment", s(&f), "--out", s(&d.path("out"))]);
+    assert_fails(
+        &o,
+        3,
+        &[
+            "garbage.db3",
+            "topic `/scan` message #3 (log time 1300000000 ns): cannot decode",
+            "topic `/scan` message #5",
+            "column `data` is not a blob",
+        ],
+    );
+    // The other six scans were used.
+    assert_eq!(segmented_scans(&o), 6, "{}", o.all());
+}
+
+#[test]
+fn run_with_a_truncated_db3_completes_with_data_loss() {
+    require_services();
+    let d = Dir::new();
+    let whole = d.path("whole.db3");
+    room_db3(&whole, 60, |_| None);
+    let bytes = std::fs::read(&whole).unwrap();
+    let bag = bag_folder(
+        &d,
+        "bag",
+        "sqlite3",
+        &[("bag_0.db3", &bytes[..bytes.len() * 6 / 10])],
+    );
+    let runs = d.path("runs");
+    let o = lintel(&["run", "-q", "--recording", s(&bag), "--out", s(&runs)]);
+    assert_fails(&o, 3, &["bag_0.db3", "damaged sqlite3 bag after message #"]);
+    let stats: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(runs.join("latest/scan-reader.stats.json")).unwrap())
+            .unwrap();
+    let sent = stats["outputs"]["scans"]["batches"].as_u64().unwrap();
+    assert!(
+        sent > 5 && sent < 60,
+        "the scans before the cut were replayed: {sent}"
+    );
+}
+
 /// A 12-scan room recording in small uncompressed chunks with one byte of
 /// chunk `nth` flipped (its CRC no longer matches), and that chunk's offset.
 fn room_mcap_with_a_corrupt_chunk(nth: usize) -> (Vec<u8>, usize) {

@@ -8,6 +8,12 @@
 //! see [`crate::McapScanReader::open_bag`]). A plain `.mcap` or `.db3` file
 //! is a recording of one file. Other storages are refused with what to do
 //! instead.
+//!
+//! Compressed bags (`compression_format: zstd`) are read in both of
+//! rosbag2's modes: `file` (each file zstd-compressed whole, named
+//! `x_0.mcap.zstd`; a lone `x.mcap.zstd` or `x.db3.zstd` file is read so
+//! too) and `message` (each message's data compressed); see
+//! [`crate::compressed`].
 
 use std::path::{Path, PathBuf};
 
@@ -26,12 +32,24 @@ pub enum Storage {
     Other,
 }
 
+/// How a bag's files are compressed (`compression_mode` in `metadata.yaml`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Compression {
+    #[default]
+    None,
+    /// Each file is one zstd stream (`x_0.mcap.zstd`).
+    ZstdFile,
+    /// Each message's data is one zstd frame.
+    ZstdMessage,
+}
+
 /// The files of a recording, in playback order, and how they are stored.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RecordingFiles {
     pub storage: Storage,
     /// Never empty.
     pub files: Vec<PathBuf>,
+    pub compression: Compression,
 }
 
 impl RecordingFiles {
@@ -44,9 +62,10 @@ impl RecordingFiles {
     }
 }
 
-/// The storage of a file, from its name.
+/// The storage of a file, from its name (`.zstd` after it: compressed whole).
 pub fn storage_of_file(path: &Path) -> Storage {
     let name = path.to_string_lossy().to_ascii_lowercase();
+    let name = name.strip_suffix(".zstd").unwrap_or(&name);
     if name.ends_with(".mcap") {
         Storage::Mcap
     } else if name.ends_with(".db3") {
@@ -61,9 +80,19 @@ pub fn storage_of_file(path: &Path) -> Storage {
 /// rosbag2 folder.
 pub fn resolve_bag(path: &Path) -> Result<RecordingFiles, RecordingError> {
     if !path.is_dir() {
+        let storage = storage_of_file(path);
+        let zstd = path
+            .to_string_lossy()
+            .to_ascii_lowercase()
+            .ends_with(".zstd");
         return Ok(RecordingFiles {
-            storage: storage_of_file(path),
+            storage,
             files: vec![path.to_path_buf()],
+            compression: if zstd && storage != Storage::Other {
+                Compression::ZstdFile
+            } else {
+                Compression::None
+            },
         });
     }
     let metadata = path.join("metadata.yaml");
@@ -97,6 +126,23 @@ pub fn resolve_bag(path: &Path) -> Result<RecordingFiles, RecordingError> {
             )))
         }
     };
+    let text_of = |key: &str| info[key].as_str().unwrap_or("").trim().to_ascii_lowercase();
+    let (format, mode) = (text_of("compression_format"), text_of("compression_mode"));
+    let compression = match (format.as_str(), mode.as_str()) {
+        (_, "" | "none") => Compression::None,
+        ("zstd", "file") => Compression::ZstdFile,
+        ("zstd", "message") => Compression::ZstdMessage,
+        ("zstd", other) => {
+            return Err(bad(format!(
+                "compression_mode `{other}` is not one of rosbag2's (`file`, `message`)"
+            )))
+        }
+        (other, _) => {
+            return Err(bad(format!(
+                "compression_format `{other}` is not read, only `zstd`: decompress the bag with `ros2 bag convert`"
+            )))
+        }
+    };
     let listed: Vec<&str> = match &info["relative_file_paths"] {
         Yaml::Array(v) => v.iter().filter_map(Yaml::as_str).collect(),
         _ => return Err(bad("no `relative_file_paths` list".into())),
@@ -119,7 +165,11 @@ pub fn resolve_bag(path: &Path) -> Result<RecordingFiles, RecordingError> {
             Err(bad(format!("its file `{name}` is not in the folder")))
         })
         .collect::<Result<Vec<_>, _>>()?;
-    Ok(RecordingFiles { storage, files })
+    Ok(RecordingFiles {
+        storage,
+        files,
+        compression,
+    })
 }
 
 /// The file to read for `path` when it is a recording of one file: `path`
@@ -144,9 +194,20 @@ pub fn resolve_recording(path: &Path) -> Result<PathBuf, RecordingError> {
 pub fn read_recording_summary(files: &RecordingFiles) -> Result<McapSummary, RecordingError> {
     let mut out = McapSummary::default();
     for file in &files.files {
-        let one = match files.storage {
-            Storage::Sqlite3 => crate::db3::read_db3_summary(file)?,
-            _ => crate::mcap_io::read_summary(file)?,
+        let summary_of = |real: &Path| match files.storage {
+            Storage::Sqlite3 => crate::db3::read_db3_summary_named(real, file),
+            _ => crate::mcap_io::reader::read_summary_named(real, file),
+        };
+        let one = if files.compression == Compression::ZstdFile {
+            // The summary is at the end of the storage file: all of it is
+            // decompressed (to a temporary file) to find it.
+            let (temp, cut) = crate::compressed::decompress_to_temp(file)?;
+            if let Some(e) = cut {
+                return Err(e);
+            }
+            summary_of(temp.path())?
+        } else {
+            summary_of(file)?
         };
         out.message_count += one.message_count;
         out.start_time_ns = min_some(out.start_time_ns, one.start_time_ns, u64::min);

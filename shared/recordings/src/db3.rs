@@ -39,16 +39,23 @@ fn describe(e: &rusqlite::Error) -> String {
     }
 }
 
-/// Opens `path` read-only and checks it has rosbag2's two tables.
-fn connect(path: &Path) -> Result<Connection, RecordingError> {
+/// Opens `file` read-only and checks it has rosbag2's two tables; errors
+/// name `path` (the file itself, or the compressed file it came from).
+fn connect(file: &Path, path: &Path) -> Result<Connection, RecordingError> {
     // SQLite would create a missing file (even read-only, it fails later and
     // less clearly): say it is missing.
-    std::fs::metadata(path).map_err(|e| RecordingError::io(path, e))?;
+    std::fs::metadata(file).map_err(|e| RecordingError::io(path, e))?;
     let conn = Connection::open_with_flags(
-        path,
+        file,
         OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
     )
     .map_err(|e| sqlite_error(path, describe(&e)))?;
+    // A file shorter than its header's page count (a cut bag) is refused
+    // whole by SQLite, unless it may read the pages the file has; then a
+    // page past the cut is an error where it is needed, after the messages
+    // before it. The connection is read-only: nothing is written.
+    conn.pragma_update(None, "writable_schema", true)
+        .map_err(|e| sqlite_error(path, describe(&e)))?;
     let tables: Vec<String> = conn
         .prepare("SELECT name FROM sqlite_master WHERE type = 'table'")
         .and_then(|mut st| st.query_map([], |r| r.get(0))?.collect())
@@ -89,26 +96,46 @@ struct Row {
     data: Vec<u8>,
 }
 
+/// What the query thread sends.
+enum Sent {
+    Row(Row),
+    /// A row read whole whose columns are not a message's (a `data` that is
+    /// not a blob, a NULL timestamp): that message is lost, reading goes on.
+    BadRow {
+        id: Option<i64>,
+        topic_id: Option<i64>,
+        timestamp: Option<i64>,
+        problem: String,
+    },
+    /// The query could not start (the `messages` table is not rosbag2's).
+    Unreadable(RecordingError),
+    /// Stepping the query failed part way (a truncated file, a corrupt
+    /// page): the rows before were good, none after can be read.
+    Damaged(String),
+}
+
 /// Steps the query and sends its rows until the end, an error, or the
 /// reader is gone. The statement borrows its connection, so both live here.
-fn send_rows(conn: Connection, path: PathBuf, tx: SyncSender<Result<Row, RecordingError>>) {
+fn send_rows(conn: Connection, path: PathBuf, tx: SyncSender<Sent>) {
     let fail = |e: rusqlite::Error| {
-        sqlite_error(
+        Sent::Unreadable(sqlite_error(
             &path,
             format!("reading the `messages` table: {}", describe(&e)),
-        )
+        ))
     };
     let mut statement = match conn.prepare(MESSAGES_IN_ORDER) {
         Ok(s) => s,
         Err(e) => {
-            let _ = tx.send(Err(fail(e)));
+            let _ = tx.send(fail(e));
             return;
         }
     };
+    // A failed first step (the sort of a table without the timestamp index
+    // reads every row) is damage too: no row came before it.
     let mut rows = match statement.query([]) {
         Ok(r) => r,
         Err(e) => {
-            let _ = tx.send(Err(fail(e)));
+            let _ = tx.send(Sent::Damaged(describe(&e)));
             return;
         }
     };
@@ -117,23 +144,36 @@ fn send_rows(conn: Connection, path: PathBuf, tx: SyncSender<Result<Row, Recordi
             Ok(Some(row)) => row,
             Ok(None) => return,
             Err(e) => {
-                let _ = tx.send(Err(fail(e)));
+                let _ = tx.send(Sent::Damaged(describe(&e)));
                 return;
             }
         };
-        let read = (|| {
-            let id: i64 = row.get(0)?;
-            let topic_id: i64 = row.get(1)?;
-            let timestamp: i64 = row.get(2)?;
-            let data = row.get_ref(3)?.as_blob()?.to_vec();
-            Ok::<_, rusqlite::Error>(Row {
+        let id: Option<i64> = row.get(0).ok();
+        let topic_id: Option<i64> = row.get(1).ok();
+        let timestamp: Option<i64> = row.get(2).ok();
+        let read = (|| -> Result<Row, String> {
+            let column = |e: rusqlite::Error| e.to_string();
+            let data = row.get_ref(3).map_err(column)?;
+            Ok(Row {
+                id: row.get(0).map_err(column)?,
+                topic_id: row.get(1).map_err(column)?,
+                timestamp: row.get(2).map_err(column)?,
+                data: data
+                    .as_blob()
+                    .map_err(|e| format!("column `data` is not a blob ({e})"))?
+                    .to_vec(),
+            })
+        })();
+        let sent = match read {
+            Ok(row) => Sent::Row(row),
+            Err(problem) => Sent::BadRow {
                 id,
                 topic_id,
                 timestamp,
-                data,
-            })
-        })();
-        if tx.send(read.map_err(fail)).is_err() {
+                problem,
+            },
+        };
+        if tx.send(sent).is_err() {
             return;
         }
     }
@@ -145,7 +185,9 @@ pub(crate) struct Db3Messages {
     channels: HashMap<i64, ChannelState>,
     /// Found at open (a needed topic of another type), given out first.
     early_errors: VecDeque<RecordingError>,
-    rows: Receiver<Result<Row, RecordingError>>,
+    rows: Receiver<Sent>,
+    /// Messages received so far (good or not), in timestamp order.
+    received: u64,
     current: Option<(i64, u64, u64)>,
     payload: Vec<u8>,
     pose_channel: bool,
@@ -153,14 +195,20 @@ pub(crate) struct Db3Messages {
 }
 
 impl Db3Messages {
-    /// Fails when the file is missing, not SQLite, or lacks rosbag2's tables.
-    pub fn open(path: &Path, topics: &ScanTopics) -> Result<Self, RecordingError> {
-        let conn = connect(path)?;
+    /// Opens `file`, named `path` in errors (a decompressed temporary file
+    /// is named by its compressed file). Fails when the file is missing, not
+    /// SQLite, or lacks rosbag2's tables.
+    pub fn open_named(
+        file: &Path,
+        path: &Path,
+        topics: &ScanTopics,
+    ) -> Result<Self, RecordingError> {
+        let conn = connect(file, path)?;
         let mut channels = HashMap::new();
         let mut early_errors = VecDeque::new();
         let mut pose_channel = false;
         for (id, name, type_name, format) in topics_of(&conn, path)? {
-            pose_channel |= name == topics.pose;
+            pose_channel |= name == topics.pose && topics.reads(&name);
             // rosbag2 keeps no schema encoding: its types are ros2msg.
             let (state, error) =
                 ChannelState::new(name, type_name, String::new(), format, Some(topics), path);
@@ -185,11 +233,27 @@ impl Db3Messages {
             channels,
             early_errors,
             rows,
+            received: 0,
             current: None,
             payload: Vec::new(),
             pose_channel,
             done: false,
         })
+    }
+}
+
+impl Db3Messages {
+    /// Where reading stopped: after the last message read (its topic,
+    /// index among that topic's and timestamp), or before the first.
+    fn place(&self) -> String {
+        match self.current {
+            Some((id, index, log_time)) => format!(
+                "after message #{index} of `{}` (timestamp {log_time} ns; {} message(s) read in timestamp order)",
+                self.channels[&id].topic, self.received
+            ),
+            None if self.received == 0 => "before its first message".to_string(),
+            None => format!("after {} unreadable message(s)", self.received),
+        }
     }
 }
 
@@ -204,24 +268,63 @@ impl MessageSource for Db3Messages {
         if self.done {
             return None;
         }
-        let row = match self.rows.recv() {
-            // The thread ended: every row was sent.
-            Err(_) => {
-                self.done = true;
-                return None;
-            }
-            Ok(Err(error)) => {
-                self.done = true;
-                return Some(Err(SourceError { error, fatal: true }));
-            }
-            Ok(Ok(row)) => row,
-        };
+        let sent = self.rows.recv();
         let soft = |error| {
             Some(Err(SourceError {
                 error,
                 fatal: false,
             }))
         };
+        let row = match sent {
+            // The thread ended: every row was sent.
+            Err(_) => {
+                self.done = true;
+                return None;
+            }
+            Ok(Sent::Unreadable(error)) => {
+                self.done = true;
+                return Some(Err(SourceError { error, fatal: true }));
+            }
+            Ok(Sent::Damaged(problem)) => {
+                self.done = true;
+                let error = RecordingError::SqliteDamaged {
+                    path: self.path.clone(),
+                    place: self.place(),
+                    problem,
+                };
+                return Some(Err(SourceError { error, fatal: true }));
+            }
+            Ok(Sent::BadRow {
+                id,
+                topic_id,
+                timestamp,
+                problem,
+            }) => {
+                self.received += 1;
+                let id = id.map_or("?".to_string(), |i| i.to_string());
+                let error = match topic_id.and_then(|t| self.channels.get_mut(&t)) {
+                    // Counted as a message of its topic, as a bad MCAP message is.
+                    Some(channel) => {
+                        channel.messages += 1;
+                        RecordingError::Decode {
+                            path: self.path.clone(),
+                            topic: channel.topic.clone(),
+                            message_index: channel.messages - 1,
+                            log_time_ns: timestamp.map_or(0, |t| t.max(0) as u64),
+                            problem: format!("message id {id}: {problem}"),
+                        }
+                    }
+                    None => RecordingError::SqliteDamaged {
+                        path: self.path.clone(),
+                        place: format!("at message id {id}"),
+                        problem,
+                    },
+                };
+                return soft(error);
+            }
+            Ok(Sent::Row(row)) => row,
+        };
+        self.received += 1;
         let Some(channel) = self.channels.get_mut(&row.topic_id) else {
             return soft(sqlite_error(
                 &self.path,
@@ -268,7 +371,12 @@ impl MessageSource for Db3Messages {
 
 /// Topics, message counts and time span of a `.db3` file.
 pub fn read_db3_summary(path: &Path) -> Result<McapSummary, RecordingError> {
-    let conn = connect(path)?;
+    read_db3_summary_named(path, path)
+}
+
+/// [`read_db3_summary`] of `file`, named `path` in errors.
+pub fn read_db3_summary_named(file: &Path, path: &Path) -> Result<McapSummary, RecordingError> {
+    let conn = connect(file, path)?;
     let fail = |e: rusqlite::Error| {
         sqlite_error(
             path,

@@ -87,6 +87,28 @@ pub enum RecordingError {
     #[error("{}: sqlite3 bag: {problem}", path.display())]
     Sqlite { path: PathBuf, problem: String },
 
+    /// A sqlite3 bag file damaged part way (truncated, a corrupt page, a
+    /// row that is not a message): the messages before `place` were read and
+    /// stay good, the caller completed with data loss.
+    #[error("{}: damaged sqlite3 bag {place}: {problem}", path.display())]
+    SqliteDamaged {
+        path: PathBuf,
+        /// Where: the last message read before the damage (topic, index,
+        /// timestamp), or the row.
+        place: String,
+        problem: String,
+    },
+
+    /// A zstd-compressed bag file (`compression_mode: file`) whose stream
+    /// fails: the `decompressed` bytes before it were read as the storage
+    /// file's beginning (a cut file), nothing after.
+    #[error("{}: zstd-compressed bag file: decompressing failed after {decompressed} bytes: {problem}", path.display())]
+    Decompress {
+        path: PathBuf,
+        decompressed: u64,
+        problem: String,
+    },
+
     /// Writing an MCAP failed.
     #[error("{}: writing MCAP: {problem}", path.display())]
     Write { path: PathBuf, problem: String },
@@ -110,6 +132,8 @@ impl RecordingError {
                 | RecordingError::Corrupt { .. }
                 | RecordingError::Decode { .. }
                 | RecordingError::InvalidMessage { .. }
+                | RecordingError::SqliteDamaged { .. }
+                | RecordingError::Decompress { .. }
         )
     }
 }

@@ -5,10 +5,12 @@
 //! the ROS 2 convention; `convert` turns one into the other; `segment_map`
 //! reads and writes segment map files; `tf` composes transform trees over
 //! time (what the MCAP reader uses for `/tf` and `/tf_static`); `bag` finds
-//! the files of a rosbag2 folder and `db3` reads its sqlite3 storage.
+//! the files of a rosbag2 folder and `db3` reads its sqlite3 storage;
+//! `compressed` reads zstd-compressed bags (file and message modes).
 
 pub mod bag;
 pub mod carmen;
+mod compressed;
 pub mod convert;
 pub mod db3;
 pub mod error;
@@ -18,6 +20,7 @@ pub mod segment_map;
 mod source;
 pub mod tf;
 pub use carmen::{read_carmen_log, CarmenReader};
+pub use compressed::compress_message;
 pub use convert::{convert_carmen_to_mcap, convert_carmen_to_tf_tree, ConvertReport};
 pub use error::RecordingError;
 pub use mcap_io::{

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::error::RecordingError;
-use crate::mcap_io::reader::{open_bytes, ChannelState, Channels, FileBytes};
+use crate::mcap_io::reader::{open_bytes_named, ChannelState, Channels, FileBytes};
 use crate::mcap_io::records::{self, op, RecordWalker};
 use crate::mcap_io::ScanTopics;
 
@@ -56,9 +56,15 @@ pub(crate) struct McapFileMessages {
 }
 
 impl McapFileMessages {
-    /// Fails when the file cannot be read or is not MCAP.
-    pub fn open(path: &Path, topics: &ScanTopics) -> Result<Self, RecordingError> {
-        let data = open_bytes(path)?;
+    /// Opens `file`, named `path` in errors (a decompressed temporary file
+    /// is named by its compressed file). Fails when the file cannot be read
+    /// or is not MCAP.
+    pub fn open_named(
+        file: &Path,
+        path: &Path,
+        topics: &ScanTopics,
+    ) -> Result<Self, RecordingError> {
+        let data = open_bytes_named(file, path)?;
         if data.len() < records::MAGIC.len() || !data.starts_with(records::MAGIC) {
             // Let the walker produce the precise error (not MCAP / cut magic).
             let mut walker = RecordWalker::new();
@@ -70,7 +76,7 @@ impl McapFileMessages {
         let pose_channel = channels
             .fallback_channels
             .values()
-            .any(|c| c.topic == topics.pose);
+            .any(|c| c.topic == topics.pose && topics.reads(&c.topic));
         Ok(Self {
             path: path.to_path_buf(),
             data,
@@ -111,7 +117,12 @@ impl MessageSource for McapFileMessages {
                 let added = self.channels.add(&rec, Some(&self.topics), path);
                 if rec.opcode == op::CHANNEL {
                     let pose = &self.topics.pose;
-                    self.pose_channel |= self.channels.channels.values().any(|c| &c.topic == pose);
+                    let topics = &self.topics;
+                    self.pose_channel |= self
+                        .channels
+                        .channels
+                        .values()
+                        .any(|c| &c.topic == pose && topics.reads(pose));
                 }
                 if let Err(e) = added {
                     return soft(e);

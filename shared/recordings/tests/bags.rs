@@ -575,3 +575,220 @@ fn a_tf_tree_conversion_poses_the_laser_as_the_pose_conversion() {
     .to_string();
     assert!(e.contains("drift.log:8") && e.contains("odom_x"), "{e}");
 }
+
+/// [`write_bag`], compressed as rosbag2 does with `compression_format:
+/// zstd`: `mode` `file` (each file compressed whole to `<file>.zstd`,
+/// listed so) or `message` (each message's data one zstd frame).
+fn write_compressed_bag(
+    dir: &Path,
+    name: &str,
+    storage: &str,
+    messages: &[Msg],
+    cuts: &[usize],
+    mode: &str,
+) -> PathBuf {
+    let compressed: Vec<Msg>;
+    let messages = if mode == "message" {
+        compressed = messages
+            .iter()
+            .map(|m| Msg {
+                data: recordings::compress_message(&m.data),
+                ..m.clone()
+            })
+            .collect();
+        &compressed[..]
+    } else {
+        messages
+    };
+    let folder = write_bag(dir, name, storage, messages, cuts);
+    let meta = folder.join("metadata.yaml");
+    let mut yaml = std::fs::read_to_string(&meta).unwrap();
+    if mode == "file" {
+        let listed: Vec<String> = yaml
+            .lines()
+            .filter_map(|l| l.trim().strip_prefix("- "))
+            .map(str::to_string)
+            .collect();
+        for file in listed {
+            let plain = folder.join(&file);
+            let bytes = std::fs::read(&plain).unwrap();
+            std::fs::write(
+                folder.join(format!("{file}.zstd")),
+                zstd::encode_all(&bytes[..], 3).unwrap(),
+            )
+            .unwrap();
+            std::fs::remove_file(&plain).unwrap();
+            yaml = yaml.replace(&format!("- {file}\n"), &format!("- {file}.zstd\n"));
+        }
+    }
+    yaml.push_str(&format!(
+        "  compression_format: zstd\n  compression_mode: {}\n",
+        mode.to_uppercase()
+    ));
+    std::fs::write(&meta, yaml).unwrap();
+    folder
+}
+
+#[test]
+fn compressed_bags_of_both_modes_read_as_their_plain_twin() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, messages) in [("pose", pose_recording()), ("tree", tree_recording())] {
+        let one = dir.path().join(format!("{name}.mcap"));
+        write_mcap(&one, &messages);
+        let (want, want_stats) = read(&one);
+        let whole = recordings::read_summary(&one).unwrap();
+        for storage in ["mcap", "sqlite3"] {
+            for mode in ["file", "message"] {
+                for cuts in [vec![], cuts_between_scan_and_pose(&messages, 3)] {
+                    let what = format!("{name}, {storage}, {mode}, {} file(s)", cuts.len() + 1);
+                    let bag = write_compressed_bag(
+                        dir.path(),
+                        &format!("{name}_{storage}_{mode}_{}", cuts.len()),
+                        storage,
+                        &messages,
+                        &cuts,
+                        mode,
+                    );
+                    let files = resolve_bag(&bag).unwrap();
+                    assert_eq!(
+                        files.compression,
+                        if mode == "file" {
+                            recordings::bag::Compression::ZstdFile
+                        } else {
+                            recordings::bag::Compression::ZstdMessage
+                        },
+                        "{what}"
+                    );
+                    let (got, stats) = read(&bag);
+                    assert_eq!(got, want, "{what}: same scans and poses");
+                    assert_eq!(stats, want_stats, "{what}");
+                    let summed = read_recording_summary(&files).unwrap();
+                    assert_eq!(summed.message_count, whole.message_count, "{what}");
+                    assert_eq!(
+                        summed.channel("/scan").unwrap().message_count,
+                        whole.channel("/scan").unwrap().message_count,
+                        "{what}"
+                    );
+                }
+            }
+        }
+        // A lone `x.mcap.zstd` file is a whole-file-compressed MCAP.
+        let lone = dir.path().join(format!("{name}.mcap.zstd"));
+        std::fs::write(
+            &lone,
+            zstd::encode_all(&std::fs::read(&one).unwrap()[..], 3).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(read(&lone).0, want, "{name}: a lone .mcap.zstd");
+    }
+}
+
+#[test]
+fn broken_compressed_bags_name_the_file_and_keep_what_came_before() {
+    let dir = tempfile::tempdir().unwrap();
+    // Long enough for many zstd blocks (128 KiB each): a cut keeps some.
+    let mut messages = Vec::new();
+    for i in 0..1500u64 {
+        let t = T0 + i * 100 * MS;
+        messages.push(pose(t));
+        messages.push(scan(t + 50 * MS, i as usize));
+    }
+    let one = dir.path().join("pose.mcap");
+    write_mcap(&one, &messages);
+    let (want, _) = read(&one);
+
+    // File mode, the stream cut in half: the scans before the cut, then a
+    // data-loss error naming the compressed file. (sqlite3: its pages are
+    // not compressed already, as MCAP chunks are, so the stream has many
+    // zstd blocks and a cut keeps some.)
+    let bag = write_compressed_bag(dir.path(), "cut", "sqlite3", &messages, &[], "file");
+    let file = bag.join("cut_0.db3.zstd");
+    let bytes = std::fs::read(&file).unwrap();
+    std::fs::write(&file, &bytes[..bytes.len() / 2]).unwrap();
+    let reader =
+        McapScanReader::open_bag(&bag, &ScanTopics::default(), TfOptions::default()).unwrap();
+    let items: Vec<_> = reader.collect();
+    let good = items.iter().filter(|r| r.is_ok()).count();
+    assert!(
+        good > 0 && good < want.len(),
+        "{good} of {} scans",
+        want.len()
+    );
+    let errors: Vec<String> = items
+        .iter()
+        .filter_map(|r| r.as_ref().err())
+        .inspect(|e| assert!(e.is_data_loss(), "{e}"))
+        .map(|e| e.to_string())
+        .collect();
+    let last = errors.last().unwrap();
+    assert!(
+        last.contains("cut_0.db3.zstd") && last.contains("truncated"),
+        "{errors:?}"
+    );
+    assert!(
+        errors.iter().all(|e| e.contains("cut_0.db3.zstd")),
+        "every error names the compressed file, never the temporary one: {errors:?}"
+    );
+
+    // File mode, a file that is not zstd at all: an error at open.
+    let bag = write_compressed_bag(dir.path(), "notzstd", "sqlite3", &messages, &[], "file");
+    std::fs::write(bag.join("notzstd_0.db3.zstd"), b"plain bytes").unwrap();
+    let e = open_error(&bag).to_string();
+    assert!(
+        e.contains("notzstd_0.db3.zstd") && e.contains("zstd"),
+        "{e}"
+    );
+
+    // Message mode, one scan's data not a zstd frame: that scan is lost
+    // (a decode error naming topic and index), the others read.
+    let mut broken: Vec<Msg> = messages
+        .iter()
+        .map(|m| Msg {
+            data: recordings::compress_message(&m.data),
+            ..m.clone()
+        })
+        .collect();
+    let third = broken
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| m.topic == "/scan")
+        .nth(2)
+        .unwrap()
+        .0;
+    broken[third].data = messages[third].data.clone();
+    let bag = write_bag(dir.path(), "msg", "sqlite3", &broken, &[]);
+    let meta = bag.join("metadata.yaml");
+    let yaml = std::fs::read_to_string(&meta).unwrap();
+    std::fs::write(
+        &meta,
+        format!("{yaml}  compression_format: zstd\n  compression_mode: message\n"),
+    )
+    .unwrap();
+    let items: Vec<_> =
+        McapScanReader::open_bag(&bag, &ScanTopics::default(), TfOptions::default())
+            .unwrap()
+            .collect();
+    let errors: Vec<String> = items
+        .iter()
+        .filter_map(|r| r.as_ref().err().map(|e| e.to_string()))
+        .collect();
+    assert_eq!(errors.len(), 1, "{errors:?}");
+    assert!(
+        errors[0].contains("topic `/scan` message #2") && errors[0].contains("not a zstd frame"),
+        "{errors:?}"
+    );
+    assert_eq!(items.len() - 1, want.len() - 1);
+
+    // Formats and modes rosbag2 does not write are refused, saying so.
+    let yaml_of = |format: &str, mode: &str| {
+        format!("{yaml}  compression_format: {format}\n  compression_mode: {mode}\n")
+    };
+    for (format, mode, needle) in [
+        ("lz4", "file", "compression_format `lz4` is not read"),
+        ("zstd", "chunk", "compression_mode `chunk`"),
+    ] {
+        std::fs::write(&meta, yaml_of(format, mode)).unwrap();
+        let e = resolve_bag(&bag).unwrap_err().to_string();
+        assert!(e.contains(needle) && e.contains("metadata.yaml"), "{e}");
+    }
+}

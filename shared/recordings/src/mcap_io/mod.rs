@@ -25,6 +25,19 @@ pub struct ScanTopics {
     pub tf: String,
     /// Transforms valid for the whole recording (`/tf_static`).
     pub tf_static: String,
+    /// Only these topics are read (`--topics`, as `ros2 bag play --topics`):
+    /// a channel of any other topic is skipped as if it were not recorded.
+    /// `None`: every topic.
+    pub only: Option<Vec<String>>,
+}
+
+impl ScanTopics {
+    /// Whether messages of `topic` are read at all (see [`ScanTopics::only`]).
+    pub fn reads(&self, topic: &str) -> bool {
+        self.only
+            .as_ref()
+            .is_none_or(|only| only.iter().any(|t| t == topic))
+    }
 }
 
 impl Default for ScanTopics {
@@ -34,6 +47,7 @@ impl Default for ScanTopics {
             pose: "/pose".into(),
             tf: "/tf".into(),
             tf_static: "/tf_static".into(),
+            only: None,
         }
     }
 }

@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 
 use geometry::Pose2;
 
-use crate::bag::{RecordingFiles, Storage};
+use crate::bag::{Compression, RecordingFiles, Storage};
+use crate::compressed::{ZstdFileMessages, ZstdMessages};
 use crate::db3::Db3Messages;
 use crate::error::RecordingError;
 use crate::mcap_io::records::{self, op, RecordWalker};
@@ -89,7 +90,12 @@ impl std::ops::Deref for FileBytes {
 }
 
 pub(crate) fn open_bytes(path: &Path) -> Result<FileBytes, RecordingError> {
-    let file = File::open(path).map_err(|e| RecordingError::io(path, e))?;
+    open_bytes_named(path, path)
+}
+
+/// [`open_bytes`] of `file`, named `path` in errors.
+pub(crate) fn open_bytes_named(file: &Path, path: &Path) -> Result<FileBytes, RecordingError> {
+    let file = File::open(file).map_err(|e| RecordingError::io(path, e))?;
     let len = file
         .metadata()
         .map_err(|e| RecordingError::io(path, e))?
@@ -202,6 +208,7 @@ impl ChannelState {
         path: &Path,
     ) -> (ChannelState, Option<RecordingError>) {
         let (kind, expected) = match topics {
+            Some(t) if !t.reads(&topic) => (Kind::Other, ""),
             Some(t) if topic == t.scan => (Kind::Scan, ros2::LASER_SCAN),
             Some(t) if topic == t.pose => (Kind::Pose, ros2::POSE_STAMPED),
             Some(t) if topic == t.tf => (Kind::Tf, ros2::TF_MESSAGE),
@@ -450,6 +457,7 @@ impl McapScanReader {
         let files = RecordingFiles {
             storage: Storage::Mcap,
             files: vec![path.to_path_buf()],
+            compression: crate::bag::Compression::None,
         };
         Self::open_files(path, files, topics, tf_options)
     }
@@ -481,11 +489,31 @@ impl McapScanReader {
         tf_options: TfOptions,
     ) -> Result<Self, RecordingError> {
         let mut sources: Vec<Box<dyn MessageSource>> = Vec::with_capacity(files.files.len());
-        for file in &files.files {
-            sources.push(match files.storage {
-                Storage::Sqlite3 => Box::new(Db3Messages::open(file, topics)?),
-                _ => Box::new(McapFileMessages::open(file, topics)?),
-            });
+        let storage = files.storage;
+        let open_storage = move |file: &Path, shown: &Path, topics: &ScanTopics| {
+            Ok::<Box<dyn MessageSource>, RecordingError>(match storage {
+                Storage::Sqlite3 => Box::new(Db3Messages::open_named(file, shown, topics)?),
+                _ => Box::new(McapFileMessages::open_named(file, shown, topics)?),
+            })
+        };
+        for (k, file) in files.files.iter().enumerate() {
+            let mut source: Box<dyn MessageSource> = match files.compression {
+                Compression::ZstdFile => {
+                    let topics = topics.clone();
+                    // The first file at once (a file that is not zstd fails
+                    // here), the others when reached: one on disk at a time.
+                    Box::new(ZstdFileMessages::new(
+                        file,
+                        Box::new(move |real, shown| open_storage(real, shown, &topics)),
+                        k == 0,
+                    )?)
+                }
+                _ => open_storage(file, file, topics)?,
+            };
+            if files.compression == Compression::ZstdMessage {
+                source = Box::new(ZstdMessages::new(source, file)?);
+            }
+            sources.push(source);
         }
         let source: Box<dyn MessageSource> = if sources.len() == 1 {
             sources.pop().expect("one source")
@@ -1344,7 +1372,13 @@ fn summary_of(data: &FileBytes, path: &Path) -> Result<McapSummary, RecordingErr
 
 /// Channels, message counts and time span of an MCAP file.
 pub fn read_summary(path: &Path) -> Result<McapSummary, RecordingError> {
-    let data = open_bytes(path)?;
+    read_summary_named(path, path)
+}
+
+/// [`read_summary`] of `file`, named `path` in errors (a decompressed
+/// temporary file is named by its compressed file).
+pub fn read_summary_named(file: &Path, path: &Path) -> Result<McapSummary, RecordingError> {
+    let data = open_bytes_named(file, path)?;
     summary_of(&data, path)
 }
 
