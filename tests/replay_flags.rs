@@ -228,3 +228,80 @@ fn a_bag_with_two_laser_scan_topics_needs_scan_topic() {
     assert_eq!(scans, Some(401), "{}", text(&o));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--topics`, as `ros2 bag play --topics`: only the topics listed are
+/// read. corridor.mcap has `/scan`, `/pose` and `/ground_truth`.
+#[test]
+fn topics_replays_only_the_topics_listed() {
+    let dir = tmp("topics");
+    let rec = root().join("recordings/corridor.mcap");
+    let (o, scans) = run(&dir, "both", &rec, &["--topics", "/scan", "/pose"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(scans, Some(401), "{}", text(&o));
+    // Names are separated by spaces, as for ros2 bag play: a comma is a
+    // usage error, not a topic.
+    let (o, _) = run(&dir, "comma", &rec, &["--topics", "/pose,/scan"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+
+    // Without `/pose` the scans have no pose: the reader says so (the
+    // topic left out is really not read).
+    let (o, _) = run(&dir, "no-pose", &rec, &["--topics", "/scan"]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(text(&o).contains("no pose"), "{}", text(&o));
+
+    // Without the scan topic nothing would be replayed: a usage error.
+    let (o, _) = run(
+        &dir,
+        "no-scan",
+        &rec,
+        &["--topics", "/pose", "/ground_truth"],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let t = text(&o);
+    assert!(
+        t.contains("--topics /pose /ground_truth") && t.contains("`/scan` is not among them"),
+        "{t}"
+    );
+    assert!(
+        !dir.join("no-scan").exists(),
+        "nothing was started before the usage error"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `--topics` names topics as recorded, before `--remap` (as ros2 bag play).
+#[test]
+fn topics_are_named_as_recorded_before_remap() {
+    let dir = tmp("topics-remap");
+    let bag = dir.join("base_scan.mcap");
+    with_scan_topics(
+        &root().join("recordings/corridor.mcap"),
+        &bag,
+        &["/base_scan"],
+    );
+    let remap = ["--remap", "/base_scan:=/scan"];
+    let (o, scans) = run(
+        &dir,
+        "recorded",
+        &bag,
+        &[&remap[..], &["--topics", "/base_scan", "/pose"]].concat(),
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(scans, Some(401), "{}", text(&o));
+    let (o, _) = run(
+        &dir,
+        "renamed",
+        &bag,
+        &[&remap[..], &["--topics", "/scan", "/pose"]].concat(),
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        text(&o).contains("`/base_scan` is not among them"),
+        "{}",
+        text(&o)
+    );
+    // A topic name with a space is a usage error.
+    let (o, _) = run(&dir, "bad", &bag, &["--topics", "/a b"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -47,6 +47,12 @@ pub struct Args {
     /// `--remap /base_scan:=/scan`. Repeatable.
     #[arg(long, value_name = "FROM:=TO", value_parser = parse_remap)]
     pub remap: Vec<String>,
+    /// Replay only these topics (as `ros2 bag play --topics /scan /tf`):
+    /// names as recorded, before `--remap`. The scan topic must be one of
+    /// them (else a usage error); leave `/pose` out to pose the scans from
+    /// `/tf` and `/tf_static`.
+    #[arg(long, value_name = "TOPIC", num_args = 1.., value_parser = parse_topic)]
+    pub topics: Vec<String>,
     /// The TF frame scans are posed in, when the recording has no `/pose`
     /// (default `map`, or `odom` when the tree has no `map`).
     #[arg(long, value_name = "FRAME")]
@@ -99,6 +105,41 @@ fn parse_remap(s: &str) -> Result<String, String> {
             "'{s}': expected FROM:=TO, two topic names (e.g. /base_scan:=/scan)"
         )),
     }
+}
+
+/// `--topics`: a topic name (a comma would split the list the scan reader
+/// is given).
+fn parse_topic(s: &str) -> Result<String, String> {
+    if s.is_empty() || s.contains(',') || s.contains(char::is_whitespace) {
+        return Err(format!("'{s}': expected a topic name such as /scan"));
+    }
+    Ok(s.to_string())
+}
+
+/// `--topics` that leave out the recording's scan topic: the usage error
+/// (exit 2), found before anything starts. `None` when they hold it, or
+/// when the recording cannot say (the scan reader then reports).
+fn topics_problem(args: &Args, recording: &std::path::Path) -> Option<String> {
+    if args.topics.is_empty() {
+        return None;
+    }
+    let files = recordings::bag::resolve_bag(recording).ok()?;
+    if files.storage == recordings::bag::Storage::Other {
+        return Some(format!(
+            "--topics {}: {} is a CARMEN log, it has no topics",
+            args.topics.join(" "),
+            recording.display()
+        ));
+    }
+    let summary = recordings::bag::read_recording_summary(&files).ok()?;
+    let scan = stages::scan_reader::choose_scan_topic(
+        recording,
+        &summary,
+        &args.remap,
+        args.scan_topic.as_deref(),
+    )
+    .ok()?;
+    stages::scan_reader::check_topics(&scan, &args.topics).err()
 }
 
 pub fn default_manifest(segments: bool) -> PathBuf {
@@ -222,6 +263,21 @@ pub fn run(args: Args) -> Result<ExitCode> {
     }
     if let Some(f) = &args.fixed_frame {
         overrides.push(("scan-reader".into(), "--fixed-frame".into(), f.clone()));
+    }
+    if !args.topics.is_empty() {
+        if let Some(problem) = args
+            .recording
+            .as_deref()
+            .and_then(|r| topics_problem(&args, r))
+        {
+            eprintln!("error: {problem}");
+            return Ok(ExitCode::from(2));
+        }
+        overrides.push((
+            "scan-reader".into(),
+            "--topics".into(),
+            args.topics.join(","),
+        ));
     }
     if let Some(p) = segmenter_profile(&args, &manifest) {
         if args.segmenter_profile.is_none() && !args.quiet {

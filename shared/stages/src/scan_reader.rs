@@ -42,6 +42,12 @@ pub struct Args {
     /// has several; default `/scan`.
     #[arg(long, value_name = "TOPIC")]
     pub scan_topic: Option<String>,
+    /// Replay only these topics, as `ros2 bag play --topics`: names as
+    /// recorded (before `--remap`); the others are read as if absent. The
+    /// scan topic must be one of them; leave `/pose` out to pose the scans
+    /// from `/tf` and `/tf_static`. Several, separated by commas or spaces.
+    #[arg(long, value_name = "TOPIC", value_delimiter = ',', num_args = 1..)]
+    pub topics: Vec<String>,
     /// Print `@progress done total` lines on stdout for the launcher's progress bar.
     #[arg(long)]
     pub progress: bool,
@@ -235,6 +241,10 @@ impl ScanSource {
                     args.scan_topic.as_deref(),
                 )?;
             }
+            if !args.topics.is_empty() {
+                check_topics(&topics.scan, &args.topics).map_err(|e| anyhow::anyhow!("{e}"))?;
+                topics.only = Some(args.topics.clone());
+            }
             let source = ScanSource::Bag {
                 recording: args.recording.clone(),
                 start_ns: summary.and_then(|s| s.start_time_ns),
@@ -254,6 +264,13 @@ impl ScanSource {
             if let Some(t) = &args.scan_topic {
                 anyhow::bail!(
                     "--scan-topic {t}: {} is a CARMEN log, it has no topics",
+                    path.display()
+                );
+            }
+            if !args.topics.is_empty() {
+                anyhow::bail!(
+                    "--topics {}: {} is a CARMEN log, it has no topics",
+                    args.topics.join(" "),
                     path.display()
                 );
             }
@@ -436,6 +453,18 @@ pub fn choose_scan_topic(
             scans[0].0
         ),
     }
+}
+
+/// `--topics`: the scan topic (as recorded) must be among them, or nothing
+/// would be replayed.
+pub fn check_topics(scan_topic: &str, topics: &[String]) -> Result<(), String> {
+    if topics.iter().any(|t| t == scan_topic) {
+        return Ok(());
+    }
+    Err(format!(
+        "--topics {}: the scan topic `{scan_topic}` is not among them, so nothing would be replayed: add it (topics are named as recorded, before --remap)",
+        topics.join(" ")
+    ))
 }
 
 /// What the reader tolerated is not an error, but the user hears of it (as
