@@ -28,8 +28,14 @@ fn carmen_log(path: &Path) {
     std::fs::write(path, text).unwrap();
 }
 
-/// `metadata.yaml` as rosbag2 writes it (version 5), which `rosbags` checks.
-fn metadata(storage: &str, file: &str, messages: &[mcap::Message]) -> String {
+/// `metadata.yaml` as rosbag2 writes it (version 5), which `rosbags` checks;
+/// `compression`: "" or `zstd` with its mode (`file`, `message`).
+fn metadata(
+    storage: &str,
+    file: &str,
+    messages: &[mcap::Message],
+    compression: (&str, &str),
+) -> String {
     let start = messages.iter().map(|m| m.log_time).min().unwrap();
     let end = messages.iter().map(|m| m.log_time).max().unwrap();
     let mut topics: Vec<(String, String, usize)> = Vec::new();
@@ -51,7 +57,9 @@ fn metadata(storage: &str, file: &str, messages: &[mcap::Message]) -> String {
         ));
     }
     y.push_str(&format!(
-        "  compression_format: \"\"\n  compression_mode: \"\"\n  relative_file_paths:\n    - {file}\n  files:\n    - path: {file}\n      starting_time:\n        nanoseconds_since_epoch: {start}\n      duration:\n        nanoseconds: {}\n      message_count: {}\n",
+        "  compression_format: \"{}\"\n  compression_mode: \"{}\"\n  relative_file_paths:\n    - {file}\n  files:\n    - path: {file}\n      starting_time:\n        nanoseconds_since_epoch: {start}\n      duration:\n        nanoseconds: {}\n      message_count: {}\n",
+        compression.0,
+        compression.1,
         end - start,
         messages.len()
     ));
@@ -59,6 +67,11 @@ fn metadata(storage: &str, file: &str, messages: &[mcap::Message]) -> String {
 }
 
 fn write_db3(path: &Path, messages: &[mcap::Message]) {
+    write_db3_with(path, messages, |d| d.to_vec())
+}
+
+/// [`write_db3`] with each message's data as `data` makes it.
+fn write_db3_with(path: &Path, messages: &[mcap::Message], data: impl Fn(&[u8]) -> Vec<u8>) {
     let conn = rusqlite::Connection::open(path).unwrap();
     conn.execute_batch(
         "CREATE TABLE schema(schema_version INTEGER PRIMARY KEY, ros_distro TEXT NOT NULL);
@@ -78,7 +91,7 @@ fn write_db3(path: &Path, messages: &[mcap::Message]) {
         .unwrap();
         conn.execute(
             "INSERT INTO messages(topic_id, timestamp, data) VALUES (?1, ?2, ?3)",
-            rusqlite::params![m.channel.id, m.log_time as i64, &m.data[..]],
+            rusqlite::params![m.channel.id, m.log_time as i64, data(&m.data)],
         )
         .unwrap();
     }
@@ -138,21 +151,51 @@ fn python_rosbags_reads_lintel_bags_in_mcap_and_sqlite3() {
         .map(|m| m.unwrap())
         .collect();
 
-    for storage in ["mcap", "sqlite3"] {
-        let bag = dir.path().join(format!("bag_{storage}"));
+    check_with_rosbags(&py, dir.path(), &first, &messages);
+}
+
+/// A bag of `messages` in each storage and each of rosbag2's zstd modes:
+/// lintel reads it, and so does `rosbags`.
+fn check_with_rosbags(py: &str, dir: &Path, first: &[f32], messages: &[mcap::Message]) {
+    let mcap_file = dir.join("small.mcap");
+    for (storage, mode) in [
+        ("mcap", ""),
+        ("sqlite3", ""),
+        ("mcap", "file"),
+        ("sqlite3", "file"),
+        ("sqlite3", "message"),
+    ] {
+        let bag = dir.join(format!("bag_{storage}_{mode}"));
         std::fs::create_dir_all(&bag).unwrap();
-        let file = if storage == "mcap" {
+        let mut file = if storage == "mcap" {
             std::fs::copy(&mcap_file, bag.join("bag_0.mcap")).unwrap();
-            "bag_0.mcap"
+            "bag_0.mcap".to_string()
+        } else if mode == "message" {
+            write_db3_with(
+                &bag.join("bag_0.db3"),
+                messages,
+                recordings::compress_message,
+            );
+            "bag_0.db3".to_string()
         } else {
-            write_db3(&bag.join("bag_0.db3"), &messages);
-            "bag_0.db3"
+            write_db3(&bag.join("bag_0.db3"), messages);
+            "bag_0.db3".to_string()
         };
+        if mode == "file" {
+            let plain = bag.join(&file);
+            let bytes = std::fs::read(&plain).unwrap();
+            file.push_str(".zstd");
+            std::fs::write(bag.join(&file), zstd::encode_all(&bytes[..], 3).unwrap()).unwrap();
+            std::fs::remove_file(plain).unwrap();
+        }
+        let compression = if mode.is_empty() { "" } else { "zstd" };
         std::fs::write(
             bag.join("metadata.yaml"),
-            metadata(storage, file, &messages),
+            metadata(storage, &file, messages, (compression, mode)),
         )
         .unwrap();
+        let storage = format!("{storage} {mode}");
+        let storage = storage.trim();
         // lintel reads it back too.
         let read: Result<Vec<_>, _> =
             recordings::McapScanReader::open_bag(&bag, &Default::default(), Default::default())
