@@ -338,10 +338,46 @@ impl TfBuffer {
     /// [`chain_end_ns`](Self::chain_end_ns), and the child frame of the
     /// link that ends first.
     pub fn chain_end(&self, fixed: &str, target: &str) -> Option<(u64, &str)> {
-        let (f, t) = (self.find(fixed)?, self.find(target)?);
-        let (up_t, up_f) = self.chains(f, t).ok()?;
-        up_t.iter()
-            .chain(up_f.iter())
+        let chain = self.resolve(fixed, target).ok()?;
+        self.resolved_chain_end(&chain)
+    }
+
+    /// The links between `fixed` and `target` in the tree as it is now,
+    /// for lookups of many times along them without finding the frames and
+    /// walking the tree each time: valid while [`shape`](Self::shape) stays
+    /// (see [`is_current`](Self::is_current)).
+    pub fn resolve(&self, fixed: &str, target: &str) -> Result<ResolvedChain, TfError> {
+        let index = |name: &str| {
+            self.find(name).ok_or_else(|| TfError::UnknownFrame {
+                frame: name.to_string(),
+            })
+        };
+        let (f, t) = (index(fixed)?, index(target)?);
+        let (up_target, up_fixed) = if f == t {
+            (Chain::default(), Chain::default())
+        } else {
+            self.chains(f, t)?
+        };
+        Ok(ResolvedChain {
+            fixed: f,
+            target: t,
+            up_target,
+            up_fixed,
+            shape: self.shape,
+        })
+    }
+
+    /// Whether `chain` was resolved in the tree's present shape.
+    pub fn is_current(&self, chain: &ResolvedChain) -> bool {
+        chain.shape == self.shape
+    }
+
+    /// [`chain_end`](Self::chain_end) along a resolved chain.
+    pub fn resolved_chain_end(&self, chain: &ResolvedChain) -> Option<(u64, &str)> {
+        chain
+            .up_target
+            .iter()
+            .chain(chain.up_fixed.iter())
             .filter_map(|&i| match &self.frames[i as usize].parent {
                 Some((_, Samples::Dynamic(s))) => s.back().map(|(t, _)| (*t, i)),
                 _ => None,
@@ -459,19 +495,29 @@ impl TfBuffer {
         if fixed == target {
             return Ok(Transform3::IDENTITY);
         }
-        let index = |name: &str| {
-            self.find(name).ok_or_else(|| TfError::UnknownFrame {
-                frame: name.to_string(),
-            })
-        };
-        let (f, t) = (index(fixed)?, index(target)?);
-        let (up_target, up_fixed) = self.chains(f, t)?;
+        let chain = self.resolve(fixed, target)?;
+        self.lookup_resolved_transform(&chain, t_ns)
+    }
+
+    /// [`lookup`](Self::lookup) along a chain resolved in the tree's
+    /// present shape (checked: `debug_assert`; see [`is_current`](Self::is_current)).
+    pub fn lookup_resolved(&self, chain: &ResolvedChain, t_ns: u64) -> Result<Pose2, TfError> {
+        self.lookup_resolved_transform(chain, t_ns)
+            .map(|t| t.to_pose2())
+    }
+
+    fn lookup_resolved_transform(
+        &self,
+        chain: &ResolvedChain,
+        t_ns: u64,
+    ) -> Result<Transform3, TfError> {
+        debug_assert!(self.is_current(chain), "a chain of another shape");
         let miss = |frame: FrameIndex, (how, first_ns, last_ns): (LinkMiss, u64, u64)| {
             let child = &self.frames[frame as usize];
             let parent = child.parent.as_ref().map(|(p, _)| *p).unwrap_or(frame);
             TfError::Extrapolation {
-                fixed: fixed.to_string(),
-                target: target.to_string(),
+                fixed: self.frames[chain.fixed as usize].name.clone(),
+                target: self.frames[chain.target as usize].name.clone(),
                 t_ns,
                 parent: self.frames[parent as usize].name.clone(),
                 child: child.name.clone(),
@@ -482,20 +528,47 @@ impl TfBuffer {
         };
         // ancestor ← target, then ancestor ← fixed, built child first.
         let mut ancestor_target = Transform3::IDENTITY;
-        for &i in up_target.iter() {
+        for &i in chain.up_target.iter() {
             ancestor_target = self
                 .link_at(i, t_ns)
                 .map_err(|m| miss(i, m))?
                 .compose(&ancestor_target);
         }
+        if chain.up_fixed.len == 0 {
+            // `fixed` is an ancestor of `target` (a robot's map → laser).
+            return Ok(ancestor_target);
+        }
         let mut ancestor_fixed = Transform3::IDENTITY;
-        for &i in up_fixed.iter() {
+        for &i in chain.up_fixed.iter() {
             ancestor_fixed = self
                 .link_at(i, t_ns)
                 .map_err(|m| miss(i, m))?
                 .compose(&ancestor_fixed);
         }
         Ok(ancestor_fixed.inverse().compose(&ancestor_target))
+    }
+}
+
+/// The links between two frames, resolved once by [`TfBuffer::resolve`]
+/// for many lookups.
+#[derive(Clone, Copy)]
+pub struct ResolvedChain {
+    fixed: FrameIndex,
+    target: FrameIndex,
+    up_target: Chain,
+    up_fixed: Chain,
+    shape: u64,
+}
+
+impl std::fmt::Debug for ResolvedChain {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ResolvedChain")
+            .field("fixed", &self.fixed)
+            .field("target", &self.target)
+            .field("up_target", &&self.up_target.frames[..self.up_target.len])
+            .field("up_fixed", &&self.up_fixed.frames[..self.up_fixed.len])
+            .field("shape", &self.shape)
+            .finish()
     }
 }
 
@@ -755,6 +828,63 @@ mod tests {
         assert!((tf.lookup("map", "laser", 45).unwrap().x - 4.5).abs() < 1e-12);
         assert!(tf.lookup("map", "laser", 35).is_err());
         assert_eq!(tf.chain_end_ns("map", "laser"), Some(90));
+    }
+
+    #[test]
+    fn a_resolved_chain_looks_up_as_the_named_lookup_until_the_shape_changes() {
+        let mut tf = TfBuffer::new();
+        tf.set_static("base_link", "laser", Transform3::planar(0.3, 0.1, 0.2));
+        for k in 0..20u64 {
+            let s = k as f64;
+            tf.set_dynamic(
+                "odom",
+                "base_link",
+                k * 100,
+                Transform3::planar(s, 0.5 * s, 0.1 * s),
+            );
+            if k % 5 == 0 {
+                tf.set_dynamic(
+                    "map",
+                    "odom",
+                    k * 100,
+                    Transform3::planar(0.01 * s, 0.0, 0.02 * s),
+                );
+            }
+        }
+        let chain = tf.resolve("map", "laser").unwrap();
+        assert!(tf.is_current(&chain));
+        for t in [0, 50, 333, 1500, 1501, 1900] {
+            assert_eq!(
+                tf.lookup_resolved(&chain, t),
+                tf.lookup("map", "laser", t),
+                "t = {t}"
+            );
+        }
+        // The same errors, too.
+        assert_eq!(
+            tf.lookup_resolved(&chain, 1950),
+            tf.lookup("map", "laser", 1950)
+        );
+        assert!(tf.lookup_resolved(&chain, 1950).is_err());
+        assert_eq!(tf.resolved_chain_end(&chain), tf.chain_end("map", "laser"));
+        assert_eq!(tf.resolved_chain_end(&chain), Some((1500, "odom")));
+        // A sample keeps the shape; a new frame or link does not.
+        tf.set_dynamic("map", "odom", 2000, Transform3::IDENTITY);
+        assert!(tf.is_current(&chain));
+        tf.set_static("laser", "laser_optical", Transform3::IDENTITY);
+        assert!(!tf.is_current(&chain));
+        assert!(matches!(
+            tf.resolve("map", "nowhere"),
+            Err(TfError::UnknownFrame { .. })
+        ));
+        // Siblings: the fixed frame is not an ancestor.
+        tf.set_static("base_link", "imu", Transform3::planar(-0.1, 0.0, 1.0));
+        let sib = tf.resolve("imu", "laser").unwrap();
+        assert_eq!(
+            tf.lookup_resolved(&sib, 700),
+            tf.lookup("imu", "laser", 700)
+        );
+        assert!(tf.lookup_resolved(&sib, 700).is_ok());
     }
 
     #[test]

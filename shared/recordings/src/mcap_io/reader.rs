@@ -417,6 +417,8 @@ pub struct McapScanReader {
     /// The oldest waiting scan waits for a sample of this child frame's
     /// link, in the tree of this shape ([`TfBuffer::shape`]).
     blocked_on: Option<(String, u64)>,
+    /// The chain last looked up: fixed frame, scan frame, links.
+    chain: Option<(String, String, crate::tf::ResolvedChain)>,
 }
 
 enum Decoded<'a> {
@@ -424,7 +426,10 @@ enum Decoded<'a> {
     /// place by [`TfInPlace`] (no allocation: one comes with every scan).
     TransformsInPlace {
         is_static: bool,
-        payload: &'a [u8],
+        /// The first `n` are the message's transforms (up to
+        /// [`IN_PLACE_TRANSFORMS`], each read once).
+        transforms: [Option<RawTransform<'a>>; IN_PLACE_TRANSFORMS],
+        n: usize,
     },
     Scan(LaserScan),
     Pose(Pose2),
@@ -543,6 +548,7 @@ impl McapScanReader {
             missing_reported: false,
             forgotten_before: 0,
             blocked_on: None,
+            chain: None,
         })
     }
 
@@ -585,22 +591,40 @@ impl McapScanReader {
             let stamp = front.scan.stamp_ns;
             let target = frame_name(&front.scan.frame_id);
             self.blocked_on = None;
+            // The chain from the fixed frame to the scan's, resolved once
+            // for every scan until the tree's shape changes.
+            let cached = self
+                .chain
+                .as_ref()
+                .is_some_and(|(f, t, c)| f == fixed && t == target && self.tf.is_current(c));
+            if !cached {
+                self.chain = self
+                    .tf
+                    .resolve(fixed, target)
+                    .ok()
+                    .map(|c| (fixed.to_string(), target.to_string(), c));
+            }
+            let chain = self.chain.as_ref().map(|(_, _, c)| c);
             if !force {
                 // A link whose last sample is before the scan will be
                 // completed by a later one: wait, without a full lookup
                 // that would only build its error; and until that link
                 // gets a sample, or the tree changes, do not ask again.
                 let extrapolation = self.tf.max_extrapolation_ns;
-                if let Some((_, child)) = self
-                    .tf
-                    .chain_end(fixed, target)
+                if let Some((_, child)) = chain
+                    .and_then(|c| self.tf.resolved_chain_end(c))
                     .filter(|(end, _)| end.saturating_add(extrapolation) < stamp)
                 {
                     self.blocked_on = Some((child.to_string(), self.tf.shape()));
                     break;
                 }
             }
-            match self.tf.lookup(fixed, target, stamp) {
+            let looked_up = match chain {
+                Some(c) => self.tf.lookup_resolved(c, stamp),
+                // Not resolved: the lookup says why.
+                None => self.tf.lookup(fixed, target, stamp),
+            };
+            match looked_up {
                 Ok(pose) => {
                     let p = self.pending.pop_front().expect("front exists");
                     self.tf_posed += 1;
@@ -784,11 +808,14 @@ impl McapScanReader {
             match decoded {
                 Err(e) => self.ready.push_back(Err(e)),
                 Ok(Decoded::Nothing) => {}
-                Ok(Decoded::TransformsInPlace { is_static, payload }) => {
+                Ok(Decoded::TransformsInPlace {
+                    is_static,
+                    transforms,
+                    n,
+                }) => {
                     let shape = self.tf.shape();
-                    let transforms = TfInPlace::new(payload)
-                        .into_iter()
-                        .flatten()
+                    let transforms = transforms[..n]
+                        .iter()
                         .flatten()
                         .map(|t| (t.parent, t.child, t.stamp_ns, t.transform));
                     let (latest, unblocks) = add_transforms(
@@ -943,7 +970,11 @@ fn add_transforms<'s>(
     (latest, unblocks)
 }
 
+/// The most transforms of one `TFMessage` read in place (more: the full decoder).
+const IN_PLACE_TRANSFORMS: usize = 8;
+
 /// One transform of a `TFMessage` read in place.
+#[derive(Clone, Copy)]
 struct RawTransform<'a> {
     parent: &'a str,
     child: &'a str,
@@ -1000,6 +1031,11 @@ impl<'a> TfInPlace<'a> {
         let (&nul, text) = self.take(1, n)?.split_last()?;
         if nul != 0 {
             return None;
+        }
+        if text.is_ascii() {
+            // SAFETY: ASCII is UTF-8 (frame names are ASCII; the check is
+            // a word at a time, where from_utf8 costs more on short names).
+            return Some(unsafe { std::str::from_utf8_unchecked(text) });
         }
         std::str::from_utf8(text).ok()
     }
@@ -1193,8 +1229,26 @@ fn decode<'a>(
         Kind::TfStatic if pose_mode => Ok(Decoded::Nothing),
         Kind::Tf | Kind::TfStatic if !pose_mode => {
             let is_static = channel.kind == Kind::TfStatic;
-            if TfInPlace::new(payload).is_some_and(|mut t| t.all(|t| t.is_some())) {
-                return Ok(Decoded::TransformsInPlace { is_static, payload });
+            // Read once, kept on the stack: a robot's `/tf` message holds a
+            // transform or two.
+            if let Some(mut inplace) = TfInPlace::new(payload) {
+                if inplace.left as usize <= IN_PLACE_TRANSFORMS {
+                    let mut transforms = [None; IN_PLACE_TRANSFORMS];
+                    let (mut n, mut usable) = (0, true);
+                    for t in inplace.by_ref() {
+                        // A transform that does not parse ends the reading.
+                        usable &= t.is_some();
+                        transforms[n] = t;
+                        n += 1;
+                    }
+                    if usable {
+                        return Ok(Decoded::TransformsInPlace {
+                            is_static,
+                            transforms,
+                            n,
+                        });
+                    }
+                }
             }
             // Anything else (big-endian, a bad transform, a cut message):
             // decoded in full, and described.
@@ -1524,5 +1578,54 @@ mod in_place_tests {
         };
         let payload = ros2::to_cdr(&bad, 256).unwrap();
         assert!(TfInPlace::new(&payload).unwrap().any(|t| t.is_none()));
+    }
+
+    #[test]
+    fn a_message_with_an_unusable_transform_goes_to_the_full_decoder() {
+        let (tf, _) = ChannelState::new(
+            "/tf".into(),
+            ros2::TF_MESSAGE.into(),
+            "ros2msg".into(),
+            ros2::MESSAGE_ENCODING.into(),
+            Some(&ScanTopics::default()),
+            Path::new("x.mcap"),
+        );
+        let decoded = |msg: &TfMessage| {
+            let payload = ros2::to_cdr(msg, 512).unwrap();
+            match decode(&tf, 0, 0, &payload, "laser", false, Path::new("x.mcap")).unwrap() {
+                Decoded::TransformsInPlace { n, .. } => Ok(n),
+                Decoded::Transforms {
+                    transforms,
+                    problem,
+                    ..
+                } => Err((transforms.len(), problem.map(|p| p.to_string()))),
+                _ => panic!("a TFMessage decodes to transforms"),
+            }
+        };
+        let good = |k: i32| stamped("map", "odom", k, Quaternion::from_yaw(0.1));
+        let zero = Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 0.0,
+        };
+        // Usable: read in place, once, up to the stack's room.
+        let two = TfMessage {
+            transforms: vec![good(1), good(2)],
+        };
+        assert_eq!(decoded(&two), Ok(2));
+        // One unusable, after a good one: the full decoder keeps the good
+        // one and names the other.
+        let mixed = TfMessage {
+            transforms: vec![good(1), stamped("odom", "base_link", 2, zero)],
+        };
+        let (kept, problem) = decoded(&mixed).unwrap_err();
+        assert_eq!(kept, 1);
+        assert!(problem.unwrap().contains("`odom` → `base_link`"));
+        // More than the stack holds: the full decoder, all kept.
+        let many = TfMessage {
+            transforms: (0..IN_PLACE_TRANSFORMS as i32 + 3).map(good).collect(),
+        };
+        assert_eq!(decoded(&many), Err((IN_PLACE_TRANSFORMS + 3, None)));
     }
 }
