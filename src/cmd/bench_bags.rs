@@ -29,6 +29,11 @@ pub struct BigArgs {
     /// Compress chunks with zstd (default: uncompressed, so the file is as big as its scans).
     #[arg(long)]
     pub zstd: bool,
+    /// Replay each recording as a rosbag2 folder compressed in zstd file
+    /// mode (`big_0.mcap.zstd` and its `metadata.yaml`): the reader
+    /// decompresses it to a temporary file on each pass.
+    #[arg(long)]
+    pub zstd_file_bag: bool,
     /// Where the recordings are written (default: the system's temp dir);
     /// each is deleted once measured.
     #[arg(long)]
@@ -116,22 +121,44 @@ pub fn run_big(a: BigArgs) -> anyhow::Result<ExitCode> {
             compression,
         )?;
         let size = std::fs::metadata(&path)?.len();
+        let recording = if a.zstd_file_bag {
+            let bag = tmp.join(format!("big-{gib}"));
+            std::fs::create_dir_all(&bag)?;
+            eprintln!("big-recording: compressing it to a zstd file-mode bag...");
+            recordings::compress_file(&path, &bag.join("big_0.mcap.zstd"))?;
+            std::fs::remove_file(&path)?;
+            std::fs::write(
+                bag.join("metadata.yaml"),
+                "rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: mcap\n  compression_format: zstd\n  compression_mode: FILE\n  relative_file_paths:\n    - big_0.mcap.zstd\n",
+            )?;
+            bag
+        } else {
+            path.clone()
+        };
         eprintln!("big-recording: replaying its {n} scans...");
         let r = super::bench_reader::replay_through_reader(
             &tmp,
-            &path,
+            &recording,
             &["--rate", "0"],
             &tmp.join(format!("run-{gib}")),
             &format!("{gib} GiB"),
         );
         let _ = std::fs::remove_file(&path);
+        if a.zstd_file_bag {
+            let _ = std::fs::remove_dir_all(&recording);
+        }
         let r = r?;
         rows.push((size, n, r.sent, r.max_rss_kib, r.wall_s));
     }
     let mut t = format!(
-        "The scan reader's peak RSS replaying simulated MCAP recordings of growing size ({} beams a scan, {} chunks, written by lintel's writer), `--rate 0`, scan reader → segmenter\n\n",
+        "The scan reader's peak RSS replaying simulated MCAP recordings of growing size ({} beams a scan, {} chunks, written by lintel's writer{}), `--rate 0`, scan reader → segmenter\n\n",
         a.beams,
-        if a.zstd { "zstd" } else { "uncompressed" }
+        if a.zstd { "zstd" } else { "uncompressed" },
+        if a.zstd_file_bag {
+            "; each replayed as a rosbag2 folder of the file zstd-compressed whole (`compression_mode: file`), decompressed to a temporary file on each pass"
+        } else {
+            ""
+        }
     );
     t.push_str("| .mcap GiB | scans | scans sent | scan reader peak RSS MiB | wall s |\n");
     t.push_str("|---:|---:|---:|---:|---:|\n");

@@ -289,6 +289,23 @@ impl MessageSource for ZstdMessages {
     }
 }
 
+/// Compresses file `from` whole to `to` as one zstd stream (what rosbag2
+/// writes in file mode), streaming; for tests and benches.
+pub fn compress_file(from: &Path, to: &Path) -> Result<(), RecordingError> {
+    let mut input = std::io::BufReader::new(
+        std::fs::File::open(from).map_err(|e| RecordingError::io(from, e))?,
+    );
+    let output = std::fs::File::create(to).map_err(|e| RecordingError::io(to, e))?;
+    let mut encoder = zstd::stream::write::Encoder::new(std::io::BufWriter::new(output), 3)
+        .map_err(|e| RecordingError::io(to, e))?;
+    std::io::copy(&mut input, &mut encoder).map_err(|e| RecordingError::io(to, e))?;
+    encoder
+        .finish()
+        .and_then(|mut w| w.flush())
+        .map_err(|e| RecordingError::io(to, e))?;
+    Ok(())
+}
+
 /// `data` compressed as one zstd frame (what rosbag2 writes in message mode).
 pub fn compress_message(data: &[u8]) -> Vec<u8> {
     zstd::bulk::compress(data, 3).expect("zstd compresses any bytes in memory")

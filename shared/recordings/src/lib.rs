@@ -20,7 +20,7 @@ pub mod segment_map;
 mod source;
 pub mod tf;
 pub use carmen::{read_carmen_log, CarmenReader};
-pub use compressed::compress_message;
+pub use compressed::{compress_file, compress_message};
 pub use convert::{convert_carmen_to_mcap, convert_carmen_to_tf_tree, ConvertReport};
 pub use error::RecordingError;
 pub use mcap_io::{
