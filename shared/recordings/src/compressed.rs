@@ -150,13 +150,13 @@ impl MessageSource for ZstdFileMessages {
                 Some(Err(e))
             }
             Some(r) => Some(r),
-            None => {
-                let cut = cut.take();
-                if cut.is_none() {
+            None => match cut.take() {
+                Some(error) => Some(Err(SourceError { error, fatal: true })),
+                None => {
                     self.state = FileState::Done;
+                    None
                 }
-                cut.map(|error| Err(SourceError { error, fatal: true }))
-            }
+            },
         }
     }
 
@@ -246,9 +246,8 @@ fn decompress_message(
 impl MessageSource for ZstdMessages {
     fn advance(&mut self) -> Option<Result<(), SourceError>> {
         self.decompressed = false;
-        match self.inner.advance()? {
-            Err(e) => return Some(Err(e)),
-            Ok(()) => {}
+        if let Err(e) = self.inner.advance()? {
+            return Some(Err(e));
         }
         let m = self.inner.current();
         if m.channel.kind == Kind::Other {

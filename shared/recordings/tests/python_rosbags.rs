@@ -203,7 +203,7 @@ fn check_with_rosbags(py: &str, dir: &Path, first: &[f32], messages: &[mcap::Mes
                 .collect();
         assert_eq!(read.unwrap().len(), SCANS, "{storage}");
 
-        let out = Command::new(&py)
+        let out = Command::new(py)
             .args(["-c", CHECK])
             .arg(&bag)
             .output()

@@ -421,6 +421,9 @@ pub struct McapScanReader {
     chain: Option<(String, String, crate::tf::ResolvedChain)>,
 }
 
+// One `Decoded` a message, built in place (callgrind shows no copy of the
+// transforms' array): boxing them would allocate on every `/tf` message.
+#[allow(clippy::large_enum_variant)]
 enum Decoded<'a> {
     /// A little-endian `TFMessage` whose every transform is usable, read in
     /// place by [`TfInPlace`] (no allocation: one comes with every scan).
@@ -971,7 +974,7 @@ fn add_transforms<'s>(
 }
 
 /// The most transforms of one `TFMessage` read in place (more: the full decoder).
-const IN_PLACE_TRANSFORMS: usize = 8;
+const IN_PLACE_TRANSFORMS: usize = 4;
 
 /// One transform of a `TFMessage` read in place.
 #[derive(Clone, Copy)]
