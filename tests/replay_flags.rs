@@ -1,7 +1,8 @@
 //! Issue 22: `lintel run` replays a bag with the flags of `ros2 bag play`:
-//! `--start-offset`, `--playback-duration`, `--remap FROM:=TO` and the
-//! choice of a LaserScan topic (`--scan-topic`), through the real scan-reader
-//! process (scan reader → segmenter).
+//! `--start-offset`, `--playback-duration`, `--remap FROM:=TO`, `--topics`
+//! and the choice of a LaserScan topic (`--scan-topic`), through the real
+//! scan-reader process (scan reader → segmenter); zstd-compressed bags
+//! (file and message mode) replay as the plain file.
 //!
 //! The service binaries must be built next to `lintel`
 //! (`cargo build --release --workspace`).
@@ -303,5 +304,96 @@ fn topics_are_named_as_recorded_before_remap() {
     // A topic name with a space is a usage error.
     let (o, _) = run(&dir, "bad", &bag, &["--topics", "/a b"]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A rosbag2 folder of `mcap_bytes` compressed as rosbag2 does: `file`
+/// (the file zstd-compressed whole) or `message` (each message's data).
+fn zstd_bag(dir: &Path, name: &str, mcap_bytes: &[u8], mode: &str) -> PathBuf {
+    let bag = dir.join(name);
+    std::fs::create_dir_all(&bag).unwrap();
+    let file = if mode == "file" {
+        let plain = dir.join(format!("{name}.mcap"));
+        std::fs::write(&plain, mcap_bytes).unwrap();
+        recordings::compress_file(&plain, &bag.join(format!("{name}_0.mcap.zstd"))).unwrap();
+        format!("{name}_0.mcap.zstd")
+    } else {
+        let mut w = mcap::WriteOptions::new()
+            .profile("ros2")
+            .create(Cursor::new(Vec::new()))
+            .unwrap();
+        let mut ids: HashMap<u16, u16> = HashMap::new();
+        for m in mcap::MessageStream::new(mcap_bytes).unwrap() {
+            let m = m.unwrap();
+            let id = *ids.entry(m.channel.id).or_insert_with(|| {
+                let sid = match &m.channel.schema {
+                    Some(s) => w.add_schema(&s.name, &s.encoding, &s.data).unwrap(),
+                    None => 0,
+                };
+                w.add_channel(
+                    sid,
+                    &m.channel.topic,
+                    &m.channel.message_encoding,
+                    &BTreeMap::new(),
+                )
+                .unwrap()
+            });
+            let header = mcap::records::MessageHeader {
+                channel_id: id,
+                sequence: m.sequence,
+                log_time: m.log_time,
+                publish_time: m.publish_time,
+            };
+            w.write_to_known_channel(&header, &recordings::compress_message(&m.data))
+                .unwrap();
+        }
+        w.finish().unwrap();
+        std::fs::write(
+            bag.join(format!("{name}_0.mcap")),
+            w.into_inner().into_inner(),
+        )
+        .unwrap();
+        format!("{name}_0.mcap")
+    };
+    std::fs::write(
+        bag.join("metadata.yaml"),
+        format!("rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: mcap\n  compression_format: zstd\n  compression_mode: {}\n  relative_file_paths:\n    - {file}\n", mode.to_uppercase()),
+    )
+    .unwrap();
+    bag
+}
+
+/// zstd-compressed bags of both of rosbag2's modes replay through the
+/// scan-reader process as the plain file does, `--topics` and all.
+#[test]
+fn compressed_bags_replay_as_the_plain_file() {
+    let dir = tmp("zstd");
+    let bytes = std::fs::read(root().join("recordings/corridor.mcap")).unwrap();
+    for mode in ["file", "message"] {
+        let bag = zstd_bag(&dir, &format!("corridor_{mode}"), &bytes, mode);
+        let (o, scans) = run(&dir, mode, &bag, &[]);
+        assert!(o.status.success(), "{mode}: {}", text(&o));
+        assert_eq!(scans, Some(401), "{mode}: {}", text(&o));
+        let (o, scans) = run(
+            &dir,
+            &format!("{mode}-topics"),
+            &bag,
+            &["--topics", "/scan", "/pose", "--start-offset", "40"],
+        );
+        assert!(o.status.success(), "{mode}: {}", text(&o));
+        assert_eq!(scans, Some(201), "{mode}: {}", text(&o));
+    }
+    // Left without its metadata's compression, the message-mode bag's
+    // scans do not decode: the zstd mode is what made it read.
+    let bag = dir.join("corridor_message");
+    let yaml = std::fs::read_to_string(bag.join("metadata.yaml")).unwrap();
+    std::fs::write(
+        bag.join("metadata.yaml"),
+        yaml.replace("compression_mode: MESSAGE", "compression_mode: NONE"),
+    )
+    .unwrap();
+    let (o, _) = run(&dir, "undeclared", &bag, &[]);
+    assert!(!o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("cannot decode"), "{}", text(&o));
     let _ = std::fs::remove_dir_all(&dir);
 }
