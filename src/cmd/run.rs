@@ -192,10 +192,9 @@ fn segmenter_profile(
 /// `/ground_truth`: an MCAP file, or a bag folder or `.db3` holding one),
 /// `default` for any other (CARMEN logs, robots' bags).
 pub fn profile_for(recording: &std::path::Path) -> geometry::SegmenterProfile {
+    // `.mcap`, `.db3`, or either zstd-compressed whole (`.mcap.zstd`).
     let bag_like = recording.is_dir()
-        || recording
-            .extension()
-            .is_some_and(|e| e == "mcap" || e == "db3");
+        || recordings::bag::storage_of_file(recording) != recordings::bag::Storage::Other;
     let simulated = bag_like
         && recordings::bag::resolve_bag(recording)
             .and_then(|files| recordings::bag::read_recording_summary(&files))

@@ -201,7 +201,7 @@ impl ZstdMessages {
 }
 
 /// Decompresses one zstd frame `data` into `out` (cleared first).
-fn decompress_message(
+pub(crate) fn decompress_message(
     decompressor: &mut zstd::bulk::Decompressor<'static>,
     data: &[u8],
     out: &mut Vec<u8>,

@@ -792,3 +792,45 @@ fn broken_compressed_bags_name_the_file_and_keep_what_came_before() {
         assert!(e.contains(needle) && e.contains("metadata.yaml"), "{e}");
     }
 }
+
+/// The ground truth of a simulated recording (a JSON channel) reads from a
+/// file of a zstd file-mode bag, and from a message-mode file.
+#[test]
+fn a_json_channel_reads_from_compressed_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let plain = dir.path().join("gt.mcap");
+    let value = serde_json::json!({"segments": [[0.0, 1.0, 2.0, 3.0]], "label": "door"});
+    let mut w = recordings::McapRecordingWriter::create(
+        &plain,
+        recordings::WriterOptions {
+            compression: recordings::mcap_io::McapCompression::None,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    w.write_json("/ground_truth", "GroundTruth", "{}", &value, T0)
+        .unwrap();
+    w.finish().unwrap();
+    let read = |p: &Path| recordings::read_json_channel(p, "/ground_truth").unwrap();
+    assert_eq!(read(&plain), Some(value.clone()));
+
+    let zstd_file = dir.path().join("gt_0.mcap.zstd");
+    recordings::compress_file(&plain, &zstd_file).unwrap();
+    assert_eq!(read(&zstd_file), Some(value.clone()), "file mode");
+
+    // Message mode: the JSON message's data compressed in place.
+    let bytes = std::fs::read(&plain).unwrap();
+    let mut out = mcap::WriteOptions::new()
+        .create(Cursor::new(Vec::new()))
+        .unwrap();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let mut m = m.clone();
+        m.data = std::borrow::Cow::Owned(recordings::compress_message(&m.data));
+        out.write(&m).unwrap();
+    }
+    out.finish().unwrap();
+    let message_mode = dir.path().join("gt_msg.mcap");
+    std::fs::write(&message_mode, out.into_inner().into_inner()).unwrap();
+    assert_eq!(read(&message_mode), Some(value), "message mode");
+}

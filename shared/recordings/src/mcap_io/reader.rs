@@ -69,7 +69,7 @@ impl FileBytes {
             return from;
         }
         // SAFETY: the mapping is read-only and of a file that is not written
-        // while read (see `open_bytes`): MADV_DONTNEED only unmaps its pages,
+        // while read (see `open_bytes_named`): MADV_DONTNEED only unmaps its pages,
         // whose contents come back unchanged from the file on the next access.
         #[cfg(unix)]
         unsafe {
@@ -89,11 +89,8 @@ impl std::ops::Deref for FileBytes {
     }
 }
 
-pub(crate) fn open_bytes(path: &Path) -> Result<FileBytes, RecordingError> {
-    open_bytes_named(path, path)
-}
-
-/// [`open_bytes`] of `file`, named `path` in errors.
+/// The bytes of `file`, named `path` in errors (a decompressed temporary
+/// file is named by its compressed file).
 pub(crate) fn open_bytes_named(file: &Path, path: &Path) -> Result<FileBytes, RecordingError> {
     let file = File::open(file).map_err(|e| RecordingError::io(path, e))?;
     let len = file
@@ -1445,7 +1442,21 @@ pub fn read_json_channel(
     path: &Path,
     topic: &str,
 ) -> Result<Option<serde_json::Value>, RecordingError> {
-    let data = open_bytes(path)?;
+    // A file of a zstd file-mode bag (`x_0.mcap.zstd`): read decompressed.
+    let temp = if path
+        .to_string_lossy()
+        .to_ascii_lowercase()
+        .ends_with(".zstd")
+    {
+        let (temp, cut) = crate::compressed::decompress_to_temp(path)?;
+        if let Some(e) = cut {
+            return Err(e);
+        }
+        Some(temp)
+    } else {
+        None
+    };
+    let data = open_bytes_named(temp.as_ref().map_or(path, |t| t.path()), path)?;
     let mut walker = RecordWalker::new();
     let mut channels = Channels::with_fallback(&data);
     let mut last: Option<(u64, u64, Vec<u8>)> = None;
@@ -1489,9 +1500,24 @@ pub fn read_json_channel(
             _ => {}
         }
     }
-    let Some((index, log_time, bytes)) = last else {
+    let Some((index, log_time, mut bytes)) = last else {
         return Ok(None);
     };
+    // A message-mode bag compresses the message (JSON never starts so).
+    if bytes.starts_with(&[0x28, 0xB5, 0x2F, 0xFD]) {
+        let mut out = Vec::new();
+        let mut d = zstd::bulk::Decompressor::new().map_err(|e| RecordingError::io(path, e))?;
+        crate::compressed::decompress_message(&mut d, &bytes, &mut out).map_err(|problem| {
+            RecordingError::Decode {
+                path: path.to_path_buf(),
+                topic: topic.to_string(),
+                message_index: index,
+                log_time_ns: log_time,
+                problem,
+            }
+        })?;
+        bytes = out;
+    }
     serde_json::from_slice(&bytes)
         .map(Some)
         .map_err(|e| RecordingError::Decode {
