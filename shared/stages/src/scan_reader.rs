@@ -245,6 +245,11 @@ impl ScanSource {
                 check_topics(&topics.scan, &args.topics).map_err(|e| anyhow::anyhow!("{e}"))?;
                 topics.only = Some(args.topics.clone());
             }
+            // A zstd file-mode bag whose summary was read was decompressed
+            // whole for it, every file: opening it again to check would
+            // only decompress the first once more.
+            let checked =
+                summary.is_some() && files.compression == recordings::bag::Compression::ZstdFile;
             let source = ScanSource::Bag {
                 recording: args.recording.clone(),
                 start_ns: summary.and_then(|s| s.start_time_ns),
@@ -257,7 +262,9 @@ impl ScanSource {
             };
             // Opened once here so a missing or foreign file is an error
             // before anything starts.
-            source.open_bag()?;
+            if !checked {
+                source.open_bag()?;
+            }
             Ok(source)
         } else {
             let path = &args.recording;
