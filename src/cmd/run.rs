@@ -67,6 +67,13 @@ pub struct Args {
     /// Do not echo the nodes' standard output (it is still logged).
     #[arg(long, short)]
     pub quiet: bool,
+    /// Serve the run live to Foxglove (its WebSocket protocol) on ADDR:
+    /// scans and the laser pose as they are replayed, segments as they
+    /// settle, labels as partitions are classified. The label aggregator
+    /// hosts the server; open a Foxglove WebSocket connection to
+    /// `ws://ADDR`.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = stages::live::DEFAULT_ADDR)]
+    pub foxglove: Option<String>,
     /// Seconds a publisher waits on a full consumer before it gives up.
     #[arg(long, default_value_t = 60.0)]
     pub backpressure_timeout: f64,
@@ -121,7 +128,6 @@ fn segmenter_profile(
     if let Some(p) = args.segmenter_profile {
         return Some(p);
     }
-    let service_is = |n: &manifest::NodeSpec, name: &str| matches!(&n.binary, manifest::BinarySource::Service(s) if s == name);
     if args.segments.is_some() || !manifest.nodes.iter().any(|n| service_is(n, "segmenter")) {
         return None; // nothing is segmented
     }
@@ -134,17 +140,63 @@ fn segmenter_profile(
     if segmenter_says {
         return None;
     }
-    let recording = args.recording.clone().or_else(|| {
-        let reader = manifest
-            .nodes
-            .iter()
-            .find(|n| service_is(n, "scan-reader"))?;
+    Some(profile_for(&replayed_recording(args, manifest)?))
+}
+
+/// The recording the run replays: `--recording`, or the manifest scan
+/// reader's (relative to the manifest); none without a scan reader.
+fn replayed_recording(args: &Args, manifest: &manifest::Manifest) -> Option<PathBuf> {
+    if args.segments.is_some() {
+        return None;
+    }
+    let reader = manifest
+        .nodes
+        .iter()
+        .find(|n| service_is(n, "scan-reader"))?;
+    args.recording.clone().or_else(|| {
         let at = reader.args.iter().position(|a| a == "--recording")?;
         let p = PathBuf::from(reader.args.get(at + 1)?);
         let dir = manifest.file.parent().unwrap_or(std::path::Path::new("."));
         Some(if p.is_relative() { dir.join(p) } else { p })
-    })?;
-    Some(profile_for(&recording))
+    })
+}
+
+fn service_is(n: &manifest::NodeSpec, name: &str) -> bool {
+    matches!(&n.binary, manifest::BinarySource::Service(s) if s == name)
+}
+
+/// `--foxglove`: the label aggregator serves the live view, and reads the
+/// scans and the settled segments beside the pipeline (edges only a live
+/// run has: the scan reader's and the segmenter's outputs each gain a
+/// second consumer).
+fn add_live_view_edges(manifest: &mut manifest::Manifest) -> Result<()> {
+    let producer = |service: &str, output: &str| {
+        manifest
+            .nodes
+            .iter()
+            .find(|n| service_is(n, service) && n.outputs.contains_key(output))
+            .map(|n| manifest::InputRef {
+                node: n.id.clone(),
+                output: output.to_string(),
+            })
+    };
+    let scans = producer("scan-reader", "scans");
+    let segments =
+        producer("segmenter", "segments").or_else(|| producer("segment-source", "segments"));
+    let Some(aggregator) = manifest
+        .nodes
+        .iter_mut()
+        .find(|n| service_is(n, "label-aggregator"))
+    else {
+        anyhow::bail!("--foxglove: the graph has no label-aggregator to serve the live view");
+    };
+    if let Some(s) = scans {
+        aggregator.inputs.insert("scans".into(), s);
+    }
+    if let Some(s) = segments {
+        aggregator.inputs.insert("segments".into(), s);
+    }
+    Ok(())
 }
 
 /// `strict` for a recording made by `lintel simulate` (it has
@@ -171,7 +223,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         .manifest
         .clone()
         .unwrap_or_else(|| default_manifest(args.segments.is_some()));
-    let manifest = match manifest::load_manifest(&manifest_path) {
+    let mut manifest = match manifest::load_manifest(&manifest_path) {
         Ok(m) => m,
         Err(errors) => {
             eprintln!("{errors}");
@@ -196,6 +248,28 @@ pub fn run(args: Args) -> Result<ExitCode> {
         overrides.push(("scan-reader".into(), "--recording".into(), abs(r)));
         overrides.push(("label-aggregator".into(), "--title".into(), abs(r)));
         overrides.push(("label-aggregator".into(), "--ground-truth".into(), abs(r)));
+    }
+    // The scans and poses of the replayed recording go into labels.mcap,
+    // read as the scan reader reads them.
+    if let Some(r) = replayed_recording(&args, &manifest) {
+        overrides.push(("label-aggregator".into(), "--recording".into(), abs(&r)));
+        if !args.remap.is_empty() {
+            overrides.push((
+                "label-aggregator".into(),
+                "--remap".into(),
+                args.remap.join(","),
+            ));
+        }
+        if let Some(t) = &args.scan_topic {
+            overrides.push(("label-aggregator".into(), "--scan-topic".into(), t.clone()));
+        }
+        if let Some(f) = &args.fixed_frame {
+            overrides.push(("label-aggregator".into(), "--fixed-frame".into(), f.clone()));
+        }
+    }
+    if let Some(addr) = &args.foxglove {
+        add_live_view_edges(&mut manifest)?;
+        overrides.push(("label-aggregator".into(), "--foxglove".into(), addr.clone()));
     }
     if let Some(rate) = args.rate {
         overrides.push(("scan-reader".into(), "--rate".into(), rate.to_string()));

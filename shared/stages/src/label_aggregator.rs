@@ -15,7 +15,9 @@ use bus::{Event, Node};
 use feature_records::Stitcher;
 use geometry::{Label, Segment};
 use serde::Serialize;
-use wire::{Labels, PlannedPartition, Plans};
+use wire::{Labels, PlannedPartition, Plans, Scans, Segments};
+
+use crate::live::LiveView;
 
 use crate::outputs::write_whole;
 use feature_records::convert::label_from_wire;
@@ -44,6 +46,56 @@ pub struct Args {
     /// Scale of that file (as given to the segment source).
     #[arg(long, default_value_t = 1.0)]
     pub scale: f64,
+    /// Serve the run live on HOST:PORT with the Foxglove SDK's WebSocket
+    /// server (see [`crate::live`]): the labels as partitions are
+    /// classified, and the scans, poses and segments of the `scans` and
+    /// `segments` inputs when the graph gives them.
+    #[arg(long, value_name = "HOST:PORT")]
+    pub foxglove: Option<String>,
+    /// The recording the run replays (as the scan reader is given it): its
+    /// scans and laser poses are copied into `labels.mcap` beside the labels.
+    #[arg(long)]
+    pub recording: Option<PathBuf>,
+    /// The scan reader's `--remap`, to read that recording as it did.
+    #[arg(long, value_name = "FROM:=TO", value_delimiter = ',')]
+    pub remap: Vec<String>,
+    /// The scan reader's `--scan-topic`.
+    #[arg(long, value_name = "TOPIC")]
+    pub scan_topic: Option<String>,
+    /// The scan reader's `--fixed-frame`.
+    #[arg(long, value_name = "FRAME")]
+    pub fixed_frame: Option<String>,
+}
+
+/// The replayed recording as the scan reader reads it (same topics, remaps
+/// and fixed frame), for the scans of `labels.mcap`.
+fn replayed_scans(args: &Args) -> Option<crate::scan_reader::ScanSource> {
+    let recording = args.recording.as_ref()?;
+    let mut argv = vec![
+        "scan-reader".to_string(),
+        "--recording".to_string(),
+        recording.to_string_lossy().into_owned(),
+    ];
+    if !args.remap.is_empty() {
+        argv.push("--remap".into());
+        argv.push(args.remap.join(","));
+    }
+    if let Some(t) = &args.scan_topic {
+        argv.extend(["--scan-topic".into(), t.clone()]);
+    }
+    if let Some(f) = &args.fixed_frame {
+        argv.extend(["--fixed-frame".into(), f.clone()]);
+    }
+    let opened = <crate::scan_reader::Args as clap::Parser>::try_parse_from(&argv)
+        .map_err(anyhow::Error::from)
+        .and_then(|a| crate::scan_reader::ScanSource::open(&a));
+    match opened {
+        Ok(s) => Some(s),
+        Err(e) => {
+            eprintln!("label-aggregator: warning: labels.mcap without the scans: {e:#}");
+            None
+        }
+    }
 }
 
 /// One labelled segment of the output.
@@ -89,6 +141,26 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                 .collect())
         })
     });
+    // The live view's extra inputs (present in a `--foxglove` run).
+    let mut scans = match node.config().inputs.contains_key("scans") {
+        true => Some(node.input::<Scans>("scans")?),
+        false => None,
+    };
+    let mut segments = match node.config().inputs.contains_key("segments") {
+        true => Some(node.input::<Segments>("segments")?),
+        false => None,
+    };
+    let mut live = match &args.foxglove {
+        Some(addr) => {
+            let view = LiveView::start(addr)?;
+            eprintln!(
+                "label-aggregator: live view on ws://{} (Foxglove: open a connection to it)",
+                view.addr()
+            );
+            Some(view)
+        }
+        None => None,
+    };
     let mut stitcher = Stitcher::default();
     let mut solve_ns = 0u64;
     let mut interrupted = false;
@@ -102,6 +174,9 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                 Some(Event::Input(b)) => {
                     let h = *b.header();
                     solve_ns += h.solve_ns;
+                    if let Some(l) = live.as_mut() {
+                        l.labels(h.partition, b.items());
+                    }
                     stitcher.add(h.partition, h.revision, h.env.publisher, b.items());
                     progressed = true;
                 }
@@ -138,7 +213,46 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                 None => plans_closed = false,
             }
         }
-        if labels_closed && plans_closed {
+        // The live inputs: drained as they come (their producers also feed
+        // the pipeline, which must not wait on the view).
+        let mut live_closed = true;
+        if let Some(input) = scans.as_mut() {
+            match input.try_recv()? {
+                Some(Event::Input(b)) => {
+                    if let Some(l) = live.as_mut() {
+                        l.scan(b.header(), b.items());
+                    }
+                    progressed = true;
+                    live_closed = false;
+                }
+                Some(Event::InputClosed) => scans = None,
+                Some(Event::Stop) => {
+                    node.note("interrupted", "true");
+                    interrupted = true;
+                    break;
+                }
+                None => live_closed = false,
+            }
+        }
+        if let Some(input) = segments.as_mut() {
+            match input.try_recv()? {
+                Some(Event::Input(b)) => {
+                    if let Some(l) = live.as_mut() {
+                        l.segments(b.items());
+                    }
+                    progressed = true;
+                    live_closed = false;
+                }
+                Some(Event::InputClosed) => segments = None,
+                Some(Event::Stop) => {
+                    node.note("interrupted", "true");
+                    interrupted = true;
+                    break;
+                }
+                None => live_closed = false,
+            }
+        }
+        if labels_closed && plans_closed && live_closed {
             break;
         }
         if !progressed {
@@ -238,7 +352,10 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         std::thread::scope(|scope| -> Result<()> {
             let pictures =
                 scope.spawn(|| crate::outputs::write_pictures(&dir, &title, &out, &summary));
-            let scene = scope.spawn(|| crate::outputs::write_scene_mcap(&dir, &out));
+            let scene = scope.spawn(|| {
+                let scans = replayed_scans(&args);
+                crate::outputs::write_scene_mcap(&dir, &out, scans.as_ref())
+            });
             let mut results = write_outputs(&dir, &out, &summary);
             results.extend(pictures.join().unwrap_or_else(|_| {
                 vec![
@@ -265,6 +382,18 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     node.count("partitions", stitcher.partitions() as u64);
     node.count("solve_ns", solve_ns);
     node.count("late_answers", stitcher.late_answers());
+    if let Some(view) = live {
+        let stats = view.finish();
+        node.count("live_frames", stats.published);
+        node.count("live_frames_dropped", stats.dropped);
+        eprintln!(
+            "label-aggregator: live view: {} frames published, {} client(s); {} frames dropped because the view was behind (a slow client's oldest frames beyond its queue of {} are dropped by the SDK's server, which does not count them)",
+            stats.published,
+            stats.clients,
+            stats.dropped,
+            crate::live::CLIENT_BACKLOG
+        );
+    }
     print!("{}", summary.render());
     Ok(())
 }

@@ -16,7 +16,9 @@ use clap::Parser;
 
 pub mod dispatch;
 pub mod feature_builder;
+pub mod foxglove_schema;
 pub mod label_aggregator;
+pub mod live;
 pub mod map_worker;
 pub mod outputs;
 pub mod partitioner;

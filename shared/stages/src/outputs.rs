@@ -1,5 +1,6 @@
 //! What a person opens after a run: the labelled map as a picture, and as an
-//! MCAP file of `foxglove.SceneUpdate` messages to view next to the scans.
+//! MCAP file of `foxglove.SceneUpdate` messages with the scans they came
+//! from.
 
 use std::path::Path;
 
@@ -67,34 +68,21 @@ fn label_rgb(label: Label) -> (u8, u8, u8) {
     (r, g, b)
 }
 
-/// JSON schema of the part of `foxglove.SceneUpdate` lintel writes.
-pub const SCENE_UPDATE_SCHEMA: &str = r#"{
-  "title": "foxglove.SceneUpdate",
-  "type": "object",
-  "properties": {
-    "deletions": {"type": "array", "items": {"type": "object"}},
-    "entities": {"type": "array", "items": {"type": "object", "properties": {
-      "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
-      "frame_id": {"type": "string"},
-      "id": {"type": "string"},
-      "lifetime": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
-      "frame_locked": {"type": "boolean"},
-      "metadata": {"type": "array", "items": {"type": "object", "properties": {"key": {"type": "string"}, "value": {"type": "string"}}}},
-      "lines": {"type": "array", "items": {"type": "object", "properties": {
-        "type": {"type": "integer"},
-        "pose": {"type": "object"},
-        "thickness": {"type": "number"},
-        "scale_invariant": {"type": "boolean"},
-        "points": {"type": "array", "items": {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}}},
-        "color": {"type": "object", "properties": {"r": {"type": "number"}, "g": {"type": "number"}, "b": {"type": "number"}, "a": {"type": "number"}}},
-        "colors": {"type": "array"},
-        "indices": {"type": "array"}
-      }}},
-      "arrows": {"type": "array"}, "cubes": {"type": "array"}, "spheres": {"type": "array"},
-      "cylinders": {"type": "array"}, "triangles": {"type": "array"}, "texts": {"type": "array"}, "models": {"type": "array"}
-    }}}
-  }
-}"#;
+/// The JSON schema of `foxglove.SceneUpdate`, derived from the Foxglove
+/// SDK's own definition (see [`crate::foxglove_schema`]): `labels.mcap`'s
+/// `/labels` is JSON, so that tools without protobuf decode it, but its
+/// schema is the SDK's.
+pub fn scene_update_schema() -> Result<&'static str> {
+    static SCHEMA: std::sync::OnceLock<Result<String, String>> = std::sync::OnceLock::new();
+    SCHEMA
+        .get_or_init(|| {
+            crate::foxglove_schema::json_schema::<foxglove::schemas::SceneUpdate>()
+                .map(|s| s.to_string())
+                .map_err(|e| e.to_string())
+        })
+        .as_deref()
+        .map_err(|e| anyhow::anyhow!("the SceneUpdate schema: {e}"))
+}
 
 // The SceneUpdate's parts as typed records: serialised straight to JSON,
 // without a `serde_json::Value` tree (which costs ~1 KB per segment).
@@ -248,18 +236,44 @@ pub fn scene_update(segments: &[LabelledSegment]) -> SceneUpdate {
     }
 }
 
-pub fn write_scene_mcap(dir: &Path, segments: &[LabelledSegment]) -> Result<()> {
+/// `labels.mcap`: the labelled map as one `foxglove.SceneUpdate` on
+/// `/labels`, and, when the run replayed a recording, that recording's
+/// scans on `/scan` (`sensor_msgs/msg/LaserScan`) with the laser's pose at
+/// each on `/tf` (`tf2_msgs/msg/TFMessage`, `map` → the scan's frame), as
+/// the scan reader posed them, so that one file shows scans, map and labels
+/// together. Every channel is ROS 2 CDR or JSON: tools decode it without
+/// protobuf. The scene is stamped at the first scan (0 without scans).
+pub fn write_scene_mcap(
+    dir: &Path,
+    segments: &[LabelledSegment],
+    scans: Option<&crate::scan_reader::ScanSource>,
+) -> Result<()> {
     let path = dir.join("labels.mcap");
-    let mut w = recordings::mcap_io::McapRecordingWriter::create(&path, Default::default())
+    let options = recordings::mcap_io::WriterOptions {
+        pose_as_tf: true,
+        ..Default::default()
+    };
+    let mut w = recordings::mcap_io::McapRecordingWriter::create(&path, options)
         .with_context(|| format!("creating {}", path.display()))?;
+    let mut pass = match scans {
+        Some(source) => Some(source.pass()?.peekable()),
+        None => None,
+    };
+    let first_stamp = match pass.as_mut().and_then(|p| p.peek()) {
+        Some(Ok(scan)) => scan.stamp_ns,
+        _ => 0,
+    };
     w.write_json(
         "/labels",
         "foxglove.SceneUpdate",
-        SCENE_UPDATE_SCHEMA,
+        scene_update_schema()?,
         &scene_update(segments),
-        0,
+        first_stamp,
     )
     .context("writing the scene update")?;
+    for scan in pass.into_iter().flatten() {
+        w.write_scan(&*scan?).context("copying the scans")?;
+    }
     w.finish()
         .with_context(|| format!("finishing {}", path.display()))?;
     Ok(())
