@@ -108,9 +108,19 @@ pub fn report(
             .or_default()
             .push(e);
     }
+    // An output read by several nodes (the live view's second consumer of
+    // the scans and segments) sends every batch to each: its totals are
+    // each consumer's times their number.
+    let mut consumers_of: BTreeMap<(String, String), u64> = BTreeMap::new();
+    for (from, output, _, _) in groups.keys() {
+        *consumers_of
+            .entry((from.clone(), output.clone()))
+            .or_default() += 1;
+    }
     let mut lost = 0;
     let mut mismatched = 0;
     for ((from, output, to, input), _) in groups {
+        let k = consumers_of[&(from.clone(), output.clone())];
         let sum = |node: &str, port: &str, is_input: bool| -> (u64, u64, u64, u64, bool) {
             let mut t: (u64, u64, u64, u64, bool) = (0, 0, 0, 0, false);
             for inst in plan.instances.iter().filter(|i| i.node_id == node) {
@@ -127,8 +137,15 @@ pub fn report(
             }
             t
         };
-        let sent = sum(&from, &output, false);
+        let mut sent = sum(&from, &output, false);
         let recv = sum(&to, &input, true);
+        if k > 1 && sent.0 == recv.0 * k && sent.1 == recv.1 * k && sent.2 == recv.2.wrapping_mul(k)
+        {
+            sent = (recv.0, recv.1, recv.2, sent.3, sent.4);
+        } else if k > 1 {
+            sent.0 /= k;
+            sent.1 /= k;
+        }
         // A killed node's counters die with it; what it held was re-sent.
         let restarted = [&from, &to].iter().any(|n| {
             plan.instances.iter().filter(|i| &&i.node_id == n).any(|i| {

@@ -130,6 +130,9 @@ impl ServerListener for Listener {
 
 /// The live view: a WebSocket server and the thread that feeds it.
 pub struct LiveView {
+    /// The SDK's server and channels hold their context weakly: it lives
+    /// as long as the view.
+    _context: Arc<Context>,
     addr: SocketAddr,
     channels: Arc<Channels>,
     listener: Arc<Listener>,
@@ -175,6 +178,7 @@ impl LiveView {
                 .map_err(LiveError::Thread)?
         };
         Ok(LiveView {
+            _context: ctx,
             addr: bound,
             channels,
             listener,

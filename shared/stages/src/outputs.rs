@@ -278,3 +278,44 @@ pub fn write_scene_mcap(
         .with_context(|| format!("finishing {}", path.display()))?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_scene_update_is_the_sdk_s_scene_update_in_json() {
+        let segments = vec![LabelledSegment {
+            id: "s1".into(),
+            x1: 0.0,
+            y1: 0.0,
+            x2: 1.5,
+            y2: 0.0,
+            label: Label::Door,
+            confidence: 0.9,
+            partition: 3,
+            truth: None,
+            indeterminate: false,
+        }];
+        let value = serde_json::to_value(scene_update(&segments)).unwrap();
+        let schema: serde_json::Value =
+            serde_json::from_str(scene_update_schema().unwrap()).unwrap();
+        assert_eq!(schema["title"], "foxglove.SceneUpdate");
+        let misfits = crate::foxglove_schema::misfits(&value, &schema);
+        assert!(misfits.is_empty(), "{misfits:?}");
+        // Every field of an entity and of a line is written, as Foxglove's
+        // JSON readers expect.
+        let entity = &value["entities"][0];
+        let expected = schema["properties"]["entities"]["items"]["properties"]
+            .as_object()
+            .unwrap();
+        for k in expected.keys() {
+            assert!(entity.get(k).is_some(), "entity field {k} missing");
+        }
+        let line_fields = expected["lines"]["items"]["properties"].as_object().unwrap();
+        for k in line_fields.keys() {
+            assert!(entity["lines"][0].get(k).is_some(), "line field {k} missing");
+        }
+        assert_eq!(entity["lines"][0]["points"][1]["x"], 1.5);
+    }
+}
