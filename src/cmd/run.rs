@@ -443,4 +443,48 @@ mod tests {
             Some(SegmenterProfile::Strict)
         );
     }
+
+    #[test]
+    fn foxglove_takes_an_address_or_serves_on_the_default_one() {
+        assert_eq!(args(&[]).foxglove, None);
+        assert_eq!(
+            args(&["--foxglove"]).foxglove.as_deref(),
+            Some("127.0.0.1:8765")
+        );
+        assert_eq!(
+            args(&["--foxglove", "0.0.0.0:9000"]).foxglove.as_deref(),
+            Some("0.0.0.0:9000")
+        );
+    }
+
+    #[test]
+    fn a_live_run_feeds_the_aggregator_the_scans_and_the_segments() {
+        let mut m = default_graph();
+        add_live_view_edges(&mut m).unwrap();
+        let agg = m.node("label-aggregator").unwrap();
+        assert_eq!(agg.inputs["scans"].to_string(), "scan-reader/scans");
+        assert_eq!(agg.inputs["segments"].to_string(), "segmenter/segments");
+        // The pipeline keeps its own consumers.
+        assert_eq!(
+            m.node("segmenter").unwrap().inputs["scans"].to_string(),
+            "scan-reader/scans"
+        );
+        let mut seg =
+            manifest::load_manifest(std::path::Path::new(&root("launch/segments.toml"))).unwrap();
+        add_live_view_edges(&mut seg).unwrap();
+        let agg = seg.node("label-aggregator").unwrap();
+        assert!(!agg.inputs.contains_key("scans"), "no scans to show");
+        assert!(agg.inputs.contains_key("segments"));
+    }
+
+    #[test]
+    fn labels_mcap_reads_the_recording_the_run_replays() {
+        let m = default_graph();
+        let r = replayed_recording(&args(&[]), &m).unwrap();
+        assert!(r.ends_with("recordings/office.mcap"), "{}", r.display());
+        let other = replayed_recording(&args(&["--recording", "x.mcap"]), &m).unwrap();
+        assert_eq!(other, PathBuf::from("x.mcap"));
+        let map = root("../shared/datasets/radish-rm/a.map");
+        assert_eq!(replayed_recording(&args(&["--segments", &map]), &m), None);
+    }
 }

@@ -354,7 +354,16 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                 scope.spawn(|| crate::outputs::write_pictures(&dir, &title, &out, &summary));
             let scene = scope.spawn(|| {
                 let scans = replayed_scans(&args);
-                crate::outputs::write_scene_mcap(&dir, &out, scans.as_ref())
+                match crate::outputs::write_scene_mcap(&dir, &out, scans.as_ref()) {
+                    // The labels matter more than the scans beside them.
+                    Err(e) if scans.is_some() => {
+                        eprintln!(
+                            "label-aggregator: warning: labels.mcap without the scans: {e:#}"
+                        );
+                        crate::outputs::write_scene_mcap(&dir, &out, None)
+                    }
+                    done => done,
+                }
             });
             let mut results = write_outputs(&dir, &out, &summary);
             results.extend(pictures.join().unwrap_or_else(|_| {

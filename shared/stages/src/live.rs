@@ -366,11 +366,7 @@ pub fn segments_update(segments: &[WireSegment]) -> SceneUpdate {
                 ..Default::default()
             });
         } else {
-            let line = line_list(
-                vec![point(s.x1, s.y1), point(s.x2, s.y2)],
-                grey.clone(),
-                0.03,
-            );
+            let line = line_list(vec![point(s.x1, s.y1), point(s.x2, s.y2)], grey, 0.03);
             update.entities.push(entity(id, vec![line], Vec::new()));
         }
     }

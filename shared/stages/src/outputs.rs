@@ -312,9 +312,14 @@ mod tests {
         for k in expected.keys() {
             assert!(entity.get(k).is_some(), "entity field {k} missing");
         }
-        let line_fields = expected["lines"]["items"]["properties"].as_object().unwrap();
+        let line_fields = expected["lines"]["items"]["properties"]
+            .as_object()
+            .unwrap();
         for k in line_fields.keys() {
-            assert!(entity["lines"][0].get(k).is_some(), "line field {k} missing");
+            assert!(
+                entity["lines"][0].get(k).is_some(),
+                "line field {k} missing"
+            );
         }
         assert_eq!(entity["lines"][0]["points"][1]["x"], 1.5);
     }
