@@ -72,7 +72,7 @@ pub struct Args {
     /// settle, labels as partitions are classified. The label aggregator
     /// hosts the server; open a Foxglove WebSocket connection to
     /// `ws://ADDR`.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = stages::live::DEFAULT_ADDR)]
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = stages::live::DEFAULT_ADDR, value_parser = parse_live_addr)]
     pub foxglove: Option<String>,
     /// Seconds a publisher waits on a full consumer before it gives up.
     #[arg(long, default_value_t = 60.0)]
@@ -93,6 +93,13 @@ fn parse_workers(s: &str) -> Result<usize, String> {
         )),
         n => Ok(n as usize),
     }
+}
+
+/// `--foxglove ADDR`: an IP address and a port (the SDK's server binds it).
+fn parse_live_addr(s: &str) -> Result<String, String> {
+    s.parse::<std::net::SocketAddr>()
+        .map(|_| s.to_string())
+        .map_err(|_| format!("'{s}': expected HOST:PORT with an IP host, e.g. 127.0.0.1:8765"))
 }
 
 /// `--remap FROM:=TO`: two topic names (a comma would split the list the
@@ -455,6 +462,7 @@ mod tests {
             args(&["--foxglove", "0.0.0.0:9000"]).foxglove.as_deref(),
             Some("0.0.0.0:9000")
         );
+        assert!(Cli::try_parse_from(["run", "--foxglove", "localhost"]).is_err());
     }
 
     #[test]
