@@ -207,6 +207,9 @@ fn apply_overrides(plan: &mut RunPlan, opts: &RunOptions, manifest_dir: &Path) {
 }
 
 pub fn run_graph(manifest: &Manifest, opts: &RunOptions) -> Result<RunResult> {
+    if !opts.in_process {
+        few_malloc_arenas();
+    }
     let run_id = new_run_id();
     let run_dir = opts.out_root.join(&run_id);
     std::fs::create_dir_all(&run_dir)
@@ -704,4 +707,19 @@ fn run_in_process(plan: &RunPlan, _opts: &RunOptions, run_dir: &Path) -> Result<
         failed,
         interrupted,
     })
+}
+
+/// The launcher's threads only pump the nodes' output and wait for them
+/// (three per process), but glibc gives each thread that allocates an
+/// arena of its own, 64 MiB of address space each (up to eight per core):
+/// about 1 GiB of it for a seven-process graph, which fails thread creation
+/// under an address-space limit (`ulimit -v`, as `tests/bad_input.rs` sets).
+/// Two arenas are plenty for the launcher; not set for `--in-process`, where
+/// the stages themselves are the launcher's threads.
+fn few_malloc_arenas() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes a glibc malloc parameter.
+    unsafe {
+        libc::mallopt(libc::M_ARENA_MAX, 2);
+    }
 }
