@@ -93,29 +93,38 @@ impl Classification {
     }
 }
 
-/// The model grounded over a segment map's ABox (segments, pairs, lines).
+/// The model grounded over a segment map's ABox (segments, pairs, lines),
+/// every observed variable kept (for UAI files and inspection).
 pub fn ground_map(
     onto: &Ontology,
     segments: &[Segment],
     fm: &FeatureMap,
 ) -> Result<cralc::GroundNetwork> {
-    let abox = abox::segment_map_abox_for(onto, segments, fm);
-    cralc::ground_ontology(onto, &abox).context("grounding the model over the map")
+    ground_map_with(onto, segments, fm, &cralc::GroundOptions::default())
 }
 
 /// [`ground_map`] as the solver needs it: every leaf (a feature, a
 /// relation between two segments' types) folded into a factor over its
-/// parents (`cralc::GroundOptions::fold_leaves`). The same MAP
-/// and max-marginals, without the millions of observed variables a large
-/// map's pairs would otherwise ground.
+/// parents (`cralc::GroundOptions::fold_leaves`). The same MAP and
+/// max-marginals, without the millions of observed variables a large map's
+/// pairs would otherwise ground.
 pub fn ground_map_for_solving(
     onto: &Ontology,
     segments: &[Segment],
     fm: &FeatureMap,
 ) -> Result<cralc::GroundNetwork> {
-    let abox = abox::segment_map_abox_for(onto, segments, fm);
     let opts = cralc::GroundOptions { fold_leaves: true };
-    cralc::ground_ontology_with(onto, &abox, &opts).context("grounding the model over the map")
+    ground_map_with(onto, segments, fm, &opts)
+}
+
+fn ground_map_with(
+    onto: &Ontology,
+    segments: &[Segment],
+    fm: &FeatureMap,
+    opts: &cralc::GroundOptions,
+) -> Result<cralc::GroundNetwork> {
+    let abox = abox::segment_map_abox_for(onto, segments, fm);
+    cralc::ground_ontology_with(onto, &abox, opts).context("grounding the model over the map")
 }
 
 pub fn classify(
