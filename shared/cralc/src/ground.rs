@@ -454,13 +454,13 @@ impl Grounder<'_> {
         }
     }
 
-    /// Grounds `id` at `x`: its variable, or with `absorb` a factor over
+    /// Grounds `id` at `x`: its variable, or with `fold` a factor over
     /// its parents only and `None`.
     fn ground_node(
         &mut self,
         id: NodeId,
         x: IndividualId,
-        absorb: Option<Fold>,
+        fold: Option<Fold>,
     ) -> Result<Option<VarId>, GroundError> {
         let node = &self.o.nodes[id];
         // Names only for the variables made (reduce's chains name theirs from it).
@@ -479,7 +479,7 @@ impl Grounder<'_> {
         if let Some((parents, key)) = &templated {
             if let Some(t) = self.template_tables.get(key) {
                 let table = t.clone();
-                return Ok(self.emit(id, x, parents.clone(), table, k, absorb));
+                return Ok(self.emit(id, x, parents.clone(), table, k, fold));
             }
         }
         let mut conds: Vec<Option<G>> = Vec::new();
@@ -626,7 +626,7 @@ impl Grounder<'_> {
                 self.template_tables.insert(key, table.clone());
             }
         }
-        Ok(self.emit(id, x, parents, table, k, absorb))
+        Ok(self.emit(id, x, parents, table, k, fold))
     }
 
     /// The variables of `id`'s slots at `x`, sorted, and the table key of
@@ -661,7 +661,7 @@ impl Grounder<'_> {
     }
 
     /// `id` at `x` with its CPT over `parents`: a variable, or with
-    /// `absorb` a factor of the parents only and no variable.
+    /// `fold` a factor of the parents only and no variable.
     fn emit(
         &mut self,
         id: NodeId,
@@ -669,9 +669,9 @@ impl Grounder<'_> {
         parents: Vec<VarId>,
         table: Table,
         k: usize,
-        absorb: Option<Fold>,
+        fold: Option<Fold>,
     ) -> Option<VarId> {
-        if let (Some(fold), Table::Point(t)) = (absorb, &table) {
+        if let (Some(fold), Table::Point(t)) = (fold, &table) {
             // The child is last in the table's order: k entries per
             // configuration of the parents.
             let folded: Vec<f64> = match fold {
@@ -737,8 +737,8 @@ pub fn ground_ontology_with(
     abox: &ABox,
     opts: &GroundOptions,
 ) -> Result<GroundNetwork, GroundError> {
-    let absorb = opts.fold_leaves && !onto.is_credal();
-    let leaf = if absorb {
+    let folding = opts.fold_leaves && !onto.is_credal();
+    let leaf = if folding {
         leaf_nodes(onto)
     } else {
         vec![false; onto.nodes.len()]
@@ -809,7 +809,7 @@ pub fn ground_ontology_with(
             }
         }
     }
-    if absorb {
+    if folding {
         g.net.kind = NetworkKind::Markov;
     }
     Ok(GroundNetwork {
