@@ -82,6 +82,13 @@ pub struct Args {
     /// joined), `noise:SD` (end points moved by a Gaussian of SD metres).
     #[arg(long, num_args = 1..)]
     transfer: Vec<labelling::Perturbation>,
+    /// Learn from and classify every segment as it is. By default, touching
+    /// collinear pieces (a wall or door a segmenter cut) are learned from
+    /// and classified as the one segment they make, and each piece is
+    /// scored with its run's label (`labelling::runs`); never with
+    /// `--recordings`, whose maps the process graph classifies as they are.
+    #[arg(long)]
+    no_join_runs: bool,
     /// Also score a per-segment multinomial logistic regression on
     /// standardised continuous features (no collective step), learned on
     /// the same training maps, with regularisation `--lr-c`.
@@ -1111,17 +1118,29 @@ pub fn simulated_maps(recordings: &[PathBuf], work: Option<&Path>) -> anyhow::Re
     .segment_maps()
 }
 
+/// `maps`, with their runs joined when `join` (see `--no-join-runs`).
+fn joined(maps: Vec<EvalMap>, join: bool) -> Vec<EvalMap> {
+    if join {
+        maps.into_iter().map(EvalMap::joining_runs).collect()
+    } else {
+        maps
+    }
+}
+
 /// `--test-on`: learn on all the training data, score each test map.
 fn cross_source(args: &Args, extra: Vec<EvalMap>, work: &Path) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(
         args.transfer.is_empty() && args.recordings.is_empty() && !args.lr_baseline,
         "--test-on scores the model as learned: without --recordings, --transfer or --lr-baseline"
     );
-    let train: Vec<EvalMap> = args
-        .maps
-        .iter()
-        .map(|p| EvalMap::read(p, args.scale))
-        .collect::<anyhow::Result<_>>()?;
+    let join = !args.no_join_runs;
+    let train: Vec<EvalMap> = joined(
+        args.maps
+            .iter()
+            .map(|p| EvalMap::read(p, args.scale))
+            .collect::<anyhow::Result<_>>()?,
+        join,
+    );
     let mut tests = Vec::new();
     for (k, p) in args.test_on.iter().enumerate() {
         if p.extension().is_some_and(|e| e == "mcap") {
@@ -1133,6 +1152,7 @@ fn cross_source(args: &Args, extra: Vec<EvalMap>, work: &Path) -> anyhow::Result
             tests.push(EvalMap::read(p, args.scale)?);
         }
     }
+    let tests = joined(tests, join);
     anyhow::ensure!(
         !train.is_empty() || !extra.is_empty(),
         "--test-on needs training data: --maps or --train-recordings"
@@ -1252,7 +1272,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.transfer.is_empty() || pipeline.is_none(),
         "--transfer changes segment maps: use it with --maps"
     );
-    let extra = simulated_maps(&args.train_recordings, Some(&work.join("train")))?;
+    let join = !args.no_join_runs && pipeline.is_none();
+    let extra = joined(
+        simulated_maps(&args.train_recordings, Some(&work.join("train")))?,
+        join,
+    );
     if !args.test_on.is_empty() {
         return cross_source(&args, extra, &work);
     }
@@ -1262,11 +1286,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     );
     let maps: Vec<EvalMap> = match &pipeline {
         Some(p) => p.segment_maps()?,
-        None => args
-            .maps
-            .iter()
-            .map(|p| EvalMap::read(p, args.scale))
-            .collect::<anyhow::Result<_>>()?,
+        None => joined(
+            args.maps
+                .iter()
+                .map(|p| EvalMap::read(p, args.scale))
+                .collect::<anyhow::Result<_>>()?,
+            join,
+        ),
     };
     let mut rows = vec![evaluate(
         &format!(
@@ -1621,6 +1647,8 @@ impl Pipeline {
                 labels: run.truth,
                 groups: None,
                 features,
+                join_runs: false,
+                joined: None,
             });
         }
         Ok(maps)

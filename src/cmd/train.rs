@@ -57,6 +57,12 @@ pub struct Args {
     /// to choose for what the process graph makes of a recording).
     #[arg(long, value_enum, default_value = "all")]
     select_on: SelectOn,
+    /// Learn from the maps of `--maps` with touching collinear pieces joined
+    /// into the one segment they make, as `lintel eval --maps` classifies
+    /// (`labelling::runs`). Off by default: the process graph, which
+    /// `lintel run` labels with, classifies its segments as they are.
+    #[arg(long)]
+    join_runs: bool,
 }
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -82,6 +88,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut maps = Vec::new();
     for m in &args.maps {
         let map = labelling::selection::LabelledMap::read(m, args.scale)?;
+        let map = if args.join_runs {
+            map.joining_runs()
+        } else {
+            map
+        };
         eprintln!(
             "{}: {} segments, {} labelled",
             m.display(),

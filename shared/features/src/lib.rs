@@ -252,6 +252,35 @@ impl FeatureMap {
     }
 }
 
+/// The run of touching collinear pieces each segment belongs to (see
+/// [`continues`]), as the smallest index of the run's segments: a segment
+/// alone is its own run. Pieces of different `groups` never join, and a
+/// degenerate segment (zero length, not finite) is always alone.
+pub fn runs_of(segments: &[Segment], groups: Option<&[u32]>) -> Vec<usize> {
+    let n = segments.len();
+    let groups = groups.filter(|g| g.len() == n);
+    let usable_idx: Vec<usize> = (0..n)
+        .filter(|&i| segments[i].is_finite() && segments[i].length() > 0.0)
+        .collect();
+    let usable: Vec<Segment> = usable_idx.iter().map(|&i| segments[i]).collect();
+    let grid = SegmentGrid::build(&usable, 1.0);
+    let mut runs = UnionFind::new(n);
+    let mut buf = Vec::new();
+    for &i in &usable_idx {
+        grid.near_box(bbox(&segments[i]), RUN_MAX_GAP, &mut buf);
+        for &uj in buf.iter() {
+            let j = usable_idx[uj as usize];
+            if j > i
+                && groups.is_none_or(|g| g[i] == g[j])
+                && continues(&segments[i], &segments[j])
+            {
+                runs.union(i, j);
+            }
+        }
+    }
+    (0..n).map(|i| runs.find(i)).collect()
+}
+
 /// Features and relations of a whole map.
 pub fn build_features(segments: &[Segment], params: &FeatureParams) -> FeatureMap {
     build_features_grouped(segments, None, params)

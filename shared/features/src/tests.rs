@@ -185,4 +185,7 @@ fn run_length_measures_a_cut_wall_whole() {
     assert!((run[3] - segs[3].length()).abs() < 1e-12, "{run:?}");
     assert!((run[4] - segs[4].length()).abs() < 1e-12, "{run:?}");
     assert!(continues(&segs[0], &segs[1]) && !continues(&segs[2], &segs[3]));
+    assert_eq!(runs_of(&segs, None), vec![0, 0, 0, 3, 4]);
+    // Pieces of different groups never join.
+    assert_eq!(runs_of(&segs, Some(&[1, 1, 2, 2, 2])), vec![0, 0, 2, 3, 4]);
 }

@@ -79,6 +79,22 @@ pub struct Classification {
 }
 
 impl Classification {
+    /// This classification of a map's runs given to its pieces: piece `i`
+    /// takes everything of run `run_of[i]`.
+    pub fn spread(self, run_of: &[usize]) -> Self {
+        fn by<T: Clone>(v: &[T], run_of: &[usize]) -> Vec<T> {
+            run_of.iter().map(|&k| v[k].clone()).collect()
+        }
+        Classification {
+            labels: by(&self.labels, run_of),
+            confidence: by(&self.confidence, run_of),
+            indeterminate: by(&self.indeterminate, run_of),
+            possible: by(&self.possible, run_of),
+            outer: by(&self.outer, run_of),
+            ..self
+        }
+    }
+
     /// The `(possible, outer)` sets of labels known without credal sets:
     /// inside, each chosen label alone; outside, every label for a credal
     /// model (nothing excluded) and the chosen label for a precise one.
@@ -298,6 +314,8 @@ mod tests {
             labels,
             groups: None,
             features,
+            join_runs: false,
+            joined: None,
         }
     }
 

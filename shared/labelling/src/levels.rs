@@ -155,6 +155,7 @@ pub fn door_level_cuts(train: &[&LabelledMap]) -> Result<Vec<f64>, LevelsError> 
     let mut doors = Vec::new();
     let mut others = Vec::new();
     for m in train {
+        let m = m.classified();
         for (f, l) in m.features.segments.iter().zip(&m.labels) {
             match l {
                 Some(Label::Door) => doors.push(f.length),
@@ -204,6 +205,8 @@ mod tests {
             segments,
             groups: None,
             features,
+            join_runs: false,
+            joined: None,
         }
     }
 

@@ -22,7 +22,9 @@
 //!   beat;
 //! * [`perturb`]: the changes a new building or another segmenter brings
 //!   (units, split and merged segments, endpoint noise), applied to a
-//!   held-out map to test transfer.
+//!   held-out map to test transfer;
+//! * [`runs`]: touching collinear pieces (a surface a segmenter cut)
+//!   learned from and classified as one segment.
 //!
 //! The scoring modules ([`bootstrap`], [`logistic`], [`perturb`]) know no
 //! CRALC: a map there is segments, labels and (optionally) the groups of
@@ -35,6 +37,7 @@ pub mod levels;
 pub mod logistic;
 pub mod metrics;
 pub mod perturb;
+pub mod runs;
 pub mod selection;
 pub mod stitch_check;
 

@@ -31,6 +31,18 @@ pub struct LabelledMap {
     /// `Lk` of `Lk_n`); `None`: any two may be.
     pub groups: Option<Vec<u32>>,
     pub features: FeatureMap,
+    /// Whether touching collinear pieces are learned from and classified as
+    /// one segment ([`crate::runs`]); a changed copy keeps the choice.
+    pub join_runs: bool,
+    /// With `join_runs`, when some pieces join: how, and the map of the
+    /// runs, which is what is learned from and classified.
+    pub joined: Option<Box<Joined>>,
+}
+
+/// A map's runs: how its segments join, and the map they make.
+pub struct Joined {
+    pub join: crate::runs::RunJoin,
+    pub map: LabelledMap,
 }
 
 impl LabelledMap {
@@ -63,7 +75,40 @@ impl LabelledMap {
             labels,
             groups: Some(groups),
             features,
+            join_runs: false,
+            joined: None,
         })
+    }
+
+    /// This map with its touching collinear pieces learned from and
+    /// classified as one segment each (its changed copies too).
+    pub fn joining_runs(mut self) -> Self {
+        self.join_runs = true;
+        self.joined = crate::runs::RunJoin::of(&self.segments, &self.labels, self.groups.as_deref())
+            .map(|join| {
+                let map = LabelledMap::new(
+                    format!("{} (runs)", self.name),
+                    join.segments.clone(),
+                    join.labels.clone(),
+                    join.groups.clone(),
+                );
+                Box::new(Joined { join, map })
+            });
+        self
+    }
+
+    /// The map that is learned from and classified: its runs, or itself.
+    pub fn classified(&self) -> &LabelledMap {
+        self.joined.as_ref().map_or(self, |j| &j.map)
+    }
+
+    /// Values per segment of [`Self::classified`], given to this map's
+    /// segments (each piece its run's).
+    pub fn spread<T: Clone>(&self, per_classified: Vec<T>) -> Vec<T> {
+        match &self.joined {
+            Some(j) => j.join.spread(&per_classified),
+            None => per_classified,
+        }
     }
 
     /// This map after a transfer change (features computed anew); the
@@ -76,12 +121,17 @@ impl LabelledMap {
                 .bytes()
                 .fold(0u64, |h, b| h.wrapping_mul(31).wrapping_add(u64::from(b)));
         let p = change.apply(&self.segments, &self.labels, self.groups.as_deref(), seed);
-        LabelledMap::new(
+        let changed = LabelledMap::new(
             format!("{}+{change}", self.name),
             p.segments,
             p.labels,
             p.groups,
-        )
+        );
+        if self.join_runs {
+            changed.joining_runs()
+        } else {
+            changed
+        }
     }
 
     /// A map of `segments` (features computed here, within `groups`).
@@ -102,6 +152,8 @@ impl LabelledMap {
             labels,
             groups,
             features,
+            join_runs: false,
+            joined: None,
         }
     }
 }
@@ -140,6 +192,7 @@ pub fn learn_on_with_report(
     maps: &[&LabelledMap],
     opts: &LearnOptions,
 ) -> anyhow::Result<(Ontology, cralc::LearnReport)> {
+    let maps: Vec<&LabelledMap> = maps.iter().map(|m| m.classified()).collect();
     let data: Vec<cralc::ABox> = maps
         .iter()
         .map(|m| {
@@ -153,7 +206,7 @@ pub fn learn_on_with_report(
         format!("learning the model on maps {}", names.join(", "))
     };
     let (mut model, report) = cralc::learn_parameters(template, &data, opts).with_context(names)?;
-    crate::existence::learn_pair_existence(&mut model, maps).with_context(names)?;
+    crate::existence::learn_pair_existence(&mut model, &maps).with_context(names)?;
     Ok((model, report))
 }
 
@@ -175,8 +228,13 @@ pub fn score_on_with(
     credal_sets: bool,
     opts: &SolveOptions,
 ) -> anyhow::Result<(Confusion, crate::classify::Classification)> {
-    let c = crate::classify::classify_with(model, &map.segments, &map.features, opts, credal_sets)
+    let view = map.classified();
+    let c = crate::classify::classify_with(model, &view.segments, &view.features, opts, credal_sets)
         .with_context(|| format!("classifying map {}", map.name))?;
+    let c = match &map.joined {
+        Some(j) => c.spread(&j.join.run_of),
+        None => c,
+    };
     let mut confusion = Confusion::default();
     for (i, truth) in map.labels.iter().enumerate() {
         if let Some(t) = truth {
@@ -237,6 +295,8 @@ pub fn classify_partitioned_with(
     opts: &SolveOptions,
 ) -> anyhow::Result<PartitionedClassification> {
     use feature_records::codec::{decode, records_of};
+    let whole = map;
+    let map = map.classified();
     let records = records_of(&map.segments, &map.features);
     let plan = partition::plan_partitions(
         &map.features,
@@ -250,7 +310,7 @@ pub fn classify_partitioned_with(
         let recs = feature_records::partition_records(&records, &index, &p.core, &p.halo);
         let d = decode(&recs);
         let c = crate::classify::classify_with(model, &d.geometry(), &d.features, opts, false)
-            .with_context(|| format!("map {}, partition {}", map.name, p.id))?;
+            .with_context(|| format!("map {}, partition {}", whole.name, p.id))?;
         stitcher.add(
             p.id as u64,
             0,
@@ -275,7 +335,20 @@ pub fn classify_partitioned_with(
             *slot = label;
         }
     }
-    Ok(PartitionedClassification { labels, partitions })
+    // Back to the map's own segments: each piece its run's label, and each
+    // partition the pieces of its core runs.
+    if let Some(j) = &whole.joined {
+        for p in &mut partitions {
+            let core: std::collections::HashSet<usize> = p.core.iter().copied().collect();
+            p.core = (0..j.join.run_of.len())
+                .filter(|i| core.contains(&j.join.run_of[*i]))
+                .collect();
+        }
+    }
+    Ok(PartitionedClassification {
+        labels: whole.spread(labels),
+        partitions,
+    })
 }
 
 /// Accuracy of `labels` on the labelled segments of `map`.
