@@ -1121,7 +1121,21 @@ pub fn simulated_maps(recordings: &[PathBuf], work: Option<&Path>) -> anyhow::Re
 /// `maps`, with their runs joined when `join` (see `--no-join-runs`).
 fn joined(maps: Vec<EvalMap>, join: bool) -> Vec<EvalMap> {
     if join {
-        maps.into_iter().map(EvalMap::joining_runs).collect()
+        maps.into_iter()
+            .map(|m| {
+                let m = m.joining_runs();
+                if let Some(j) = &m.joined {
+                    eprintln!(
+                        "map {}: {} segments joined into {} runs ({} labelled otherwise than their run)",
+                        m.name,
+                        m.segments.len(),
+                        j.map.segments.len(),
+                        j.join.pieces_against_their_run(&m.labels)
+                    );
+                }
+                m
+            })
+            .collect()
     } else {
         maps
     }

@@ -270,9 +270,7 @@ pub fn runs_of(segments: &[Segment], groups: Option<&[u32]>) -> Vec<usize> {
         grid.near_box(bbox(&segments[i]), RUN_MAX_GAP, &mut buf);
         for &uj in buf.iter() {
             let j = usable_idx[uj as usize];
-            if j > i
-                && groups.is_none_or(|g| g[i] == g[j])
-                && continues(&segments[i], &segments[j])
+            if j > i && groups.is_none_or(|g| g[i] == g[j]) && continues(&segments[i], &segments[j])
             {
                 runs.union(i, j);
             }

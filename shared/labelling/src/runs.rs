@@ -76,6 +76,16 @@ impl RunJoin {
         })
     }
 
+    /// How many pieces are labelled otherwise than their run: what joining
+    /// costs at best, since each piece takes its run's label.
+    pub fn pieces_against_their_run(&self, labels: &[Option<Label>]) -> usize {
+        self.run_of
+            .iter()
+            .zip(labels)
+            .filter(|&(&k, l)| l.is_some() && *l != self.labels[k])
+            .count()
+    }
+
     /// A value per run, given back to each piece.
     pub fn spread<T: Clone>(&self, per_run: &[T]) -> Vec<T> {
         self.run_of.iter().map(|&k| per_run[k].clone()).collect()
@@ -139,11 +149,15 @@ mod tests {
         assert_eq!(j.segments[1], segments[2]);
         assert_eq!(j.segments[2], Segment::from_coords(4.1, 0.0, 6.5, 0.0));
         // The longer piece's label wins; an unlabelled piece does not.
-        assert_eq!(j.labels, vec![Some(Label::Wall), Some(Label::Door), Some(Label::Wall)]);
         assert_eq!(
-            j.spread(&["w", "d", "v"]),
-            vec!["w", "w", "d", "v", "v"]
+            j.labels,
+            vec![Some(Label::Wall), Some(Label::Door), Some(Label::Wall)]
         );
+        assert_eq!(j.pieces_against_their_run(&labels), 0);
+        let mut mixed = labels.clone();
+        mixed[1] = Some(Label::Other);
+        assert_eq!(j.pieces_against_their_run(&mixed), 1);
+        assert_eq!(j.spread(&["w", "d", "v"]), vec!["w", "w", "d", "v", "v"]);
     }
 
     #[test]

@@ -84,16 +84,18 @@ impl LabelledMap {
     /// classified as one segment each (its changed copies too).
     pub fn joining_runs(mut self) -> Self {
         self.join_runs = true;
-        self.joined = crate::runs::RunJoin::of(&self.segments, &self.labels, self.groups.as_deref())
-            .map(|join| {
-                let map = LabelledMap::new(
-                    format!("{} (runs)", self.name),
-                    join.segments.clone(),
-                    join.labels.clone(),
-                    join.groups.clone(),
-                );
-                Box::new(Joined { join, map })
-            });
+        self.joined =
+            crate::runs::RunJoin::of(&self.segments, &self.labels, self.groups.as_deref()).map(
+                |join| {
+                    let map = LabelledMap::new(
+                        format!("{} (runs)", self.name),
+                        join.segments.clone(),
+                        join.labels.clone(),
+                        join.groups.clone(),
+                    );
+                    Box::new(Joined { join, map })
+                },
+            );
         self
     }
 
@@ -229,8 +231,9 @@ pub fn score_on_with(
     opts: &SolveOptions,
 ) -> anyhow::Result<(Confusion, crate::classify::Classification)> {
     let view = map.classified();
-    let c = crate::classify::classify_with(model, &view.segments, &view.features, opts, credal_sets)
-        .with_context(|| format!("classifying map {}", map.name))?;
+    let c =
+        crate::classify::classify_with(model, &view.segments, &view.features, opts, credal_sets)
+            .with_context(|| format!("classifying map {}", map.name))?;
     let c = match &map.joined {
         Some(j) => c.spread(&j.join.run_of),
         None => c,
