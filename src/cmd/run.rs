@@ -214,23 +214,37 @@ fn service_is(n: &manifest::NodeSpec, name: &str) -> bool {
 }
 
 /// `--foxglove`: the label aggregator serves the live view, and reads the
-/// scans and the settled segments beside the pipeline (edges only a live
-/// run has: the scan reader's and the segmenter's outputs each gain a
-/// second consumer).
+/// scans and the settled segments beside the pipeline: the scan reader's
+/// and the segmenter's live outputs, thinned at the producer to a
+/// display's rate (`stages::live_feed`); a segment map's source sends its
+/// few chunks as they are.
 fn add_live_view_edges(manifest: &mut manifest::Manifest) -> Result<()> {
-    let producer = |service: &str, output: &str| {
+    use manifest::PayloadType;
+    let mut wire_output = |service: &str, output: &str, payload: PayloadType| {
+        manifest
+            .nodes
+            .iter_mut()
+            .find(|n| service_is(n, service))
+            .map(|n| {
+                n.outputs.insert(output.to_string(), payload);
+                manifest::InputRef {
+                    node: n.id.clone(),
+                    output: output.to_string(),
+                }
+            })
+    };
+    let scans = wire_output("scan-reader", "live_scans", PayloadType::Scans);
+    let segments = wire_output("segmenter", "live_segments", PayloadType::Segments);
+    let segments = segments.or_else(|| {
         manifest
             .nodes
             .iter()
-            .find(|n| service_is(n, service) && n.outputs.contains_key(output))
+            .find(|n| service_is(n, "segment-source") && n.outputs.contains_key("segments"))
             .map(|n| manifest::InputRef {
                 node: n.id.clone(),
-                output: output.to_string(),
+                output: "segments".to_string(),
             })
-    };
-    let scans = producer("scan-reader", "scans");
-    let segments =
-        producer("segmenter", "segments").or_else(|| producer("segment-source", "segments"));
+    });
     let Some(aggregator) = manifest
         .nodes
         .iter_mut()
@@ -239,10 +253,10 @@ fn add_live_view_edges(manifest: &mut manifest::Manifest) -> Result<()> {
         anyhow::bail!("--foxglove: the graph has no label-aggregator to serve the live view");
     };
     if let Some(s) = scans {
-        aggregator.inputs.insert("scans".into(), s);
+        aggregator.inputs.insert("live_scans".into(), s);
     }
     if let Some(s) = segments {
-        aggregator.inputs.insert("segments".into(), s);
+        aggregator.inputs.insert("live_segments".into(), s);
     }
     Ok(())
 }
@@ -525,19 +539,29 @@ mod tests {
         let mut m = default_graph();
         add_live_view_edges(&mut m).unwrap();
         let agg = m.node("label-aggregator").unwrap();
-        assert_eq!(agg.inputs["scans"].to_string(), "scan-reader/scans");
-        assert_eq!(agg.inputs["segments"].to_string(), "segmenter/segments");
-        // The pipeline keeps its own consumers.
+        assert_eq!(
+            agg.inputs["live_scans"].to_string(),
+            "scan-reader/live_scans"
+        );
+        assert_eq!(
+            agg.inputs["live_segments"].to_string(),
+            "segmenter/live_segments"
+        );
+        // The pipeline keeps its own consumers, and the graph is valid.
         assert_eq!(
             m.node("segmenter").unwrap().inputs["scans"].to_string(),
             "scan-reader/scans"
         );
+        assert_eq!(manifest::validate(&m), Vec::new());
         let mut seg =
             manifest::load_manifest(std::path::Path::new(&root("launch/segments.toml"))).unwrap();
         add_live_view_edges(&mut seg).unwrap();
         let agg = seg.node("label-aggregator").unwrap();
-        assert!(!agg.inputs.contains_key("scans"), "no scans to show");
-        assert!(agg.inputs.contains_key("segments"));
+        assert!(!agg.inputs.contains_key("live_scans"), "no scans to show");
+        assert_eq!(
+            agg.inputs["live_segments"].to_string(),
+            "segment-source/segments"
+        );
     }
 
     #[test]

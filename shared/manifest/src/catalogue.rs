@@ -57,6 +57,8 @@ impl FromStr for PayloadType {
 pub struct Port {
     pub name: &'static str,
     pub payload: PayloadType,
+    /// An input the service runs without (the live view's): never missing.
+    pub optional: bool,
 }
 
 /// What the catalogue knows about one service binary.
@@ -111,7 +113,19 @@ impl ServiceInfo {
 }
 
 const fn port(name: &'static str, payload: PayloadType) -> Port {
-    Port { name, payload }
+    Port {
+        name,
+        payload,
+        optional: false,
+    }
+}
+
+const fn optional_port(name: &'static str, payload: PayloadType) -> Port {
+    Port {
+        name,
+        payload,
+        optional: true,
+    }
 }
 
 /// The known services, in pipeline order.
@@ -119,7 +133,12 @@ pub const CATALOGUE: &[ServiceInfo] = &[
     ServiceInfo {
         name: "scan-reader",
         inputs: &[],
-        outputs: &[port("scans", PayloadType::Scans)],
+        // `live_scans`: the newest scan at most 30 times a second, for a
+        // live view (wired by `lintel run --foxglove`).
+        outputs: &[
+            port("scans", PayloadType::Scans),
+            port("live_scans", PayloadType::Scans),
+        ],
         channels: NO_CHANNELS,
         summary: "replays the laser scans of an MCAP recording",
     },
@@ -133,7 +152,12 @@ pub const CATALOGUE: &[ServiceInfo] = &[
     ServiceInfo {
         name: "segmenter",
         inputs: &[port("scans", PayloadType::Scans)],
-        outputs: &[port("segments", PayloadType::Segments)],
+        // `live_segments`: the segments changed since the last frame, at
+        // most 30 frames a second, for a live view.
+        outputs: &[
+            port("segments", PayloadType::Segments),
+            port("live_segments", PayloadType::Segments),
+        ],
         channels: NO_CHANNELS,
         summary: "extracts line segments from scans and fuses them into a map",
     },
@@ -167,7 +191,12 @@ pub const CATALOGUE: &[ServiceInfo] = &[
     },
     ServiceInfo {
         name: "label-aggregator",
-        inputs: &[port("labels", PayloadType::Labels)],
+        // `live_scans` and `live_segments` feed the live view (`--foxglove`).
+        inputs: &[
+            port("labels", PayloadType::Labels),
+            optional_port("live_scans", PayloadType::Scans),
+            optional_port("live_segments", PayloadType::Segments),
+        ],
         outputs: &[],
         channels: Channels {
             answered: None,

@@ -311,7 +311,7 @@ pub(crate) fn validate_except(manifest: &Manifest, dropped: &HashSet<String>) ->
             }
         }
         if let Some(info) = info {
-            for p in info.inputs {
+            for p in info.inputs.iter().filter(|p| !p.optional) {
                 // (An input written but invalid has its own problem.)
                 if !node.inputs.contains_key(p.name)
                     && !node.locations.has(&format!("inputs.{}", p.name))

@@ -142,12 +142,20 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         })
     });
     // The live view's extra inputs (present in a `--foxglove` run).
-    let mut scans = match node.config().inputs.contains_key("scans") {
-        true => Some(node.input::<Scans>("scans")?),
+    let mut scans = match node
+        .config()
+        .inputs
+        .contains_key(crate::live_feed::LIVE_SCANS)
+    {
+        true => Some(node.input::<Scans>(crate::live_feed::LIVE_SCANS)?),
         false => None,
     };
-    let mut segments = match node.config().inputs.contains_key("segments") {
-        true => Some(node.input::<Segments>("segments")?),
+    let mut segments = match node
+        .config()
+        .inputs
+        .contains_key(crate::live_feed::LIVE_SEGMENTS)
+    {
+        true => Some(node.input::<Segments>(crate::live_feed::LIVE_SEGMENTS)?),
         false => None,
     };
     let mut live = match &args.foxglove {

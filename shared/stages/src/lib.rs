@@ -19,6 +19,7 @@ pub mod feature_builder;
 pub mod foxglove_schema;
 pub mod label_aggregator;
 pub mod live;
+pub mod live_feed;
 pub mod map_worker;
 pub mod outputs;
 pub mod partitioner;

@@ -554,6 +554,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         node.count(bus::DATA_LOSS_COUNTER, 1);
     }
     let mut out = node.output::<Scans>("scans")?;
+    let mut live = crate::live_feed::ScanFeed::open(node)?;
     // Every scan in log order, on a recording clock that never goes back.
     let typical = survey.typical();
     let backward = survey.backward;
@@ -631,7 +632,11 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
             let stamp = first
                 .saturating_add(t)
                 .saturating_add(round.saturating_mul(loop_period));
-            out.send(scan_header(&scan, index, stamp), &scan.ranges)?;
+            let header = scan_header(&scan, index, stamp);
+            out.send(header, &scan.ranges)?;
+            if let Some(feed) = live.as_mut() {
+                feed.offer(header, &scan.ranges)?;
+            }
             index += 1;
             if args.progress
                 && (last_progress.elapsed() > Duration::from_millis(100)
@@ -651,6 +656,9 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         }
     }
     node.count("scans", index);
+    if let Some(feed) = live {
+        feed.finish(node)?;
+    }
     out.close()?;
     Ok(())
 }

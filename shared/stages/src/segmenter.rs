@@ -46,6 +46,7 @@ fn to_wire(m: &MapSegment) -> WireSegment {
 pub fn run(node: &Node, args: Args) -> Result<()> {
     let mut input = node.input::<Scans>("scans")?;
     let mut out = node.output::<Segments>("segments")?;
+    let mut live = crate::live_feed::SegmentFeed::open(node)?;
     let mut seg = Segmenter::new(params(&args));
     let mut batch: Vec<WireSegment> = Vec::new();
     let mut scans = 0u64;
@@ -53,7 +54,8 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                    settled: Vec<MapSegment>,
                    scans: u64,
                    batch: &mut Vec<WireSegment>,
-                   out: &mut bus::Output<Segments>|
+                   out: &mut bus::Output<Segments>,
+                   live: &mut Option<crate::live_feed::SegmentFeed>|
      -> Result<()> {
         batch.clear();
         batch.extend(settled.iter().map(to_wire));
@@ -72,6 +74,9 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                 },
                 batch,
             )?;
+            if let Some(feed) = live.as_mut() {
+                feed.offer(batch)?;
+            }
         }
         Ok(())
     };
@@ -90,14 +95,17 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                 seg.process(h.scan_index, &scan);
                 scans += 1;
                 let settled = seg.take_settled(h.scan_index);
-                publish(&mut seg, settled, scans, &mut batch, &mut out)?;
+                publish(&mut seg, settled, scans, &mut batch, &mut out, &mut live)?;
             }
             Event::InputClosed => break,
             Event::Stop => return Err(bus::BusError::Stopped.into()),
         }
     }
     let rest = seg.finish();
-    publish(&mut seg, rest, scans, &mut batch, &mut out)?;
+    publish(&mut seg, rest, scans, &mut batch, &mut out, &mut live)?;
+    if let Some(feed) = live.take() {
+        feed.finish(node)?;
+    }
     let st = seg.stats();
     node.count("scans", st.scans);
     node.count("scans_without_valid_ranges", st.scans_without_valid_ranges);
