@@ -34,10 +34,10 @@ pub struct Args {
     pub loop_playback: bool,
     /// Skip the first SECONDS of the recording, counted from its first
     /// message (as `ros2 bag play --start-offset`).
-    #[arg(long, value_name = "SECONDS", allow_negative_numbers = true, value_parser = stages::scan_reader::parse_seconds)]
+    #[arg(long, value_name = "SECONDS", allow_negative_numbers = true, value_parser = recordings::replay::parse_seconds)]
     pub start_offset: Option<f64>,
     /// Stop after SECONDS of recording time (as `ros2 bag play --playback-duration`).
-    #[arg(long, value_name = "SECONDS", allow_negative_numbers = true, value_parser = stages::scan_reader::parse_seconds)]
+    #[arg(long, value_name = "SECONDS", allow_negative_numbers = true, value_parser = recordings::replay::parse_seconds)]
     pub playback_duration: Option<f64>,
     /// The LaserScan topic to replay (after `--remap`) when the recording has
     /// several; default `/scan`.
@@ -146,14 +146,14 @@ fn topics_problem(args: &Args, recording: &std::path::Path) -> Option<String> {
         ));
     }
     let summary = recordings::bag::read_recording_summary(&files).ok()?;
-    let scan = stages::scan_reader::choose_scan_topic(
+    let scan = recordings::replay::choose_scan_topic(
         recording,
         &summary,
         &args.remap,
         args.scan_topic.as_deref(),
     )
     .ok()?;
-    stages::scan_reader::check_topics(&scan, &args.topics).err()
+    recordings::replay::check_topics(&scan, &args.topics).err()
 }
 
 pub fn default_manifest(segments: bool) -> PathBuf {

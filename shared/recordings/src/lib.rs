@@ -15,6 +15,7 @@ pub mod convert;
 pub mod db3;
 pub mod error;
 pub mod mcap_io;
+pub mod replay;
 pub mod scan;
 pub mod segment_map;
 mod source;

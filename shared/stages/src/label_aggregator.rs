@@ -69,30 +69,21 @@ pub struct Args {
 
 /// The replayed recording as the scan reader reads it (same topics, remaps
 /// and fixed frame), for the scans of `labels.mcap`.
-fn replayed_scans(args: &Args) -> Option<crate::scan_reader::ScanSource> {
-    let recording = args.recording.as_ref()?;
-    let mut argv = vec![
-        "scan-reader".to_string(),
-        "--recording".to_string(),
-        recording.to_string_lossy().into_owned(),
-    ];
-    if !args.remap.is_empty() {
-        argv.push("--remap".into());
-        argv.push(args.remap.join(","));
-    }
-    if let Some(t) = &args.scan_topic {
-        argv.extend(["--scan-topic".into(), t.clone()]);
-    }
-    if let Some(f) = &args.fixed_frame {
-        argv.extend(["--fixed-frame".into(), f.clone()]);
-    }
-    let opened = <crate::scan_reader::Args as clap::Parser>::try_parse_from(&argv)
-        .map_err(anyhow::Error::from)
-        .and_then(|a| crate::scan_reader::ScanSource::open(&a));
-    match opened {
+fn replayed_scans(args: &Args) -> Option<recordings::replay::ScanSource> {
+    let options = recordings::replay::ReplayOptions {
+        recording: args.recording.clone()?,
+        remap: args.remap.clone(),
+        scan_topic: args.scan_topic.clone(),
+        topics: Vec::new(),
+        fixed_frame: args.fixed_frame.clone(),
+    };
+    match recordings::replay::ScanSource::open(&options) {
         Ok(s) => Some(s),
         Err(e) => {
-            eprintln!("label-aggregator: warning: labels.mcap without the scans: {e:#}");
+            eprintln!(
+                "label-aggregator: warning: labels.mcap without the scans: {:#}",
+                anyhow::Error::from(e)
+            );
             None
         }
     }

@@ -246,7 +246,7 @@ pub fn scene_update(segments: &[LabelledSegment]) -> SceneUpdate {
 pub fn write_scene_mcap(
     dir: &Path,
     segments: &[LabelledSegment],
-    scans: Option<&crate::scan_reader::ScanSource>,
+    scans: Option<&recordings::replay::ScanSource>,
 ) -> Result<()> {
     let path = dir.join("labels.mcap");
     let options = recordings::mcap_io::WriterOptions {

@@ -1,6 +1,6 @@
-//! The scan reader's replay clock (issue 20, defect 4).
+//! The replay clock and the scan reader's topic flags (`recordings::replay`).
 
-use stages::scan_reader::replay_times;
+use recordings::replay::replay_times;
 
 #[test]
 fn replay_times_keep_log_order_on_a_clock_that_never_goes_back() {
@@ -17,7 +17,7 @@ fn replay_times_keep_log_order_on_a_clock_that_never_goes_back() {
 
 #[test]
 fn the_typical_step_is_within_two_percent_of_the_median_in_bounded_memory() {
-    use stages::scan_reader::StepSurvey;
+    use recordings::replay::StepSurvey;
     // A 10 Hz laser with jitter of ±3 ms, and some long gaps.
     let mut survey = StepSurvey::default();
     let mut steps = Vec::new();
@@ -47,4 +47,20 @@ fn the_typical_step_is_within_two_percent_of_the_median_in_bounded_memory() {
     assert_eq!(survey.scans, 200_000);
     assert_eq!(survey.backward, 0);
     assert!(survey.buckets() <= 64 * 2, "{} buckets", survey.buckets());
+}
+
+#[test]
+fn tf_static_follows_remap_like_tf() {
+    let t = recordings::replay::topics(&[
+        "/robot/tf:=/tf".to_string(),
+        "/robot/tf_static:=/tf_static".to_string(),
+    ])
+    .unwrap();
+    assert_eq!(
+        (t.tf.as_str(), t.tf_static.as_str()),
+        ("/robot/tf", "/robot/tf_static")
+    );
+    assert_eq!(t.scan, "/scan");
+    let e = recordings::replay::topics(&["/a:=/odom".to_string()]).unwrap_err();
+    assert!(e.to_string().contains("/tf_static"), "{e}");
 }
