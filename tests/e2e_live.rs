@@ -184,7 +184,7 @@ fn text(o: &Output) -> String {
 fn label_of(color: &foxglove::schemas::Color) -> Option<Label> {
     Label::ALL
         .into_iter()
-        .find(|l| &stages::live::label_color(*l) == color)
+        .find(|l| &label_aggregator::live::label_color(*l) == color)
 }
 
 #[test]
@@ -406,8 +406,8 @@ fn labels_mcap_has_the_scans_and_passes_the_outside_checker() {
     let scene = recordings::mcap_io::read_json_channel(&file, "/labels")
         .unwrap()
         .unwrap();
-    let schema = stages::foxglove_schema::json_schema::<SceneUpdate>().unwrap();
-    let misfits = stages::foxglove_schema::misfits(&scene, &schema);
+    let schema = label_aggregator::foxglove_schema::json_schema::<SceneUpdate>().unwrap();
+    let misfits = label_aggregator::foxglove_schema::misfits(&scene, &schema);
     assert!(misfits.is_empty(), "{misfits:?}");
 
     let py = std::env::var("LINTEL_PYTHON").unwrap_or_else(|_| "python3".into());

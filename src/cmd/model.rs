@@ -6,7 +6,6 @@ use std::process::ExitCode;
 use anyhow::Context;
 use cralc::{NodeKind, Ontology};
 use geometry::Label;
-use stages::outputs::write_whole;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -331,4 +330,15 @@ fn ground_partitions(
         variables
     );
     Ok(())
+}
+
+/// Write `path` whole or not at all (a temporary file beside it, synced and
+/// renamed); the filler's errors name the file.
+fn write_whole(
+    path: &std::path::Path,
+    fill: impl FnOnce(&mut whole_file::WholeFile) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    whole_file::write_with(path, |f| {
+        fill(f).with_context(|| format!("writing {}", path.display()))
+    })
 }

@@ -78,7 +78,7 @@ pub struct Args {
     /// settle, labels as partitions are classified. The label aggregator
     /// hosts the server; open a Foxglove WebSocket connection to
     /// `ws://ADDR`.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = stages::live::DEFAULT_ADDR, value_parser = parse_live_addr)]
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = label_aggregator::live::DEFAULT_ADDR, value_parser = parse_live_addr)]
     pub foxglove: Option<String>,
     /// Seconds a publisher waits on a full consumer before it gives up.
     #[arg(long, default_value_t = 60.0)]
@@ -216,7 +216,7 @@ fn service_is(n: &manifest::NodeSpec, name: &str) -> bool {
 /// `--foxglove`: the label aggregator serves the live view, and reads the
 /// scans and the settled segments beside the pipeline: the scan reader's
 /// and the segmenter's live outputs, thinned at the producer to a
-/// display's rate (`stages::live_feed`); a segment map's source sends its
+/// display's rate (`stage::live_feed`); a segment map's source sends its
 /// few chunks as they are.
 fn add_live_view_edges(manifest: &mut manifest::Manifest) -> Result<()> {
     use manifest::PayloadType;

@@ -1,5 +1,5 @@
-//! The `feature-builder` service: one process of lintel's graph (see `stages`).
+//! The `feature-builder` service: one process of lintel's graph (its stage: `feature_builder`).
 
 fn main() -> std::process::ExitCode {
-    stages::service_main("feature-builder")
+    stage::service_main::<feature_builder::FeatureBuilder>()
 }

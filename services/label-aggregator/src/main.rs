@@ -1,5 +1,5 @@
-//! The `label-aggregator` service: one process of lintel's graph (see `stages`).
+//! The `label-aggregator` service: one process of lintel's graph (its stage: `label_aggregator`).
 
 fn main() -> std::process::ExitCode {
-    stages::service_main("label-aggregator")
+    stage::service_main::<label_aggregator::LabelAggregator>()
 }

@@ -1,4 +1,4 @@
-//! The `map-worker` service: one process of lintel's graph (see `stages`).
+//! The `map-worker` service: one process of lintel's graph (its stage: `map_worker`).
 
 // A worker grounds and solves tens of thousands of small networks, each a
 // burst of small allocations freed together; glibc spent a third of the
@@ -8,5 +8,5 @@
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> std::process::ExitCode {
-    stages::service_main("map-worker")
+    stage::service_main::<map_worker::MapWorker>()
 }

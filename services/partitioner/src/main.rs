@@ -1,5 +1,5 @@
-//! The `partitioner` service: one process of lintel's graph (see `stages`).
+//! The `partitioner` service: one process of lintel's graph (its stage: `partitioner`).
 
 fn main() -> std::process::ExitCode {
-    stages::service_main("partitioner")
+    stage::service_main::<partitioner::Partitioner>()
 }

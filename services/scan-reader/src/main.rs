@@ -1,5 +1,5 @@
-//! The `scan-reader` service: one process of lintel's graph (see `stages`).
+//! The `scan-reader` service: one process of lintel's graph (its stage: `scan_reader`).
 
 fn main() -> std::process::ExitCode {
-    stages::service_main("scan-reader")
+    stage::service_main::<scan_reader::ScanReader>()
 }

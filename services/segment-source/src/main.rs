@@ -1,5 +1,5 @@
-//! The `segment-source` service: one process of lintel's graph (see `stages`).
+//! The `segment-source` service: one process of lintel's graph (its stage: `segment_source`).
 
 fn main() -> std::process::ExitCode {
-    stages::service_main("segment-source")
+    stage::service_main::<segment_source::SegmentSource>()
 }

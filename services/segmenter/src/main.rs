@@ -1,5 +1,5 @@
-//! The `segmenter` service: one process of lintel's graph (see `stages`).
+//! The `segmenter` service: one process of lintel's graph (its stage: `segmenter`).
 
 fn main() -> std::process::ExitCode {
-    stages::service_main("segmenter")
+    stage::service_main::<segmenter::SegmenterStage>()
 }

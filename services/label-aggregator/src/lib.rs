@@ -7,6 +7,10 @@
 //! break by partition id, so the output does not depend on arrival order or on
 //! the number of workers.
 
+pub mod foxglove_schema;
+pub mod live;
+pub mod outputs;
+
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -136,17 +140,17 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     let mut scans = match node
         .config()
         .inputs
-        .contains_key(crate::live_feed::LIVE_SCANS)
+        .contains_key(stage::live_feed::LIVE_SCANS)
     {
-        true => Some(node.input::<Scans>(crate::live_feed::LIVE_SCANS)?),
+        true => Some(node.input::<Scans>(stage::live_feed::LIVE_SCANS)?),
         false => None,
     };
     let mut segments = match node
         .config()
         .inputs
-        .contains_key(crate::live_feed::LIVE_SEGMENTS)
+        .contains_key(stage::live_feed::LIVE_SEGMENTS)
     {
-        true => Some(node.input::<Segments>(crate::live_feed::LIVE_SEGMENTS)?),
+        true => Some(node.input::<Segments>(stage::live_feed::LIVE_SEGMENTS)?),
         false => None,
     };
     let mut live = match &args.foxglove {
@@ -597,4 +601,15 @@ pub fn report_outputs(
             whole.join(", ")
         }
     )
+}
+
+/// The `label-aggregator` service's stage.
+pub struct LabelAggregator;
+
+impl stage::Stage for LabelAggregator {
+    const SERVICE: &'static str = "label-aggregator";
+    type Args = Args;
+    fn run(node: &bus::Node, args: Args) -> anyhow::Result<()> {
+        run(node, args)
+    }
 }

@@ -143,3 +143,14 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     acks.close()?;
     Ok(())
 }
+
+/// The `map-worker` service's stage.
+pub struct MapWorker;
+
+impl stage::Stage for MapWorker {
+    const SERVICE: &'static str = "map-worker";
+    type Args = Args;
+    fn run(node: &bus::Node, args: Args) -> anyhow::Result<()> {
+        run(node, args)
+    }
+}

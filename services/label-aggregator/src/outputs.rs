@@ -9,7 +9,7 @@ use geometry::Label;
 use render::{MapPicture, Paint};
 use serde::Serialize;
 
-use crate::label_aggregator::{LabelledSegment, MapSummary};
+use crate::{LabelledSegment, MapSummary};
 
 /// Write `path` through `fill`, whole or not at all ([`whole_file`]: a
 /// temporary file beside it, synced and renamed; removed on any error, so an

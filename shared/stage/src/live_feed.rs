@@ -22,6 +22,10 @@ use wire::{ScanHeader, Scans, SegmentBatchHeader, Segments, WireSegment};
 /// At most this often a feed sends a frame: a display's rate (30 Hz).
 pub const LIVE_FRAME_PERIOD: Duration = Duration::from_nanos(1_000_000_000 / 30);
 
+/// The most segments one batch of a frame holds (as a segment map's
+/// source sends them).
+const FRAME_CHUNK: usize = 1 << 16;
+
 /// The scan reader's live output.
 pub const LIVE_SCANS: &str = "live_scans";
 /// The segmenter's live output.
@@ -149,7 +153,7 @@ impl SegmentFeed {
 
     fn flush(&mut self) -> Result<()> {
         let frame: Vec<WireSegment> = std::mem::take(&mut self.pending).into_values().collect();
-        for chunk in frame.chunks(crate::segment_source::CHUNK_SEGMENTS) {
+        for chunk in frame.chunks(FRAME_CHUNK) {
             self.out.send(SegmentBatchHeader::default(), chunk)?;
             self.frames += 1;
         }

@@ -236,3 +236,14 @@ pub fn send_chunks(
     }
     chunks.finish()
 }
+
+/// The `feature-builder` service's stage.
+pub struct FeatureBuilder;
+
+impl stage::Stage for FeatureBuilder {
+    const SERVICE: &'static str = "feature-builder";
+    type Args = Args;
+    fn run(node: &bus::Node, args: Args) -> anyhow::Result<()> {
+        run(node, args)
+    }
+}

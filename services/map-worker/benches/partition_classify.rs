@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! lintel simulate --layout campus --seed 1 --corridors 1352 --segments-out campus.csv
-//! LINTEL_CAMPUS_MAP=campus.csv cargo bench -p stages --bench partition_classify
+//! LINTEL_CAMPUS_MAP=campus.csv cargo bench -p map-worker --bench partition_classify
 //! ```
 //!
 //! Prints the median over rounds (after one warm-up round) of the summed
@@ -63,7 +63,7 @@ fn main() {
         },
     };
     // As the map worker does.
-    stages::map_worker::keep_freed_memory();
+    map_worker::keep_freed_memory();
     let onto = cralc::load_ontology(&model).expect("loading the model");
     let file = recordings::segment_map::read_segment_map(std::path::Path::new(&map), 1.0)
         .expect("reading the campus map");

@@ -2,6 +2,8 @@
 //! workers — each worker gets only its own partitions, the least-loaded worker
 //! first; unanswered partitions of a worker that died go out again.
 
+pub mod dispatch;
+
 use std::collections::{HashSet, VecDeque};
 use std::time::{Duration, Instant};
 
@@ -403,7 +405,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                 continue;
             }
         }
-        crate::stopped(node)?;
+        stage::stopped(node)?;
         // Nothing to do until an answer, a feature chunk or a stop arrives.
         node.wait(std::time::Duration::from_millis(100))?;
     }
@@ -427,4 +429,15 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     let late = finish_workers(node, &mut d, &mut out, &mut acks, args.deadlines().stall)?;
     node.count("stalled_workers", late);
     Ok(())
+}
+
+/// The `partitioner` service's stage.
+pub struct Partitioner;
+
+impl stage::Stage for Partitioner {
+    const SERVICE: &'static str = "partitioner";
+    type Args = Args;
+    fn run(node: &bus::Node, args: Args) -> anyhow::Result<()> {
+        run(node, args)
+    }
 }

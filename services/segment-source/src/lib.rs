@@ -41,7 +41,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         })
         .collect();
     for chunk in wires.chunks(CHUNK_SEGMENTS) {
-        crate::stopped(node)?;
+        stage::stopped(node)?;
         out.send(SegmentBatchHeader::default(), chunk)?;
     }
     node.count("segments", wires.len() as u64);
@@ -51,4 +51,15 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     );
     out.close()?;
     Ok(())
+}
+
+/// The `segment-source` service's stage.
+pub struct SegmentSource;
+
+impl stage::Stage for SegmentSource {
+    const SERVICE: &'static str = "segment-source";
+    type Args = Args;
+    fn run(node: &bus::Node, args: Args) -> anyhow::Result<()> {
+        run(node, args)
+    }
 }

@@ -46,7 +46,7 @@ fn to_wire(m: &MapSegment) -> WireSegment {
 pub fn run(node: &Node, args: Args) -> Result<()> {
     let mut input = node.input::<Scans>("scans")?;
     let mut out = node.output::<Segments>("segments")?;
-    let mut live = crate::live_feed::SegmentFeed::open(node)?;
+    let mut live = stage::live_feed::SegmentFeed::open(node)?;
     let mut seg = Segmenter::new(params(&args));
     let mut batch: Vec<WireSegment> = Vec::new();
     let mut scans = 0u64;
@@ -55,7 +55,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                    scans: u64,
                    batch: &mut Vec<WireSegment>,
                    out: &mut bus::Output<Segments>,
-                   live: &mut Option<crate::live_feed::SegmentFeed>|
+                   live: &mut Option<stage::live_feed::SegmentFeed>|
      -> Result<()> {
         batch.clear();
         batch.extend(settled.iter().map(to_wire));
@@ -119,4 +119,15 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     node.count("segments_emitted", st.map.emitted);
     out.close()?;
     Ok(())
+}
+
+/// The `segmenter` service's stage.
+pub struct SegmenterStage;
+
+impl stage::Stage for SegmenterStage {
+    const SERVICE: &'static str = "segmenter";
+    type Args = Args;
+    fn run(node: &bus::Node, args: Args) -> anyhow::Result<()> {
+        run(node, args)
+    }
 }

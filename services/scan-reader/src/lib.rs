@@ -90,7 +90,7 @@ pub const PACING_SLICE: Duration = Duration::from_millis(100);
 /// waking at once on the launcher's stop event; `Err(Stopped)` on a stop.
 fn pace(node: &Node, start: Instant, due_secs: f64) -> Result<()> {
     loop {
-        crate::stopped(node)?;
+        stage::stopped(node)?;
         let left = due_secs - start.elapsed().as_secs_f64();
         if left.is_nan() || left <= 0.0 {
             return Ok(());
@@ -126,7 +126,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         node.count(bus::DATA_LOSS_COUNTER, 1);
     }
     let mut out = node.output::<Scans>("scans")?;
-    let mut live = crate::live_feed::ScanFeed::open(node)?;
+    let mut live = stage::live_feed::ScanFeed::open(node)?;
     // Every scan in log order, on a recording clock that never goes back.
     let typical = survey.typical();
     let backward = survey.backward;
@@ -191,7 +191,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
             if !in_range(t) {
                 continue;
             }
-            crate::stopped(node)?;
+            stage::stopped(node)?;
             last_selected = t;
             let t0 = *t0.get_or_insert(t);
             let rel_ns = (t - t0) as f64 + round as f64 * loop_period as f64;
@@ -233,4 +233,15 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     }
     out.close()?;
     Ok(())
+}
+
+/// The `scan-reader` service's stage.
+pub struct ScanReader;
+
+impl stage::Stage for ScanReader {
+    const SERVICE: &'static str = "scan-reader";
+    type Args = Args;
+    fn run(node: &bus::Node, args: Args) -> anyhow::Result<()> {
+        run(node, args)
+    }
 }

@@ -1,0 +1,92 @@
+//! `labels.json`, byte for byte, on the shipped recordings and the four
+//! radish-rm maps, through separate processes and `--in-process`. A change
+//! of structure (issue 21) must not move a label, a confidence or a field.
+//! A change that means to alter the labels (a new default model, a
+//! segmenter fix) updates [`GOLDEN`] in the same commit and says why.
+
+mod common;
+
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::Duration;
+
+/// (run, FNV-1a 64 of its `labels.json`), recorded before the stages moved
+/// beside their services (commit 1182998).
+const GOLDEN: &[(&str, u64)] = &[
+    ("office", 0x740fb29c0060e290),
+    ("corridor", 0x513cb7935538f400),
+    ("radish-a", 0xca390eaa6dd15b28),
+    ("radish-l", 0xb6240b9345e1ad38),
+    ("radish-n", 0x92ce50e864edde9a),
+    ("radish-u", 0x9c6054ee6ac1e691),
+];
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+fn args_of(run: &str) -> Vec<String> {
+    let r = root();
+    match run {
+        "office" => Vec::new(),
+        "corridor" => vec![
+            "--recording".into(),
+            r.join("recordings/corridor.mcap").display().to_string(),
+        ],
+        m => vec![
+            "--segments".into(),
+            r.join(format!(
+                "../shared/datasets/radish-rm/{}.map",
+                m.trim_start_matches("radish-")
+            ))
+            .display()
+            .to_string(),
+            "--scale".into(),
+            "10".into(),
+        ],
+    }
+}
+
+fn labels_hash(run: &str, extra: &[&str]) -> u64 {
+    let out = tempfile::tempdir().unwrap();
+    let mut c = Command::new(env!("CARGO_BIN_EXE_lintel"));
+    c.current_dir(root())
+        .args(["run", "--quiet", "--out"])
+        .arg(out.path())
+        .args(args_of(run))
+        .args(extra);
+    let o = common::output_within(&mut c, Duration::from_secs(120), Duration::from_secs(5));
+    assert!(
+        o.status.success(),
+        "{run}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let bytes = std::fs::read(out.path().join("latest/labels.json")).unwrap();
+    fnv1a(&bytes)
+}
+
+#[test]
+fn labels_json_is_byte_identical_to_the_recorded_runs() {
+    let mut changed = Vec::new();
+    for &(run, want) in GOLDEN {
+        let got = labels_hash(run, &[]);
+        if got != want {
+            changed.push(format!("{run}: {got:#018x}, recorded {want:#018x}"));
+        }
+    }
+    assert!(changed.is_empty(), "labels.json changed:\n{}", changed.join("\n"));
+}
+
+#[test]
+fn in_process_stages_write_the_same_labels_as_processes() {
+    for run in ["office", "radish-l"] {
+        let want = GOLDEN.iter().find(|g| g.0 == run).unwrap().1;
+        assert_eq!(labels_hash(run, &["--in-process"]), want, "{run}");
+    }
+}
