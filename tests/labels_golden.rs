@@ -80,7 +80,11 @@ fn labels_json_is_byte_identical_to_the_recorded_runs() {
             changed.push(format!("{run}: {got:#018x}, recorded {want:#018x}"));
         }
     }
-    assert!(changed.is_empty(), "labels.json changed:\n{}", changed.join("\n"));
+    assert!(
+        changed.is_empty(),
+        "labels.json changed:\n{}",
+        changed.join("\n")
+    );
 }
 
 #[test]

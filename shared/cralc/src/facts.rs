@@ -1,8 +1,7 @@
 //! An ABox resolved against an ontology: individuals per sort, observed
 //! values of nodes, and the related individuals of every role.
 
-use std::collections::{HashMap, HashSet};
-use std::hash::{BuildHasherDefault, Hasher};
+use std::collections::HashMap;
 
 use crate::abox::{ABox, IndividualId};
 use crate::model::{NameRef, NodeId, NodeKind, Ontology};
@@ -66,58 +65,12 @@ pub enum GroundError {
     },
 }
 
-/// A fast, non-cryptographic hasher for the small integer keys of grounding
-/// (node, individual and concept ids): SipHash's flood resistance is not
-/// needed for keys the program makes itself, and hashing was a large part
-/// of grounding one partition.
-#[derive(Debug, Default, Clone, Copy)]
-pub struct IdHasher {
-    hash: u64,
-}
-
-impl IdHasher {
-    #[inline]
-    fn add(&mut self, x: u64) {
-        self.hash = (self.hash.rotate_left(5) ^ x).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-    }
-}
-
-impl Hasher for IdHasher {
-    #[inline]
-    fn write(&mut self, bytes: &[u8]) {
-        let mut chunks = bytes.chunks_exact(8);
-        for c in &mut chunks {
-            self.add(u64::from_le_bytes(c.try_into().expect("8 bytes")));
-        }
-        for &b in chunks.remainder() {
-            self.add(u64::from(b));
-        }
-    }
-    #[inline]
-    fn write_u8(&mut self, i: u8) {
-        self.add(u64::from(i));
-    }
-    #[inline]
-    fn write_u32(&mut self, i: u32) {
-        self.add(u64::from(i));
-    }
-    #[inline]
-    fn write_u64(&mut self, i: u64) {
-        self.add(i);
-    }
-    #[inline]
-    fn write_usize(&mut self, i: usize) {
-        self.add(i as u64);
-    }
-    #[inline]
-    fn finish(&self) -> u64 {
-        self.hash
-    }
-}
-
-/// Hash maps and sets keyed by ids, with [`IdHasher`].
-pub type IdMap<K, V> = HashMap<K, V, BuildHasherDefault<IdHasher>>;
-pub type IdSet<K> = HashSet<K, BuildHasherDefault<IdHasher>>;
+/// Hash maps and sets keyed by ids (node, individual and concept ids):
+/// rustc-hash's Fx hash, since SipHash's flood resistance is not needed for
+/// keys the program makes itself, and hashing was a large part of grounding
+/// one partition.
+pub type IdMap<K, V> = rustc_hash::FxHashMap<K, V>;
+pub type IdSet<K> = rustc_hash::FxHashSet<K>;
 
 pub(crate) struct Facts {
     pub by_sort: Vec<Vec<IndividualId>>,

@@ -27,29 +27,10 @@ use crate::line::Moments;
 use crate::Segment;
 use nalgebra::{Point2, Vector2};
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
 
-/// Multiplicative hash for grid cell keys (SipHash is needlessly slow here and
-/// cell keys are not attacker-controlled).
-#[derive(Default, Clone, Copy)]
-struct CellHasher(u64);
-
-impl Hasher for CellHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 = (self.0.rotate_left(5) ^ b as u64).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-        }
-    }
-    fn write_i32(&mut self, i: i32) {
-        self.0 = (self.0.rotate_left(5) ^ i as u32 as u64).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-    }
-}
-
-type CellMap = HashMap<(i32, i32), Vec<u32>, BuildHasherDefault<CellHasher>>;
+/// Grid cells by key, with rustc-hash's Fx hash (SipHash is needlessly slow
+/// here, and cell keys are not attacker-controlled).
+type CellMap = rustc_hash::FxHashMap<(i32, i32), Vec<u32>>;
 
 /// Parameters of [`SegmentMap`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
