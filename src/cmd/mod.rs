@@ -2,7 +2,11 @@
 pub mod bench;
 pub mod bench_bags;
 pub mod bench_hang;
+pub mod bench_ipc;
 pub mod bench_reader;
+pub mod bench_scale;
+pub mod bench_soak;
+pub mod bench_stitch;
 pub mod clean;
 pub mod convert;
 pub mod eval;
