@@ -86,8 +86,9 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         Default::default(),
         &[WorkAck {
             worker: me,
-            revision: std::process::id(),
             partition: READY,
+            incarnation: std::process::id(),
+            ..Default::default()
         }],
     )?;
     let mut labels: Vec<WireLabel> = Vec::new();
@@ -123,6 +124,8 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                         worker: me,
                         revision: h.revision,
                         partition: h.partition,
+                        incarnation: std::process::id(),
+                        ..Default::default()
                     }],
                 )?;
                 node.count("partitions", 1);

@@ -152,7 +152,7 @@ fn finish_workers(
                     .items()
                     .iter()
                     .filter(|a| a.partition == READY && (a.worker as usize) < d.workers())
-                    .map(|a| (a.worker as usize, a.revision))
+                    .map(|a| (a.worker as usize, a.incarnation))
                     .collect();
                 drop(b);
                 for (w, pid) in greeted {
@@ -280,7 +280,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                         }
                         if a.partition == READY {
                             greeted.push(w);
-                            let (kind, mut lost) = d.greet(w, a.revision, now);
+                            let (kind, mut lost) = d.greet(w, a.incarnation, now);
                             // What a deadline already queued again goes out once.
                             lost.retain(|l| !queue.iter().any(|q| q.0 == l.0));
                             if kind == Greeting::Restarted {

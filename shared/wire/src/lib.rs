@@ -366,9 +366,17 @@ wire_header!(AckHeader);
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
 #[type_name("lintel::wire::WorkAck")]
 pub struct WorkAck {
+    /// The worker's replica index.
     pub worker: u32,
+    /// The revision of the partition acknowledged (0 in a greeting).
     pub revision: u32,
+    /// The partition acknowledged, or `READY` in a greeting.
     pub partition: u64,
+    /// The worker process's id, in every ack: a new one in a greeting
+    /// means the worker was restarted and lost what it held.
+    pub incarnation: u32,
+    /// Zero (keeps the struct free of padding).
+    pub reserved: u32,
 }
 
 pub struct Acks;
