@@ -16,7 +16,7 @@
 
 use rustc_hash::FxHashMap as HashMap;
 
-use features::{Corridor, FeatureMap, Line, Relation, RelationKind, SegmentFeatures};
+use features::{Corridor, FeatureMap, Relation, RelationKind, SegmentFeatures, WallLine};
 use geometry::{Point2, Segment, Vector2};
 use wire::{
     corridor_value, line_value, record_flag, record_tag, segment_value, FeatureRecord, NO_LABEL,
@@ -277,7 +277,7 @@ pub fn decode(records: &[FeatureRecord]) -> Decoded {
     }
     // Lines in first-use order, members ordered by their position along the line.
     let mut line_local: HashMap<u64, usize> = HashMap::default();
-    let mut lines: Vec<Line> = Vec::new();
+    let mut lines: Vec<WallLine> = Vec::new();
     let mut line_ids: Vec<u64> = Vec::new();
     let mut members: Vec<Vec<(usize, usize)>> = Vec::new();
     let mut seg_feats = Vec::with_capacity(feats.len());
@@ -287,7 +287,7 @@ pub fn decode(records: &[FeatureRecord]) -> Decoded {
                 let li = *line_local.entry(line_id).or_insert_with(|| {
                     line_ids.push(line_id);
                     members.push(Vec::new());
-                    lines.push(Line {
+                    lines.push(WallLine {
                         members: Vec::new(),
                         start: 0,
                         end: 0,

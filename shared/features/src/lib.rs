@@ -198,9 +198,10 @@ pub struct Relation {
     pub kind: RelationKind,
 }
 
-/// A line: the aggregate of aligned segments forming one wall side.
+/// A wall line: the aggregate of aligned segments forming one wall side
+/// (not `geometry::Line`, an infinite line).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Line {
+pub struct WallLine {
     /// Every segment `PartOf` the line, in order along `direction` (by the
     /// first endpoint along it).
     pub members: Vec<usize>,
@@ -239,7 +240,7 @@ pub struct Corridor {
 pub struct FeatureMap {
     pub segments: Vec<SegmentFeatures>,
     pub relations: Vec<Relation>,
-    pub lines: Vec<Line>,
+    pub lines: Vec<WallLine>,
     pub corridors: Vec<Corridor>,
 }
 
@@ -462,7 +463,7 @@ pub fn build_features_grouped(
             members[l].push(i);
         }
     }
-    let mut lines: Vec<Line> = Vec::with_capacity(n_lines);
+    let mut lines: Vec<WallLine> = Vec::with_capacity(n_lines);
     let mut line_position: Vec<Option<usize>> = vec![None; n];
     for (l, mut mem) in members.into_iter().enumerate() {
         let (direction, centroid, aligned_length) = acc[l].finish();
@@ -491,7 +492,7 @@ pub fn build_features_grouped(
         for (k, &i) in mem.iter().enumerate() {
             line_position[i] = Some(k);
         }
-        lines.push(Line {
+        lines.push(WallLine {
             start: mem[0],
             end: *mem.last().unwrap_or(&mem[0]),
             members: mem,
@@ -930,7 +931,12 @@ struct LocalFit {
 }
 
 impl LocalFit {
-    fn new(line: &Line, segments: &[Segment], is_core: &[bool], wall_min_length: f64) -> LocalFit {
+    fn new(
+        line: &WallLine,
+        segments: &[Segment],
+        is_core: &[bool],
+        wall_min_length: f64,
+    ) -> LocalFit {
         let mut walls: Vec<(f64, usize)> = line
             .members
             .iter()
@@ -981,7 +987,7 @@ impl LocalFit {
 
     /// Centroid and direction (oriented like the line) of the wall segments
     /// within `window` of `p` along the line; the whole line if none are.
-    fn around(&self, p: &Point2<f64>, line: &Line, window: f64) -> (Point2<f64>, Vector2<f64>) {
+    fn around(&self, p: &Point2<f64>, line: &WallLine, window: f64) -> (Point2<f64>, Vector2<f64>) {
         if self.pos.is_empty() {
             return (line.centroid, line.direction);
         }
@@ -1022,7 +1028,7 @@ fn find_corridors(
     usable_idx: &[usize],
     seg_line: &[Option<usize>],
     is_core: &[bool],
-    lines: &mut [Line],
+    lines: &mut [WallLine],
     same_group: &dyn Fn(usize, usize) -> bool,
     p: &FeatureParams,
 ) -> Vec<Corridor> {
