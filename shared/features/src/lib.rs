@@ -311,63 +311,8 @@ pub fn build_features_grouped(
     let usable_idx: Vec<usize> = (0..n).filter(|&i| usable[i]).collect();
     let usable_segs: Vec<Segment> = usable_idx.iter().map(|&i| segments[i]).collect();
     let grid = SegmentGrid::build(&usable_segs, radius);
-    let mut near: Vec<NearPair> = Vec::new();
-    let mut uf = UnionFind::new(n);
+    let (near, mut uf) = near_pairs(segments, &usable_idx, &usable_segs, &grid, &same_group, &p);
     let mut buf = Vec::new();
-    // Per-segment geometry computed once; the pair loop then rejects most
-    // candidates with a box test and a cross product.
-    let geo: Vec<(Vector2<f64>, f64, (f64, f64, f64, f64))> = usable_segs
-        .iter()
-        .map(|s| (s.direction(), s.length(), bbox(s)))
-        .collect();
-    let reach = p.aligned_max_gap.max(p.neighbour_max_distance);
-    let sin_max = p.aligned_max_angle.min(std::f64::consts::FRAC_PI_2).sin();
-    let nmax2 = p.neighbour_max_distance * p.neighbour_max_distance;
-    for (ui, &i) in usable_idx.iter().enumerate() {
-        let s = &segments[i];
-        let (ds, ls, bs) = geo[ui];
-        grid.near_box(bs, reach, &mut buf);
-        for &uj in buf.iter() {
-            let uj = uj as usize;
-            if uj <= ui {
-                continue;
-            }
-            let (dt, lt, bt) = geo[uj];
-            if (bt.0 - bs.2).max(bs.0 - bt.2) > reach || (bt.1 - bs.3).max(bs.1 - bt.3) > reach {
-                continue;
-            }
-            let j = usable_idx[uj];
-            if !same_group(i, j) {
-                continue;
-            }
-            let t = &segments[j];
-            let ed2 = (s.a - t.a)
-                .norm_squared()
-                .min((s.a - t.b).norm_squared())
-                .min((s.b - t.a).norm_squared())
-                .min((s.b - t.b).norm_squared());
-            let neighbour = ed2 <= nmax2;
-            let mut aligned = ds.perp(&dt).abs() <= sin_max;
-            if aligned {
-                let (long, dl, short) = if ls >= lt { (s, ds, t) } else { (t, dt, s) };
-                aligned = (short.midpoint() - long.a).perp(&dl).abs() <= p.aligned_max_offset;
-            }
-            if aligned && !neighbour {
-                aligned = segment_distance(s, t) <= p.aligned_max_gap;
-            }
-            if aligned {
-                uf.union(i, j);
-            }
-            if aligned || neighbour {
-                near.push(NearPair {
-                    a: i as u32,
-                    b: j as u32,
-                    aligned,
-                    neighbour,
-                });
-            }
-        }
-    }
 
     // Runs of touching collinear pieces (neighbours by construction).
     let mut runs = UnionFind::new(n);
@@ -569,9 +514,114 @@ pub fn build_features_grouped(
         .collect();
 
     // 7. Relations.
+    let relations = relations_of(
+        &near,
+        &mut feats,
+        &usable,
+        &lines,
+        &seg_line,
+        &line_position,
+        &p,
+    );
+
+    FeatureMap {
+        segments: feats,
+        relations,
+        lines,
+        corridors,
+    }
+}
+
+/// Phase 1 of [`build_features_grouped`]: every pair of usable segments of
+/// one group that are neighbours (end points within
+/// `neighbour_max_distance`) or aligned (parallel within
+/// `aligned_max_angle`, offset within `aligned_max_offset`, gap within
+/// `aligned_max_gap`), and the groups of aligned segments (union-find).
+fn near_pairs(
+    segments: &[Segment],
+    usable_idx: &[usize],
+    usable_segs: &[Segment],
+    grid: &SegmentGrid,
+    same_group: &impl Fn(usize, usize) -> bool,
+    p: &FeatureParams,
+) -> (Vec<NearPair>, UnionFind) {
+    let n = segments.len();
+    let mut near: Vec<NearPair> = Vec::new();
+    let mut uf = UnionFind::new(n);
+    let mut buf = Vec::new();
+    // Per-segment geometry computed once; the pair loop then rejects most
+    // candidates with a box test and a cross product.
+    let geo: Vec<(Vector2<f64>, f64, (f64, f64, f64, f64))> = usable_segs
+        .iter()
+        .map(|s| (s.direction(), s.length(), bbox(s)))
+        .collect();
+    let reach = p.aligned_max_gap.max(p.neighbour_max_distance);
+    let sin_max = p.aligned_max_angle.min(std::f64::consts::FRAC_PI_2).sin();
+    let nmax2 = p.neighbour_max_distance * p.neighbour_max_distance;
+    for (ui, &i) in usable_idx.iter().enumerate() {
+        let s = &segments[i];
+        let (ds, ls, bs) = geo[ui];
+        grid.near_box(bs, reach, &mut buf);
+        for &uj in buf.iter() {
+            let uj = uj as usize;
+            if uj <= ui {
+                continue;
+            }
+            let (dt, lt, bt) = geo[uj];
+            if (bt.0 - bs.2).max(bs.0 - bt.2) > reach || (bt.1 - bs.3).max(bs.1 - bt.3) > reach {
+                continue;
+            }
+            let j = usable_idx[uj];
+            if !same_group(i, j) {
+                continue;
+            }
+            let t = &segments[j];
+            let ed2 = (s.a - t.a)
+                .norm_squared()
+                .min((s.a - t.b).norm_squared())
+                .min((s.b - t.a).norm_squared())
+                .min((s.b - t.b).norm_squared());
+            let neighbour = ed2 <= nmax2;
+            let mut aligned = ds.perp(&dt).abs() <= sin_max;
+            if aligned {
+                let (long, dl, short) = if ls >= lt { (s, ds, t) } else { (t, dt, s) };
+                aligned = (short.midpoint() - long.a).perp(&dl).abs() <= p.aligned_max_offset;
+            }
+            if aligned && !neighbour {
+                aligned = segment_distance(s, t) <= p.aligned_max_gap;
+            }
+            if aligned {
+                uf.union(i, j);
+            }
+            if aligned || neighbour {
+                near.push(NearPair {
+                    a: i as u32,
+                    b: j as u32,
+                    aligned,
+                    neighbour,
+                });
+            }
+        }
+    }
+    (near, uf)
+}
+
+/// Phase 7 of [`build_features_grouped`]: the relations (the paper's
+/// Table 2) from the near pairs and the wall lines, counting each
+/// segment's neighbours and marking its sharp turns on the way.
+fn relations_of(
+    near: &[NearPair],
+    feats: &mut [SegmentFeatures],
+    usable: &[bool],
+    lines: &[WallLine],
+    seg_line: &[Option<usize>],
+    line_position: &[Option<usize>],
+    p: &FeatureParams,
+) -> Vec<Relation> {
+    let n = feats.len();
     let mut relations = Vec::with_capacity(near.len() + n);
     let mut aligned_adj: Vec<(u32, u32)> = Vec::new();
-    for np in &near {
+    for np in near {
         let (a, b) = (np.a as usize, np.b as usize);
         if np.neighbour {
             let same_line = match (seg_line[a], seg_line[b]) {
@@ -603,7 +653,7 @@ pub fn build_features_grouped(
             f.sharp_turn = f.neighbours > 0 && ang >= p.sharp_turn_min_angle && usable[i];
         }
     }
-    for line in &lines {
+    for line in lines {
         for w in line.members.windows(2) {
             relations.push(Relation {
                 a: w[0],
@@ -648,13 +698,7 @@ pub fn build_features_grouped(
             });
         }
     }
-
-    FeatureMap {
-        segments: feats,
-        relations,
-        lines,
-        corridors,
-    }
+    relations
 }
 
 /// Joins groups of aligned segments that continue each other along one
