@@ -79,18 +79,15 @@ pub struct Classification {
 }
 
 impl Classification {
-    /// This classification of a map's runs given to its pieces: piece `i`
-    /// takes everything of run `run_of[i]`.
-    pub fn spread(self, run_of: &[usize]) -> Self {
-        fn by<T: Clone>(v: &[T], run_of: &[usize]) -> Vec<T> {
-            run_of.iter().map(|&k| v[k].clone()).collect()
-        }
+    /// This classification of a map's runs given to its pieces: each piece
+    /// takes everything of its run.
+    pub fn spread(self, join: &crate::runs::RunJoin) -> Self {
         Classification {
-            labels: by(&self.labels, run_of),
-            confidence: by(&self.confidence, run_of),
-            indeterminate: by(&self.indeterminate, run_of),
-            possible: by(&self.possible, run_of),
-            outer: by(&self.outer, run_of),
+            labels: join.spread(&self.labels),
+            confidence: join.spread(&self.confidence),
+            indeterminate: join.spread(&self.indeterminate),
+            possible: join.spread(&self.possible),
+            outer: join.spread(&self.outer),
             ..self
         }
     }

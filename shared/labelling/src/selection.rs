@@ -235,7 +235,7 @@ pub fn score_on_with(
         crate::classify::classify_with(model, &view.segments, &view.features, opts, credal_sets)
             .with_context(|| format!("classifying map {}", map.name))?;
     let c = match &map.joined {
-        Some(j) => c.spread(&j.join.run_of),
+        Some(j) => c.spread(&j.join),
         None => c,
     };
     let mut confusion = Confusion::default();
@@ -341,11 +341,18 @@ pub fn classify_partitioned_with(
     // Back to the map's own segments: each piece its run's label, and each
     // partition the pieces of its core runs.
     if let Some(j) = &whole.joined {
+        let mut pieces: Vec<Vec<usize>> = vec![Vec::new(); j.map.segments.len()];
+        for (i, &k) in j.join.run_of.iter().enumerate() {
+            pieces[k].push(i);
+        }
         for p in &mut partitions {
-            let core: std::collections::HashSet<usize> = p.core.iter().copied().collect();
-            p.core = (0..j.join.run_of.len())
-                .filter(|i| core.contains(&j.join.run_of[*i]))
+            let mut core: Vec<usize> = p
+                .core
+                .iter()
+                .flat_map(|&k| pieces[k].iter().copied())
                 .collect();
+            core.sort_unstable();
+            p.core = core;
         }
     }
     Ok(PartitionedClassification {
