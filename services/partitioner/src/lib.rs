@@ -159,7 +159,7 @@ fn finish_workers(
                     let (kind, _) = d.greet(w, pid, Instant::now());
                     if kind != Greeting::Again {
                         eprintln!("partitioner: worker {w} greeted after the end: ending its stream again");
-                        out.end_again_pumping(w, &mut || acks.pump())?;
+                        out.end_again(w)?;
                         due[w] = Some(Instant::now() + patience);
                     }
                 }
@@ -188,12 +188,7 @@ fn finish_workers(
 }
 
 /// Sends one plan to the label aggregator (the one target of `plans`), in chunks.
-fn announce(
-    out: &mut bus::Output<Plans>,
-    acks: &mut bus::Input<Acks>,
-    epoch: u32,
-    named: &[PlannedPartition],
-) -> Result<()> {
+fn announce(out: &mut bus::Output<Plans>, epoch: u32, named: &[PlannedPartition]) -> Result<()> {
     if out.targets() == 0 {
         return Ok(());
     }
@@ -208,9 +203,7 @@ fn announce(
             total: n as u64,
             ..Default::default()
         };
-        // Workers may be greeting us on the acks while the aggregator's
-        // connection is made: keep answering them.
-        out.send_to_pumping(0, h, &named[start..end], &mut || acks.pump())?;
+        out.send_to(0, h, &named[start..end])?;
         if end == n {
             return Ok(());
         }
@@ -308,7 +301,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                     // partition, when it may have stopped since (the send
                     // would wait for it for the whole handshake timeout).
                     for w in greeted {
-                        match out.connect_to_pumping(w, &mut || acks.pump()) {
+                        match out.connect_to(w) {
                             Ok(()) => {}
                             Err(bus::BusError::HandshakeTimeout { .. }) => {
                                 let who = out.target_instance(w).unwrap_or("?").to_string();
@@ -377,7 +370,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                     }
                 }
                 if ep.complete() && !ep.announced {
-                    announce(&mut plans, &mut acks, ep.epoch, &ep.named)?;
+                    announce(&mut plans, ep.epoch, &ep.named)?;
                     ep.announced = true;
                     let live: HashSet<u64> = ep.named.iter().map(|p| p.partition).collect();
                     d.retain_answered(&live);
@@ -398,8 +391,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         if let Some(w) = d.least_loaded().filter(|&w| d.load(w) < args.max_in_flight) {
             if let Some((id, recs, mut h)) = queue.pop_front() {
                 h.worker = w as u32;
-                // The worker may be greeting us on its acks while we greet it.
-                out.send_to_pumping(w, h, &recs, &mut || acks.pump())?;
+                out.send_to(w, h, &recs)?;
                 d.sent(w, (id, recs, h), Instant::now());
                 dispatched += 1;
                 continue;
@@ -422,10 +414,8 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     node.count("deadline_redispatched", d.deadline_redispatched);
     node.count("late_answers", d.late_answers);
     node.count("stalled_workers", d.stalled_reported);
-    // A worker that started late (and got no partition) is still greeting
-    // us on the acks: answer it while its end of stream is delivered.
-    out.close_pumping(&mut || acks.pump())?;
-    plans.close_pumping(&mut || acks.pump())?;
+    out.close()?;
+    plans.close()?;
     let late = finish_workers(node, &mut d, &mut out, &mut acks, args.deadlines().stall)?;
     node.count("stalled_workers", late);
     Ok(())

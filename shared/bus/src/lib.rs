@@ -14,21 +14,34 @@
 //! Publishers never drop: a full subscriber buffer blocks the sender
 //! (backpressure), up to a time limit that turns a dead consumer into an error
 //! instead of a hang.
+//!
+//! The protocol is written once (`port`) over three traits of `transport`
+//! (the node, an edge's sending end, its receiving end), which iceoryx2
+//! (`ipc_links`) and the in-process channels (`local`) implement. While an
+//! output waits for its handshake, the node takes in what arrives on all its
+//! inputs and answers their hellos itself, so no stage can deadlock on
+//! greetings.
 
 mod config;
 pub mod ipc;
+mod ipc_links;
 pub mod local;
 mod port;
 pub mod signal;
 mod stats;
+mod transport;
 
 pub use config::{InputSpec, NodeConfig, OutputSpec, Transport, NODE_CONFIG_ENV};
-pub use port::{Batch, BatchWriter, Event, Input, Output};
+pub use port::{BatchWriter, Event, Input, Output};
 pub use stats::{NodeStats, PortStats, DATA_LOSS_COUNTER};
+pub use transport::Batch;
 
 use std::path::PathBuf;
+use std::rc::Rc;
 use std::sync::Arc;
 use std::time::Instant;
+
+use transport::{NodeInputs, NodeLink};
 
 /// Errors of the bus.
 #[derive(Debug, thiserror::Error)]
@@ -88,9 +101,17 @@ pub(crate) fn ipc_err(e: impl std::fmt::Debug) -> BusError {
 /// A running node: its configuration, its transport and its counters.
 pub struct Node {
     pub(crate) config: NodeConfig,
-    pub(crate) transport: port::NodeTransport,
+    pub(crate) transport: NodeTransport,
+    /// Every input the node has open (see [`transport::NodeInputs`]).
+    pub(crate) inputs: Rc<NodeInputs>,
     pub(crate) stats: Arc<stats::StatsRegistry>,
     started: Instant,
+}
+
+/// The transport a node's ports are opened on.
+pub(crate) enum NodeTransport {
+    Ipc(Rc<ipc::IpcNode>),
+    Local(Rc<local::LocalNode>),
 }
 
 impl Node {
@@ -115,10 +136,12 @@ impl Node {
 
     fn with_config(config: NodeConfig, hub: Option<Arc<local::Hub>>) -> Result<Node, BusError> {
         let transport = match (&config.transport, hub) {
-            (Transport::Ipc { prefix }, _) => port::NodeTransport::Ipc(std::rc::Rc::new(
-                ipc::IpcNode::open(prefix, &config.instance_id)?,
-            )),
-            (Transport::InProcess, Some(hub)) => port::NodeTransport::Local(hub),
+            (Transport::Ipc { prefix }, _) => {
+                NodeTransport::Ipc(Rc::new(ipc::IpcNode::open(prefix, &config.instance_id)?))
+            }
+            (Transport::InProcess, Some(hub)) => {
+                NodeTransport::Local(Rc::new(local::LocalNode::new(hub, &config.instance_id)))
+            }
             (Transport::InProcess, None) => {
                 return Err(BusError::BadConfig(
                     "an in-process node needs a channel hub".into(),
@@ -128,6 +151,7 @@ impl Node {
         Ok(Node {
             config,
             transport,
+            inputs: Rc::new(NodeInputs::default()),
             stats: Arc::new(stats::StatsRegistry::default()),
             started: Instant::now(),
         })
@@ -149,9 +173,14 @@ impl Node {
 
     /// Whether a stop was requested (signal, or the launcher's stop event).
     pub fn stop_requested(&self) -> bool {
+        self.link().stop_requested()
+    }
+
+    /// The node's transport, as the protocol sees it.
+    pub(crate) fn link(&self) -> Rc<dyn NodeLink> {
         match &self.transport {
-            port::NodeTransport::Ipc(n) => signal::stop_requested() || n.control_stop_seen(),
-            port::NodeTransport::Local(hub) => hub.stop_requested(),
+            NodeTransport::Ipc(n) => n.clone(),
+            NodeTransport::Local(n) => n.clone(),
         }
     }
 

@@ -1,64 +1,35 @@
-use std::collections::{BTreeMap, BTreeSet};
+//! The stream protocol, written once over any transport
+//! ([`crate::transport`]): each publisher greets its subscribers (hello,
+//! acknowledged) before data, numbers its batches from 0, checksums them and
+//! ends its stream; an input counts what it receives, proves each batch
+//! arrived whole, reports what never arrived, and is closed when every
+//! publisher has ended.
+
+use std::cell::RefCell;
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::rc::Rc;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use crossbeam_channel::{Receiver, SendTimeoutError, Sender, TryRecvError};
-use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::port::BackpressureAction;
-use iceoryx2::prelude::*;
-use iceoryx2::sample::Sample;
-use iceoryx2::sample_mut::SampleMut;
-use iceoryx2::sample_mut_uninit::SampleMutUninit;
-use std::mem::MaybeUninit;
 use wire::{Envelope, EnvelopeKind, Payload, WireHeader};
 
-use crate::ipc::{self as shm, IpcNode};
-use crate::local::{Hub, LocalMsg};
+use crate::ipc::SUBSCRIBER_BUFFER;
+use crate::ipc_links::{IpcReceiver, IpcSender};
+use crate::local::{LocalReceiver, LocalSender};
 use crate::stats::StatsRegistry;
-use crate::{ipc_err, signal, BusError, InputSpec, Node, OutputSpec};
+use crate::transport::{Batch, Filled, Loan, NodeInputs, NodeLink, Pump, RecvLink, SendLink};
+use crate::{BusError, InputSpec, Node, NodeTransport, OutputSpec};
 
 /// Hellos of one handshake: spaced out, and far fewer than a subscriber buffers.
 const HELLO_INTERVAL: Duration = Duration::from_millis(250);
-const MAX_HELLOS: u32 = (shm::SUBSCRIBER_BUFFER / 4) as u32;
+const MAX_HELLOS: u32 = (SUBSCRIBER_BUFFER / 4) as u32;
 
 /// How long a blocked wait sleeps before it looks at the stop flag again.
 const POLL: Duration = Duration::from_millis(100);
 
-pub(crate) enum NodeTransport {
-    Ipc(Rc<IpcNode>),
-    Local(Arc<Hub>),
-}
-
-impl NodeTransport {
-    fn wait(&self, instance: &str, timeout: Duration) -> Result<(), BusError> {
-        match self {
-            NodeTransport::Ipc(n) => n.wait(timeout),
-            NodeTransport::Local(h) => {
-                h.wait(instance, timeout);
-                Ok(())
-            }
-        }
-    }
-
-    fn clone_handle(&self) -> NodeTransport {
-        match self {
-            NodeTransport::Ipc(n) => NodeTransport::Ipc(n.clone()),
-            NodeTransport::Local(h) => NodeTransport::Local(h.clone()),
-        }
-    }
-
-    fn stop_requested(&self) -> bool {
-        match self {
-            NodeTransport::Ipc(n) => signal::stop_requested() || n.control_stop_seen(),
-            NodeTransport::Local(h) => h.stop_requested(),
-        }
-    }
-}
+/// How long one wait for a hello's acknowledgement lasts before the node
+/// looks at its own inputs and the stop flag again.
+const ACK_WAIT: Duration = Duration::from_millis(20);
 
 /// What a node's loop sees.
 pub enum Event<P: Payload> {
@@ -70,127 +41,62 @@ pub enum Event<P: Payload> {
     Stop,
 }
 
-/// A received batch: read in place from shared memory, or moved through a channel.
-pub enum Batch<P: Payload> {
-    Ipc(Sample<ipc::Service, [P::Item], P::Header>),
-    Local {
-        header: P::Header,
-        items: Vec<P::Item>,
-    },
-}
-
-impl<P: Payload> Batch<P> {
-    pub fn header(&self) -> &P::Header {
-        match self {
-            Batch::Ipc(s) => s.user_header(),
-            Batch::Local { header, .. } => header,
-        }
-    }
-
-    pub fn items(&self) -> &[P::Item] {
-        match self {
-            Batch::Ipc(s) => s.payload(),
-            Batch::Local { items, .. } => items,
-        }
-    }
-}
-
-enum InputInner<P: Payload> {
-    Ipc {
-        sub: Subscriber<ipc::Service, [P::Item], P::Header>,
-        ack: Notifier<ipc::Service>,
-    },
-    Local {
-        rx: Receiver<LocalMsg<P>>,
-    },
-}
-
 /// A typed input port.
 pub struct Input<P: Payload> {
     port: String,
+    state: Rc<RefCell<InputState<P>>>,
+    node: Rc<dyn NodeLink>,
+}
+
+struct InputState<P: Payload> {
+    port: String,
     spec: InputSpec,
-    inner: InputInner<P>,
-    transport: NodeTransport,
-    instance: String,
+    link: Box<dyn RecvLink<P>>,
+    node: Rc<dyn NodeLink>,
     next_seq: BTreeMap<u32, u64>,
     ended: BTreeSet<u32>,
-    closed_reported: bool,
     verify_checksums: bool,
     stats: Arc<StatsRegistry>,
     /// Batches taken in by [`Input::pump`], delivered before anything new.
-    pending: std::collections::VecDeque<Batch<P>>,
+    pending: VecDeque<Batch<P>>,
 }
 
 impl<P: Payload> Input<P> {
     pub(crate) fn open(node: &Node, port: &str, spec: &InputSpec) -> Result<Input<P>, BusError> {
-        let inner = match &node.transport {
-            NodeTransport::Ipc(n) => {
-                let f = n
-                    .node
-                    .service_builder(&shm::service_name(&shm::edge_service(&spec.service))?)
-                    .publish_subscribe::<[P::Item]>()
-                    .user_header::<P::Header>()
-                    .open()
-                    .map_err(|e| BusError::Port {
-                        port: port.into(),
-                        problem: format!("opening '{}': {e:?}", spec.service),
-                    })?;
-                let sub = f
-                    .subscriber_builder()
-                    .buffer_size(shm::SUBSCRIBER_BUFFER)
-                    .create()
-                    .map_err(ipc_err)?;
-                // Receive once right away: iceoryx2 connects a subscriber on receive.
-                let _ = sub.receive();
-                let ackf = n
-                    .node
-                    .service_builder(&shm::service_name(&shm::ack_service(&spec.service))?)
-                    .event()
-                    .open()
-                    .map_err(ipc_err)?;
-                let ack = ackf.notifier_builder().create().map_err(ipc_err)?;
-                InputInner::Ipc { sub, ack }
+        let link: Box<dyn RecvLink<P>> = match &node.transport {
+            NodeTransport::Ipc(n) => Box::new(IpcReceiver::<P>::open(n, port, &spec.service)?),
+            NodeTransport::Local(n) => {
+                Box::new(LocalReceiver::<P>::open(n.hub(), port, &spec.service))
             }
-            NodeTransport::Local(hub) => InputInner::Local {
-                rx: hub.edge::<P>(&spec.service).1,
-            },
         };
         node.stats
             .update_port(true, port, |p| p.services = vec![spec.service.clone()]);
-        Ok(Input {
+        let state = Rc::new(RefCell::new(InputState {
             port: port.to_string(),
             spec: spec.clone(),
-            inner,
-            transport: node.transport.clone_handle(),
-            instance: node.config.instance_id.clone(),
+            link,
+            node: node.link(),
             next_seq: BTreeMap::new(),
             ended: BTreeSet::new(),
-            closed_reported: false,
             verify_checksums: true,
             stats: node.stats.clone(),
-            pending: std::collections::VecDeque::new(),
+            pending: VecDeque::new(),
+        }));
+        let pump: Rc<dyn Pump> = state.clone();
+        node.inputs.add(Rc::downgrade(&pump));
+        Ok(Input {
+            port: port.to_string(),
+            state,
+            node: node.link(),
         })
     }
 
     /// Take in everything that has arrived without handing it out yet:
-    /// acknowledges publishers' hellos (so a node blocked on its own
-    /// handshake never starves its publishers) and queues the data for
-    /// [`Input::recv`].
+    /// acknowledges publishers' hellos and queues the data for
+    /// [`Input::recv`]. The node does this for all its inputs while one of
+    /// its outputs waits for a handshake; a stage need not.
     pub fn pump(&mut self) -> Result<(), BusError> {
-        while let Some(ev) = self.receive_one()? {
-            match ev {
-                Event::Input(b) => {
-                    // Own the items: a subscriber may hold only a few samples at once.
-                    let owned = Batch::Local {
-                        header: *b.header(),
-                        items: b.items().to_vec(),
-                    };
-                    self.pending.push_back(owned);
-                }
-                _ => break,
-            }
-        }
-        Ok(())
+        self.state.borrow_mut().pump()
     }
 
     pub fn port(&self) -> &str {
@@ -199,17 +105,17 @@ impl<P: Payload> Input<P> {
 
     /// Skip checksum verification (the latency benchmark measures the hop alone).
     pub fn set_verify_checksums(&mut self, on: bool) {
-        self.verify_checksums = on;
+        self.state.borrow_mut().verify_checksums = on;
     }
 
     pub fn is_closed(&self) -> bool {
-        self.ended.len() as u32 >= self.spec.publishers
+        self.state.borrow().is_closed()
     }
 
     /// Whether publisher `index` (a replica of the producing node) has
     /// ended its stream.
     pub fn has_ended(&self, index: u32) -> bool {
-        self.ended.contains(&index)
+        self.state.borrow().ended.contains(&index)
     }
 
     /// Block until the next event.
@@ -218,83 +124,81 @@ impl<P: Payload> Input<P> {
             if let Some(ev) = self.try_recv()? {
                 return Ok(ev);
             }
-            self.transport.wait(&self.instance, POLL)?;
+            self.node.wait(POLL)?;
         }
     }
 
     /// The next event if one is ready (data, end of stream, or stop).
     pub fn try_recv(&mut self) -> Result<Option<Event<P>>, BusError> {
-        if let Some(b) = self.pending.pop_front() {
+        let mut state = self.state.borrow_mut();
+        if let Some(b) = state.pending.pop_front() {
             return Ok(Some(Event::Input(b)));
         }
-        self.receive_one()
+        state.receive_one()
+    }
+}
+
+impl<P: Payload> Pump for RefCell<InputState<P>> {
+    fn pump(&self) -> Result<(), BusError> {
+        // Borrowed already: the input is in the middle of its own receive.
+        match self.try_borrow_mut() {
+            Ok(mut state) => state.pump(),
+            Err(_) => Ok(()),
+        }
+    }
+}
+
+impl<P: Payload> InputState<P> {
+    fn is_closed(&self) -> bool {
+        self.ended.len() as u32 >= self.spec.publishers
+    }
+
+    fn pump(&mut self) -> Result<(), BusError> {
+        while let Some(Event::Input(b)) = self.receive_one()? {
+            // Own the items: a subscriber may hold only a few samples at once.
+            let owned = Batch::Owned {
+                header: *b.header(),
+                items: b.items().to_vec(),
+            };
+            self.pending.push_back(owned);
+        }
+        Ok(())
     }
 
     fn receive_one(&mut self) -> Result<Option<Event<P>>, BusError> {
         loop {
             if self.is_closed() {
-                if !self.closed_reported {
-                    self.closed_reported = true;
-                }
                 return Ok(Some(Event::InputClosed));
             }
-            if self.transport.stop_requested() {
+            if self.node.stop_requested() {
                 return Ok(Some(Event::Stop));
             }
-            let received: Option<Batch<P>> = match &mut self.inner {
-                InputInner::Ipc { sub, ack } => match sub.receive().map_err(ipc_err)? {
-                    None => None,
-                    Some(sample) => {
-                        let env = *sample.user_header().envelope();
-                        match env.kind() {
-                            Some(EnvelopeKind::Hello) => {
-                                // A hello starts a publisher's stream (again, after a restart):
-                                // its batches count from 0, and an earlier end no longer holds.
-                                self.next_seq.insert(env.publisher, 0);
-                                self.ended.remove(&env.publisher);
-                                let _ = ack.notify_with_custom_event_id(EventId::new(
-                                    env.publisher as usize,
-                                ));
-                                continue;
-                            }
-                            Some(EnvelopeKind::End) => {
-                                self.on_end(env.publisher, env.seq);
-                                continue;
-                            }
-                            Some(EnvelopeKind::Data) => Some(Batch::Ipc(sample)),
-                            None => {
-                                return Err(BusError::Port {
-                                    port: self.port.clone(),
-                                    problem: format!("unknown envelope kind {}", env.kind),
-                                })
-                            }
-                        }
-                    }
-                },
-                InputInner::Local { rx } => match rx.try_recv() {
-                    Ok(LocalMsg::Data { header, items }) => Some(Batch::Local { header, items }),
-                    Ok(LocalMsg::End { publisher, batches }) => {
-                        self.on_end(publisher, batches);
-                        continue;
-                    }
-                    Err(TryRecvError::Empty) => None,
-                    Err(TryRecvError::Disconnected) => {
-                        // Every sender is gone without End: a crashed in-process stage.
-                        return Err(BusError::Port {
-                            port: self.port.clone(),
-                            problem: "all publishers disconnected before end of stream".into(),
-                        });
-                    }
-                },
-            };
-            let Some(batch) = received else {
+            let Some(batch) = self.link.receive()? else {
                 return Ok(None);
             };
-            self.account(&batch)?;
-            return Ok(Some(Event::Input(batch)));
+            let env = *batch.header().envelope();
+            match env.kind() {
+                Some(EnvelopeKind::Hello) => {
+                    // A hello starts a publisher's stream (again, after a restart):
+                    // its batches count from 0, and an earlier end no longer holds.
+                    self.next_seq.insert(env.publisher, 0);
+                    self.ended.remove(&env.publisher);
+                    self.link.ack(env.publisher);
+                }
+                Some(EnvelopeKind::End) => self.on_end(env.publisher, env.seq),
+                Some(EnvelopeKind::Data) => {
+                    self.account(&batch)?;
+                    return Ok(Some(Event::Input(batch)));
+                }
+                None => {
+                    return Err(BusError::Port {
+                        port: self.port.clone(),
+                        problem: format!("unknown envelope kind {}", env.kind),
+                    })
+                }
+            }
         }
     }
-
     fn on_end(&mut self, publisher: u32, batches: u64) {
         let expected = self.next_seq.get(&publisher).copied().unwrap_or(0);
         if batches > expected {
@@ -351,104 +255,39 @@ impl<P: Payload> Input<P> {
     }
 }
 
-enum Target<P: Payload> {
-    Ipc {
-        service: String,
-        publisher: Publisher<ipc::Service, [P::Item], P::Header>,
-        factory: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-            ipc::Service,
-            [P::Item],
-            P::Header,
-        >,
-        ack: Listener<ipc::Service>,
-        waker: Option<Notifier<ipc::Service>>,
-        connected: bool,
-    },
-    Local {
-        tx: Sender<LocalMsg<P>>,
-        wake: Sender<()>,
-    },
-}
-
 /// A typed output port, with one target per downstream service.
 pub struct Output<P: Payload> {
     port: String,
     spec: OutputSpec,
     publisher_index: u32,
-    targets: Vec<Target<P>>,
+    links: Vec<Box<dyn SendLink<P>>>,
+    /// Per target: the handshake is made.
+    connected: Vec<bool>,
     seq: Vec<u64>,
     closed: bool,
-    transport: NodeTransport,
+    node: Rc<dyn NodeLink>,
+    inputs: Rc<NodeInputs>,
     connect_timeout: Duration,
     stats: Arc<StatsRegistry>,
-    node_ipc: Option<Rc<IpcNode>>,
 }
 
 impl<P: Payload> Output<P> {
     pub(crate) fn open(node: &Node, port: &str, spec: &OutputSpec) -> Result<Output<P>, BusError> {
-        let mut targets = Vec::new();
-        let timeout = node.config.backpressure_timeout;
+        let mut links: Vec<Box<dyn SendLink<P>>> = Vec::new();
         for (k, service) in spec.services.iter().enumerate() {
-            let wake_instance = spec.wake.get(k).cloned().unwrap_or_default();
-            match &node.transport {
-                NodeTransport::Ipc(n) => {
-                    let factory = n
-                        .node
-                        .service_builder(&shm::service_name(&shm::edge_service(service))?)
-                        .publish_subscribe::<[P::Item]>()
-                        .user_header::<P::Header>()
-                        .open()
-                        .map_err(|e| BusError::Port {
-                            port: port.into(),
-                            problem: format!("opening '{service}': {e:?}"),
-                        })?;
-                    let publisher = factory
-                        .publisher_builder()
-                        // Sized for the largest batch up front: a segment that grows
-                        // later races with subscribers mapping it (seen as a lost batch).
-                        .initial_max_slice_len(P::MAX_BATCH)
-                        .allocation_strategy(AllocationStrategy::PowerOfTwo)
-                        .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-                        .set_backpressure_handler(move |info: &iceoryx2::port::BackpressureInfo| {
-                            if signal::stop_requested() || info.elapsed_time > timeout {
-                                BackpressureAction::DiscardDataAndFail
-                            } else {
-                                if info.retries > 1000 {
-                                    // Not a busy spin: a full subscriber is a slow consumer.
-                                    std::thread::sleep(Duration::from_micros(50));
-                                }
-                                BackpressureAction::Retry
-                            }
-                        })
-                        .create()
-                        .map_err(ipc_err)?;
-                    let ackf = n
-                        .node
-                        .service_builder(&shm::service_name(&shm::ack_service(service))?)
-                        .event()
-                        .open()
-                        .map_err(ipc_err)?;
-                    let ack = ackf.listener_builder().create().map_err(ipc_err)?;
-                    let waker = if wake_instance.is_empty() {
-                        None
-                    } else {
-                        Some(n.waker(&wake_instance)?)
-                    };
-                    targets.push(Target::Ipc {
-                        service: service.clone(),
-                        publisher,
-                        factory,
-                        ack,
-                        waker,
-                        connected: false,
-                    });
+            let wake = spec.wake.get(k).map(String::as_str).unwrap_or_default();
+            links.push(match &node.transport {
+                NodeTransport::Ipc(n) => Box::new(IpcSender::<P>::open(
+                    n,
+                    port,
+                    service,
+                    wake,
+                    node.config.backpressure_timeout,
+                )?),
+                NodeTransport::Local(n) => {
+                    Box::new(LocalSender::<P>::open(n.hub(), port, service, wake))
                 }
-                NodeTransport::Local(hub) => {
-                    let tx = hub.edge::<P>(service).0;
-                    let wake = hub.wake_channel(&wake_instance).0;
-                    targets.push(Target::Local { tx, wake });
-                }
-            }
+            });
         }
         node.stats
             .update_port(false, port, |p| p.services = spec.services.clone());
@@ -456,16 +295,14 @@ impl<P: Payload> Output<P> {
             port: port.to_string(),
             spec: spec.clone(),
             publisher_index: node.config.replica,
-            seq: vec![0; targets.len()],
-            targets,
+            connected: vec![false; links.len()],
+            seq: vec![0; links.len()],
+            links,
             closed: false,
-            transport: node.transport.clone_handle(),
+            node: node.link(),
+            inputs: node.inputs.clone(),
             connect_timeout: node.config.connect_timeout,
             stats: node.stats.clone(),
-            node_ipc: match &node.transport {
-                NodeTransport::Ipc(n) => Some(n.clone()),
-                _ => None,
-            },
         })
     }
 
@@ -475,7 +312,7 @@ impl<P: Payload> Output<P> {
 
     /// Number of downstream services (replicas this output fans out to).
     pub fn targets(&self) -> usize {
-        self.targets.len()
+        self.links.len()
     }
 
     /// The instance id of target `k`'s consumer, if the run named it.
@@ -490,109 +327,90 @@ impl<P: Payload> Output<P> {
     /// Forget target `k`'s handshake: its consumer was restarted, so the next
     /// send greets the new subscriber first.
     pub fn reconnect(&mut self, k: usize) {
-        if let Some(Target::Ipc { connected, .. }) = self.targets.get_mut(k) {
-            *connected = false;
+        if self.links.get(k).is_some_and(|l| l.subscribers().is_some()) {
+            self.connected[k] = false;
             self.seq[k] = 0;
         }
     }
 
-    /// The handshake with target `k` now, calling `pump` while it answers
-    /// (as [`Output::send_to_pumping`]); nothing if it is made already.
-    pub fn connect_to_pumping(
-        &mut self,
-        k: usize,
-        pump: &mut dyn FnMut() -> Result<(), BusError>,
-    ) -> Result<(), BusError> {
-        self.connect_pumping(k, pump)
-    }
-
-    /// Hello/ack handshake with the target's subscribers, before any data.
-    fn connect(&mut self, k: usize) -> Result<(), BusError> {
-        self.connect_pumping(k, &mut || Ok(()))
-    }
-
-    fn connect_pumping(
-        &mut self,
-        k: usize,
-        pump: &mut dyn FnMut() -> Result<(), BusError>,
-    ) -> Result<(), BusError> {
-        let publisher_index = self.publisher_index;
-        let want = self.spec.subscribers as usize;
-        let start = Instant::now();
-        let connect_timeout = self.connect_timeout;
-        let stop = || self.transport.stop_requested();
-        let port = self.port.clone();
-        if let Target::Ipc {
-            service,
-            publisher,
-            factory,
-            ack,
-            waker,
-            connected,
-            ..
-        } = &mut self.targets[k]
-        {
-            if *connected {
-                return Ok(());
-            }
-            let mut acked = false;
-            let mut hellos = 0u32;
-            let mut last_hello: Option<Instant> = None;
-            while !acked {
-                if stop() {
-                    return Err(BusError::Stopped);
-                }
-                if start.elapsed() > connect_timeout {
-                    return Err(BusError::HandshakeTimeout {
-                        port,
-                        what: format!("{want} subscriber(s) of '{service}' to acknowledge"),
-                        seconds: connect_timeout.as_secs_f64(),
-                    });
-                }
-                // Greet again now and then (an early hello can be lost before the
-                // subscriber's first receive), but never enough to fill its buffer.
-                let due = last_hello.is_none_or(|t| t.elapsed() > HELLO_INTERVAL);
-                if due
-                    && hellos < MAX_HELLOS
-                    && factory.dynamic_config().number_of_subscribers() >= want
-                {
-                    let mut hello = P::Header::default();
-                    *hello.envelope_mut() = Envelope {
-                        kind: EnvelopeKind::Hello as u32,
-                        publisher: publisher_index,
-                        seq: 0,
-                        checksum: 0,
-                    };
-                    let s = publisher.loan_slice_uninit(0).map_err(ipc_err)?;
-                    let mut s = s.write_from_fn(|_| P::Item::default());
-                    *s.user_header_mut() = hello;
-                    s.send().map_err(ipc_err)?;
-                    hellos += 1;
-                    last_hello = Some(Instant::now());
-                    if let Some(w) = waker {
-                        let _ = w.notify();
-                    }
-                }
-                pump()?;
-                // Block on the ack event (not a sleep): the subscriber notifies it.
-                let _ = ack.timed_wait(
-                    |a| {
-                        if a.id.as_value() == publisher_index as usize {
-                            acked = true;
-                        }
-                    },
-                    Duration::from_millis(20),
-                );
-            }
-            *connected = true;
+    fn check_target(&self, k: usize) -> Result<(), BusError> {
+        if k >= self.links.len() {
+            return Err(BusError::Port {
+                port: self.port.clone(),
+                problem: format!("no target {k} (the output has {})", self.links.len()),
+            });
         }
         Ok(())
+    }
+
+    /// The hello/ack handshake with target `k`'s subscribers now (nothing if
+    /// it is made already). Every send makes it first if needed; this makes
+    /// it at a moment the stage knows the consumer is listening.
+    ///
+    /// While it waits, the node takes in what arrives on all its inputs and
+    /// acknowledges their hellos, so two nodes that feed each other never
+    /// deadlock on their greetings.
+    pub fn connect_to(&mut self, k: usize) -> Result<(), BusError> {
+        self.check_target(k)?;
+        if self.connected[k] {
+            return Ok(());
+        }
+        let want = self.spec.subscribers as usize;
+        let start = Instant::now();
+        let mut hellos = 0u32;
+        let mut last_hello: Option<Instant> = None;
+        loop {
+            let Some(attached) = self.links[k].subscribers() else {
+                break;
+            };
+            if self.node.stop_requested() {
+                return Err(BusError::Stopped);
+            }
+            if start.elapsed() > self.connect_timeout {
+                return Err(BusError::HandshakeTimeout {
+                    port: self.port.clone(),
+                    what: format!(
+                        "{want} subscriber(s) of '{}' to acknowledge",
+                        self.spec.services[k]
+                    ),
+                    seconds: self.connect_timeout.as_secs_f64(),
+                });
+            }
+            // Greet again now and then (an early hello can be lost before the
+            // subscriber's first receive), but never enough to fill its buffer.
+            let due = last_hello.is_none_or(|t| t.elapsed() > HELLO_INTERVAL);
+            if due && hellos < MAX_HELLOS && attached >= want {
+                self.send_control(k, EnvelopeKind::Hello, 0)?;
+                hellos += 1;
+                last_hello = Some(Instant::now());
+            }
+            self.inputs.pump_all()?;
+            if self.links[k].wait_ack(self.publisher_index, ACK_WAIT) {
+                break;
+            }
+        }
+        self.connected[k] = true;
+        Ok(())
+    }
+
+    /// A message of no items whose envelope is all it says (hello, end).
+    fn send_control(&mut self, k: usize, kind: EnvelopeKind, seq: u64) -> Result<(), BusError> {
+        let mut header = P::Header::default();
+        *header.envelope_mut() = Envelope {
+            kind: kind as u32,
+            publisher: self.publisher_index,
+            seq,
+            checksum: 0,
+        };
+        let mut message = self.links[k].loan(0)?.copy_from(&[]);
+        message.set_header(header);
+        self.links[k].publish(message)
     }
 
     /// Send one batch to every target (usually exactly one). With no target
     /// (an unconnected output) the batch is only counted.
     pub fn send(&mut self, header: P::Header, items: &[P::Item]) -> Result<(), BusError> {
-        if self.targets.is_empty() {
+        if self.links.is_empty() {
             let sum = wire::checksum(items);
             self.stats.update_port(false, &self.port, |p| {
                 p.batches += 1;
@@ -601,7 +419,7 @@ impl<P: Payload> Output<P> {
             });
             return Ok(());
         }
-        for k in 0..self.targets.len() {
+        for k in 0..self.links.len() {
             self.send_to(k, header, items)?;
         }
         Ok(())
@@ -614,22 +432,8 @@ impl<P: Payload> Output<P> {
         header: P::Header,
         items: &[P::Item],
     ) -> Result<(), BusError> {
-        self.send_impl(k, header, items.len(), Fill::Slice(items))
-    }
-
-    /// As [`Output::send_to`], but while waiting for the target's handshake
-    /// keep `pump` running (e.g. [`Input::pump`] of an input whose publisher
-    /// is itself waiting for this node): two nodes that feed each other
-    /// never deadlock on their greetings.
-    pub fn send_to_pumping(
-        &mut self,
-        k: usize,
-        header: P::Header,
-        items: &[P::Item],
-        pump: &mut dyn FnMut() -> Result<(), BusError>,
-    ) -> Result<(), BusError> {
-        self.connect_pumping(k, pump)?;
-        self.send_to(k, header, items)
+        let loan = self.open_batch(k, items.len())?;
+        self.publish(k, header, loan.copy_from(items))
     }
 
     /// Send a batch of `len` items written by `fill` directly into the
@@ -641,7 +445,54 @@ impl<P: Payload> Output<P> {
         len: usize,
         fill: impl FnOnce(&mut [P::Item]),
     ) -> Result<(), BusError> {
-        self.send_impl(k, header, len, Fill::With(Box::new(fill)))
+        let loan = self.open_batch(k, len)?;
+        self.publish(k, header, loan.fill_with(len, fill))
+    }
+
+    /// A buffer for a batch of `len` items to target `k`, the handshake made.
+    fn open_batch(&mut self, k: usize, len: usize) -> Result<Loan<P>, BusError> {
+        if self.closed {
+            return Err(BusError::Port {
+                port: self.port.clone(),
+                problem: "send after close".into(),
+            });
+        }
+        self.connect_to(k)?;
+        self.links[k].loan(len)
+    }
+
+    /// Number, checksum and send a written batch to target `k`.
+    fn publish(&mut self, k: usize, header: P::Header, message: Filled<P>) -> Result<(), BusError> {
+        let sum = wire::checksum(message.items());
+        self.publish_summed(k, header, message, sum)
+    }
+
+    fn publish_summed(
+        &mut self,
+        k: usize,
+        mut header: P::Header,
+        mut message: Filled<P>,
+        sum: u64,
+    ) -> Result<(), BusError> {
+        let len = message.items().len();
+        *header.envelope_mut() = Envelope {
+            kind: EnvelopeKind::Data as u32,
+            publisher: self.publisher_index,
+            seq: self.seq[k],
+            checksum: sum,
+        };
+        message.set_header(header);
+        let start = Instant::now();
+        self.links[k].publish(message)?;
+        let blocked = start.elapsed().as_nanos() as u64;
+        self.seq[k] += 1;
+        self.stats.update_port(false, &self.port, |p| {
+            p.batches += 1;
+            p.items += len as u64;
+            p.checksum = p.checksum.wrapping_add(sum);
+            p.blocked_ns += blocked;
+        });
+        Ok(())
     }
 
     /// Start a batch of exactly `len` items written in place, item by item,
@@ -656,27 +507,10 @@ impl<P: Payload> Output<P> {
                 problem: "send after close".into(),
             });
         }
-        if self.targets.is_empty() {
-            return Ok(BatchWriter {
-                target: k,
-                len,
-                written: 0,
-                sum: wire::Checksum::new(),
-                buf: WriterBuf::Counted,
-            });
-        }
-        if k >= self.targets.len() {
-            return Err(BusError::Port {
-                port: self.port.clone(),
-                problem: format!("no target {k} (the output has {})", self.targets.len()),
-            });
-        }
-        self.connect(k)?;
-        let buf = match &mut self.targets[k] {
-            Target::Ipc { publisher, .. } => {
-                WriterBuf::Ipc(publisher.loan_slice_uninit(len).map_err(ipc_err)?)
-            }
-            Target::Local { .. } => WriterBuf::Local(Vec::with_capacity(len)),
+        let buf = if self.links.is_empty() {
+            None
+        } else {
+            Some(self.open_batch(k, len)?)
         };
         Ok(BatchWriter {
             target: k,
@@ -692,7 +526,7 @@ impl<P: Payload> Output<P> {
     pub fn send_written(
         &mut self,
         batch: BatchWriter<P>,
-        mut header: P::Header,
+        header: P::Header,
     ) -> Result<(), BusError> {
         if batch.written != batch.len {
             return Err(BusError::Port {
@@ -703,233 +537,50 @@ impl<P: Payload> Output<P> {
                 ),
             });
         }
-        let k = batch.target;
-        let seq = self.seq.get(k).copied().unwrap_or(0);
         let sum = batch.sum.finish();
-        *header.envelope_mut() = Envelope {
-            kind: EnvelopeKind::Data as u32,
-            publisher: self.publisher_index,
-            seq,
-            checksum: sum,
+        let message = match batch.buf {
+            None => {
+                // An unconnected output: counted as sent.
+                self.stats.update_port(false, &self.port, |p| {
+                    p.batches += 1;
+                    p.items += batch.len as u64;
+                    p.checksum = p.checksum.wrapping_add(sum);
+                });
+                return Ok(());
+            }
+            // SAFETY: `written == len`: every element of the loaned slice
+            // was initialised by `push`.
+            Some(Loan::Shared(s)) => Filled::Shared(unsafe { s.assume_init() }),
+            Some(Loan::Owned(items)) => Filled::Owned {
+                header: P::Header::default(),
+                items,
+            },
         };
-        let start = Instant::now();
-        match batch.buf {
-            WriterBuf::Counted => {}
-            WriterBuf::Ipc(s) => {
-                // SAFETY: `written == len`: every element of the loaned slice
-                // was initialised by `push`.
-                let mut s = unsafe { s.assume_init() };
-                *s.user_header_mut() = header;
-                self.publish_ipc(k, s, start)?;
-            }
-            WriterBuf::Local(items) => {
-                self.publish_local(k, LocalMsg::Data { header, items })?;
-            }
-        }
-        self.count_sent(k, batch.len, sum, start);
-        Ok(())
+        self.publish_summed(batch.target, header, message, sum)
     }
 
-    fn publish_ipc(
-        &mut self,
-        k: usize,
-        s: SampleMut<ipc::Service, [P::Item], P::Header>,
-        start: Instant,
-    ) -> Result<(), BusError> {
-        let port = self.port.clone();
-        if let Target::Ipc { waker, .. } = &mut self.targets[k] {
-            s.send().map_err(|e| {
-                if signal::stop_requested() {
-                    BusError::Stopped
-                } else {
-                    BusError::BackpressureTimeout {
-                        port: port.clone(),
-                        seconds: start.elapsed().as_secs_f64(),
-                    }
-                    .with_detail(e)
-                }
-            })?;
-            if let Some(w) = waker {
-                let _ = w.notify();
-            }
-        }
-        Ok(())
-    }
-
-    fn publish_local(&mut self, k: usize, mut msg: LocalMsg<P>) -> Result<(), BusError> {
-        let stop = self.transport.clone_handle();
-        if let Target::Local { tx, wake } = &mut self.targets[k] {
-            loop {
-                match tx.send_timeout(msg, POLL) {
-                    Ok(()) => break,
-                    Err(SendTimeoutError::Timeout(m)) => {
-                        if stop.stop_requested() {
-                            return Err(BusError::Stopped);
-                        }
-                        msg = m;
-                    }
-                    Err(SendTimeoutError::Disconnected(_)) => {
-                        return Err(BusError::Port {
-                            port: self.port.clone(),
-                            problem: "the consumer is gone".into(),
-                        })
-                    }
-                }
-            }
-            let _ = wake.try_send(());
-        }
-        Ok(())
-    }
-
-    fn count_sent(&mut self, k: usize, len: usize, sum: u64, start: Instant) {
-        let blocked = start.elapsed().as_nanos() as u64;
-        if let Some(seq) = self.seq.get_mut(k) {
-            *seq += 1;
-        }
-        self.stats.update_port(false, &self.port, |p| {
-            p.batches += 1;
-            p.items += len as u64;
-            p.checksum = p.checksum.wrapping_add(sum);
-            p.blocked_ns += blocked;
-        });
-    }
-
-    fn send_impl(
-        &mut self,
-        k: usize,
-        mut header: P::Header,
-        len: usize,
-        fill: Fill<'_, P::Item>,
-    ) -> Result<(), BusError> {
-        if self.closed {
-            return Err(BusError::Port {
-                port: self.port.clone(),
-                problem: "send after close".into(),
-            });
-        }
-        self.connect(k)?;
-        let seq = self.seq[k];
-        let start = Instant::now();
-        let mut envelope = Envelope {
-            kind: EnvelopeKind::Data as u32,
-            publisher: self.publisher_index,
-            seq,
-            checksum: 0,
-        };
-        let sum = match &mut self.targets[k] {
-            Target::Ipc { publisher, .. } => {
-                let s = publisher.loan_slice_uninit(len).map_err(ipc_err)?;
-                // Written once, straight into shared memory.
-                let mut s = match fill {
-                    Fill::Slice(items) => s.write_from_slice(items),
-                    Fill::With(f) => {
-                        let mut s = s.write_from_fn(|_| P::Item::default());
-                        f(s.payload_mut());
-                        s
-                    }
-                };
-                envelope.checksum = wire::checksum(s.payload());
-                *header.envelope_mut() = envelope;
-                *s.user_header_mut() = header;
-                self.publish_ipc(k, s, start)?;
-                envelope.checksum
-            }
-            Target::Local { .. } => {
-                let items = match fill {
-                    Fill::Slice(items) => items.to_vec(),
-                    Fill::With(f) => {
-                        let mut items = vec![P::Item::default(); len];
-                        f(&mut items);
-                        items
-                    }
-                };
-                envelope.checksum = wire::checksum(&items);
-                *header.envelope_mut() = envelope;
-                self.publish_local(k, LocalMsg::Data { header, items })?;
-                envelope.checksum
-            }
-        };
-        self.count_sent(k, len, sum, start);
-        Ok(())
-    }
-
-    /// End of stream on every target: downstream finishes and exits in order.
+    /// End of stream on every target: downstream finishes and exits in
+    /// order. A target never sent to is greeted first.
     pub fn close(&mut self) -> Result<(), BusError> {
-        self.close_pumping(&mut || Ok(()))
-    }
-
-    /// [`Output::close`], calling `pump` while a target that was never sent
-    /// to is still connecting (as [`Output::send_to_pumping`]): a late
-    /// consumer may be waiting for this node to answer it on another port.
-    pub fn close_pumping(
-        &mut self,
-        pump: &mut dyn FnMut() -> Result<(), BusError>,
-    ) -> Result<(), BusError> {
         if self.closed {
             return Ok(());
         }
-        for k in 0..self.targets.len() {
-            self.connect_pumping(k, pump)?;
-            self.send_end(k)?;
+        for k in 0..self.links.len() {
+            self.connect_to(k)?;
+            self.send_control(k, EnvelopeKind::End, self.seq[k])?;
         }
         self.closed = true;
-        let _ = &self.node_ipc;
-        Ok(())
-    }
-}
-
-impl<P: Payload> Output<P> {
-    fn send_end(&mut self, k: usize) -> Result<(), BusError> {
-        let seq = self.seq[k];
-        let env = Envelope {
-            kind: EnvelopeKind::End as u32,
-            publisher: self.publisher_index,
-            seq,
-            checksum: 0,
-        };
-        match &mut self.targets[k] {
-            Target::Ipc {
-                publisher, waker, ..
-            } => {
-                let mut h = P::Header::default();
-                *h.envelope_mut() = env;
-                let s = publisher.loan_slice_uninit(0).map_err(ipc_err)?;
-                let mut s = s.write_from_fn(|_| P::Item::default());
-                *s.user_header_mut() = h;
-                s.send().map_err(ipc_err)?;
-                if let Some(w) = waker {
-                    let _ = w.notify();
-                }
-            }
-            Target::Local { tx, wake } => {
-                let _ = tx.send(LocalMsg::End {
-                    publisher: self.publisher_index,
-                    batches: seq,
-                });
-                let _ = wake.try_send(());
-            }
-        }
         Ok(())
     }
 
     /// After the stream was closed, end it once more on target `k` alone:
     /// its consumer was restarted after the close (or greeted only then)
-    /// and has not seen the end. Greets the new consumer first, calling
-    /// `pump` while it answers (as [`Output::send_to_pumping`]).
-    pub fn end_again_pumping(
-        &mut self,
-        k: usize,
-        pump: &mut dyn FnMut() -> Result<(), BusError>,
-    ) -> Result<(), BusError> {
-        if k >= self.targets.len() {
-            return Err(BusError::Port {
-                port: self.port.clone(),
-                problem: format!("no target {k} (the output has {})", self.targets.len()),
-            });
-        }
+    /// and has not seen the end. Greets the new consumer first.
+    pub fn end_again(&mut self, k: usize) -> Result<(), BusError> {
+        self.check_target(k)?;
         self.reconnect(k);
-        self.connect_pumping(k, pump)?;
-        self.send_end(k)
+        self.connect_to(k)?;
+        self.send_control(k, EnvelopeKind::End, self.seq[k])
     }
 }
 
@@ -939,14 +590,8 @@ pub struct BatchWriter<P: Payload> {
     len: usize,
     written: usize,
     sum: wire::Checksum,
-    buf: WriterBuf<P>,
-}
-
-enum WriterBuf<P: Payload> {
-    Ipc(SampleMutUninit<ipc::Service, [MaybeUninit<P::Item>], P::Header>),
-    Local(Vec<P::Item>),
-    /// An unconnected output: items are only counted.
-    Counted,
+    /// `None` for an unconnected output: items are only counted.
+    buf: Option<Loan<P>>,
 }
 
 impl<P: Payload> BatchWriter<P> {
@@ -959,11 +604,11 @@ impl<P: Payload> BatchWriter<P> {
         }
         self.sum.update(std::slice::from_ref(&item));
         match &mut self.buf {
-            WriterBuf::Ipc(s) => {
+            Some(Loan::Shared(s)) => {
                 s.payload_mut()[self.written].write(item);
             }
-            WriterBuf::Local(v) => v.push(item),
-            WriterBuf::Counted => {}
+            Some(Loan::Owned(v)) => v.push(item),
+            None => {}
         }
         self.written += 1;
         true
@@ -984,33 +629,9 @@ impl<P: Payload> BatchWriter<P> {
     }
 }
 
-/// How a batch's items are produced: copied from a slice, or written by a closure.
-enum Fill<'a, T> {
-    Slice(&'a [T]),
-    With(Box<dyn FnOnce(&mut [T]) + 'a>),
-}
-
-trait WithDetail {
-    fn with_detail(self, e: impl std::fmt::Debug) -> BusError;
-}
-
-impl WithDetail for BusError {
-    fn with_detail(self, e: impl std::fmt::Debug) -> BusError {
-        match self {
-            BusError::BackpressureTimeout { port, seconds } => BusError::Port {
-                port,
-                problem: format!(
-                    "no subscriber took data for {seconds:.1} s ({e:?}); is the consumer alive?"
-                ),
-            },
-            other => other,
-        }
-    }
-}
-
 impl Node {
     /// Block until any input of this node may have data, or a stop, or `timeout`.
     pub fn wait(&self, timeout: Duration) -> Result<(), BusError> {
-        self.transport.wait(&self.config.instance_id, timeout)
+        self.link().wait(timeout)
     }
 }

@@ -155,3 +155,85 @@ fn shared_memory_stream_is_lossless_and_ordered() {
         .collect();
     assert!(left.is_empty(), "shared memory left behind: {left:?}");
 }
+
+/// Two nodes that feed each other, each sending before it ever receives:
+/// each one's handshake waits for the other's acknowledgement, which the
+/// other gives only while it takes in its inputs. The node does that by
+/// itself while an output waits, so neither stage has to.
+fn run_crossed(transport: Transport, hub: Option<Arc<bus::local::Hub>>) {
+    let config = |me: &str, other: &str| {
+        let mut c = NodeConfig::new(me, 0, 1, transport.clone());
+        c.connect_timeout = std::time::Duration::from_secs(20);
+        c.outputs.insert(
+            "out".into(),
+            OutputSpec {
+                services: vec![format!("{me}/out")],
+                wake: vec![other.into()],
+                subscribers: 1,
+            },
+        );
+        c.inputs.insert(
+            "in".into(),
+            InputSpec {
+                service: format!("{other}/out"),
+                publishers: 1,
+            },
+        );
+        c
+    };
+    let nodes = [config("a", "b"), config("b", "a")];
+    let threads: Vec<_> = nodes
+        .into_iter()
+        .map(|c| {
+            let hub = hub.clone();
+            std::thread::spawn(move || {
+                let node = match &hub {
+                    Some(h) => Node::in_process(c, h.clone()).unwrap(),
+                    None => Node::from_config(c).unwrap(),
+                };
+                let mut input = node.input::<Scans>("in").unwrap();
+                let mut out = node.output::<Scans>("out").unwrap();
+                // Fewer than a subscriber buffers: this is about greetings, not backpressure.
+                for i in 0..8u64 {
+                    let header = ScanHeader {
+                        scan_index: i,
+                        ..Default::default()
+                    };
+                    out.send(header, &[i as f32; 8]).unwrap();
+                }
+                out.close().unwrap();
+                let mut got = Vec::new();
+                loop {
+                    match input.recv().unwrap() {
+                        Event::Input(b) => got.push(b.header().scan_index),
+                        Event::InputClosed => break,
+                        Event::Stop => panic!("unexpected stop"),
+                    }
+                }
+                got
+            })
+        })
+        .collect();
+    for t in threads {
+        assert_eq!(t.join().unwrap(), (0..8).collect::<Vec<_>>());
+    }
+}
+
+#[test]
+fn nodes_that_feed_each_other_greet_without_deadlock() {
+    run_crossed(Transport::InProcess, Some(Arc::new(bus::local::Hub::new())));
+    let prefix = bus::ipc::run_prefix(std::process::id(), "crossedtest");
+    let mut services = bus::ipc::RunServices::new(&prefix).unwrap();
+    for n in ["a", "b"] {
+        services.create_edge::<Scans>(&format!("{n}/out")).unwrap();
+        services.create_wake(n).unwrap();
+    }
+    run_crossed(
+        Transport::Ipc {
+            prefix: prefix.clone(),
+        },
+        None,
+    );
+    drop(services);
+    bus::ipc::remove_run_files(&prefix);
+}
