@@ -20,7 +20,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let m = manifest::load_manifest(&args.file)
+    let m = manifest::load_manifest(&args.file, crate::launch::services::CATALOGUE)
         .with_context(|| format!("cannot draw {}", args.file.display()))?;
     let text = match args.format {
         Format::Mermaid => m.to_mermaid(),

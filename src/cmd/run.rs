@@ -5,6 +5,9 @@ use std::time::Duration;
 use anyhow::Result;
 
 use crate::launch::run::{run_graph, RunOptions};
+use crate::launch::services::{
+    LABEL_AGGREGATOR, MAP_WORKER, SCAN_READER, SEGMENTER, SEGMENT_SOURCE,
+};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -176,11 +179,11 @@ fn segmenter_profile(
     if let Some(p) = args.segmenter_profile {
         return Some(p);
     }
-    if args.segments.is_some() || !manifest.nodes.iter().any(|n| service_is(n, "segmenter")) {
+    if args.segments.is_some() || !manifest.nodes.iter().any(|n| service_is(n, SEGMENTER)) {
         return None; // nothing is segmented
     }
     let segmenter_says = manifest.nodes.iter().any(|n| {
-        service_is(n, "segmenter")
+        service_is(n, SEGMENTER)
             && n.args
                 .iter()
                 .any(|a| a == "--profile" || a.starts_with("--profile="))
@@ -197,10 +200,7 @@ fn replayed_recording(args: &Args, manifest: &manifest::Manifest) -> Option<Path
     if args.segments.is_some() {
         return None;
     }
-    let reader = manifest
-        .nodes
-        .iter()
-        .find(|n| service_is(n, "scan-reader"))?;
+    let reader = manifest.nodes.iter().find(|n| service_is(n, SCAN_READER))?;
     args.recording.clone().or_else(|| {
         let at = reader.args.iter().position(|a| a == "--recording")?;
         let p = PathBuf::from(reader.args.get(at + 1)?);
@@ -233,13 +233,13 @@ fn add_live_view_edges(manifest: &mut manifest::Manifest) -> Result<()> {
                 }
             })
     };
-    let scans = wire_output("scan-reader", "live_scans", PayloadType::Scans);
-    let segments = wire_output("segmenter", "live_segments", PayloadType::Segments);
+    let scans = wire_output(SCAN_READER, "live_scans", PayloadType::Scans);
+    let segments = wire_output(SEGMENTER, "live_segments", PayloadType::Segments);
     let segments = segments.or_else(|| {
         manifest
             .nodes
             .iter()
-            .find(|n| service_is(n, "segment-source") && n.outputs.contains_key("segments"))
+            .find(|n| service_is(n, SEGMENT_SOURCE) && n.outputs.contains_key("segments"))
             .map(|n| manifest::InputRef {
                 node: n.id.clone(),
                 output: "segments".to_string(),
@@ -248,7 +248,7 @@ fn add_live_view_edges(manifest: &mut manifest::Manifest) -> Result<()> {
     let Some(aggregator) = manifest
         .nodes
         .iter_mut()
-        .find(|n| service_is(n, "label-aggregator"))
+        .find(|n| service_is(n, LABEL_AGGREGATOR))
     else {
         anyhow::bail!("--foxglove: the graph has no label-aggregator to serve the live view");
     };
@@ -284,13 +284,14 @@ pub fn run(args: Args) -> Result<ExitCode> {
         .manifest
         .clone()
         .unwrap_or_else(|| default_manifest(args.segments.is_some()));
-    let mut manifest = match manifest::load_manifest(&manifest_path) {
-        Ok(m) => m,
-        Err(errors) => {
-            eprintln!("{errors}");
-            return Ok(ExitCode::from(1));
-        }
-    };
+    let mut manifest =
+        match manifest::load_manifest(&manifest_path, crate::launch::services::CATALOGUE) {
+            Ok(m) => m,
+            Err(errors) => {
+                eprintln!("{errors}");
+                return Ok(ExitCode::from(1));
+            }
+        };
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
     let cores = args.workers.unwrap_or(cpus);
     for p in manifest::check_replicas(&manifest, cpus) {
@@ -306,57 +307,57 @@ pub fn run(args: Args) -> Result<ExitCode> {
         if !r.exists() {
             anyhow::bail!("recording {} does not exist", r.display());
         }
-        overrides.push(("scan-reader".into(), "--recording".into(), abs(r)));
-        overrides.push(("label-aggregator".into(), "--title".into(), abs(r)));
-        overrides.push(("label-aggregator".into(), "--ground-truth".into(), abs(r)));
+        overrides.push((SCAN_READER.into(), "--recording".into(), abs(r)));
+        overrides.push((LABEL_AGGREGATOR.into(), "--title".into(), abs(r)));
+        overrides.push((LABEL_AGGREGATOR.into(), "--ground-truth".into(), abs(r)));
     }
     // The scans and poses of the replayed recording go into labels.mcap,
     // read as the scan reader reads them.
     if let Some(r) = replayed_recording(&args, &manifest) {
-        overrides.push(("label-aggregator".into(), "--recording".into(), abs(&r)));
+        overrides.push((LABEL_AGGREGATOR.into(), "--recording".into(), abs(&r)));
         if !args.remap.is_empty() {
             overrides.push((
-                "label-aggregator".into(),
+                LABEL_AGGREGATOR.into(),
                 "--remap".into(),
                 args.remap.join(","),
             ));
         }
         if let Some(t) = &args.scan_topic {
-            overrides.push(("label-aggregator".into(), "--scan-topic".into(), t.clone()));
+            overrides.push((LABEL_AGGREGATOR.into(), "--scan-topic".into(), t.clone()));
         }
         if let Some(f) = &args.fixed_frame {
-            overrides.push(("label-aggregator".into(), "--fixed-frame".into(), f.clone()));
+            overrides.push((LABEL_AGGREGATOR.into(), "--fixed-frame".into(), f.clone()));
         }
     }
     if let Some(addr) = &args.foxglove {
         add_live_view_edges(&mut manifest)?;
-        overrides.push(("label-aggregator".into(), "--foxglove".into(), addr.clone()));
+        overrides.push((LABEL_AGGREGATOR.into(), "--foxglove".into(), addr.clone()));
     }
     if let Some(rate) = args.rate {
-        overrides.push(("scan-reader".into(), "--rate".into(), rate.to_string()));
+        overrides.push((SCAN_READER.into(), "--rate".into(), rate.to_string()));
     }
     if args.loop_playback {
-        overrides.push(("scan-reader".into(), "--loop".into(), String::new()));
+        overrides.push((SCAN_READER.into(), "--loop".into(), String::new()));
     }
     if let Some(s) = args.start_offset {
-        overrides.push(("scan-reader".into(), "--start-offset".into(), s.to_string()));
+        overrides.push((SCAN_READER.into(), "--start-offset".into(), s.to_string()));
     }
     if let Some(d) = args.playback_duration {
         overrides.push((
-            "scan-reader".into(),
+            SCAN_READER.into(),
             "--playback-duration".into(),
             d.to_string(),
         ));
     }
     if let Some(t) = &args.scan_topic {
-        overrides.push(("scan-reader".into(), "--scan-topic".into(), t.clone()));
+        overrides.push((SCAN_READER.into(), "--scan-topic".into(), t.clone()));
     }
     if !args.remap.is_empty() {
         // One value: a repeated flag would be overridden to its last.
-        overrides.push(("scan-reader".into(), "--remap".into(), args.remap.join(",")));
+        overrides.push((SCAN_READER.into(), "--remap".into(), args.remap.join(",")));
     }
     if let Some(f) = &args.fixed_frame {
-        overrides.push(("scan-reader".into(), "--fixed-frame".into(), f.clone()));
+        overrides.push((SCAN_READER.into(), "--fixed-frame".into(), f.clone()));
     }
     if !args.topics.is_empty() {
         if let Some(problem) = args
@@ -367,11 +368,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
             eprintln!("error: {problem}");
             return Ok(ExitCode::from(2));
         }
-        overrides.push((
-            "scan-reader".into(),
-            "--topics".into(),
-            args.topics.join(","),
-        ));
+        overrides.push((SCAN_READER.into(), "--topics".into(), args.topics.join(",")));
     }
     if let Some(p) = segmenter_profile(&args, &manifest) {
         if args.segmenter_profile.is_none() && !args.quiet {
@@ -385,25 +382,21 @@ pub fn run(args: Args) -> Result<ExitCode> {
                 }
             );
         }
-        overrides.push(("segmenter".into(), "--profile".into(), p.name().into()));
+        overrides.push((SEGMENTER.into(), "--profile".into(), p.name().into()));
     }
     if let Some(s) = &args.segments {
         if !s.exists() {
             anyhow::bail!("segment map {} does not exist", s.display());
         }
-        overrides.push(("segment-source".into(), "--segments".into(), abs(s)));
-        overrides.push(("label-aggregator".into(), "--segments".into(), abs(s)));
+        overrides.push((SEGMENT_SOURCE.into(), "--segments".into(), abs(s)));
+        overrides.push((LABEL_AGGREGATOR.into(), "--segments".into(), abs(s)));
     }
     if let Some(scale) = args.scale {
-        overrides.push(("segment-source".into(), "--scale".into(), scale.to_string()));
-        overrides.push((
-            "label-aggregator".into(),
-            "--scale".into(),
-            scale.to_string(),
-        ));
+        overrides.push((SEGMENT_SOURCE.into(), "--scale".into(), scale.to_string()));
+        overrides.push((LABEL_AGGREGATOR.into(), "--scale".into(), scale.to_string()));
     }
     if let Some(m) = &args.model {
-        overrides.push(("map-worker".into(), "--model".into(), abs(m)));
+        overrides.push((MAP_WORKER.into(), "--model".into(), abs(m)));
     }
     let opts = RunOptions {
         cores,
@@ -474,7 +467,11 @@ mod tests {
     }
 
     fn default_graph() -> manifest::Manifest {
-        manifest::load_manifest(std::path::Path::new(&root("launch/default.toml"))).unwrap()
+        manifest::load_manifest(
+            std::path::Path::new(&root("launch/default.toml")),
+            crate::launch::services::CATALOGUE,
+        )
+        .unwrap()
     }
 
     #[test]
@@ -553,8 +550,11 @@ mod tests {
             "scan-reader/scans"
         );
         assert_eq!(manifest::validate(&m), Vec::new());
-        let mut seg =
-            manifest::load_manifest(std::path::Path::new(&root("launch/segments.toml"))).unwrap();
+        let mut seg = manifest::load_manifest(
+            std::path::Path::new(&root("launch/segments.toml")),
+            crate::launch::services::CATALOGUE,
+        )
+        .unwrap();
         add_live_view_edges(&mut seg).unwrap();
         let agg = seg.node("label-aggregator").unwrap();
         assert!(!agg.inputs.contains_key("live_scans"), "no scans to show");

@@ -10,7 +10,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    match manifest::load_manifest(&args.file) {
+    match manifest::load_manifest(&args.file, crate::launch::services::CATALOGUE) {
         Ok(m) => {
             // Binaries as `lintel run` would start them: an explicit path
             // that is not there is a problem of the manifest; a service not

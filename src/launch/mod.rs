@@ -2,5 +2,6 @@
 
 pub mod plan;
 pub mod run;
+pub mod services;
 pub mod summary;
 pub mod supervisor;

@@ -175,7 +175,7 @@ pub fn plan_run(m: &Manifest, s: &PlanSettings) -> Result<RunPlan> {
         let answered = m
             .node(&e.from)
             .and_then(NodeSpec::service)
-            .and_then(manifest::service_info)
+            .and_then(|s| m.catalogue.service(s))
             .and_then(|info| info.channels.answered)
             .filter(|a| a.output == e.output);
         if let Some(a) = answered {
@@ -215,7 +215,7 @@ pub fn plan_run(m: &Manifest, s: &PlanSettings) -> Result<RunPlan> {
     // are left out of the stitched labels.
     let channels = |n: &NodeSpec| {
         n.service()
-            .and_then(manifest::service_info)
+            .and_then(|s| m.catalogue.service(s))
             .map(|i| i.channels)
             .unwrap_or_default()
     };
@@ -310,7 +310,12 @@ mod tests {
     use super::*;
 
     fn manifest(text: &str) -> Manifest {
-        manifest::parse_manifest(text, Path::new("test.toml")).unwrap()
+        manifest::parse_manifest(
+            text,
+            Path::new("test.toml"),
+            crate::launch::services::CATALOGUE,
+        )
+        .unwrap()
     }
 
     #[test]

@@ -635,7 +635,7 @@ fn run_in_process(plan: &RunPlan, _opts: &RunOptions, run_dir: &Path) -> Result<
                 };
                 let mut argv = vec![service.clone()];
                 argv.extend(args);
-                let r = run_stage(&service, &node, &argv);
+                let r = super::services::run_stage(&service, &node, &argv);
                 if r.is_err() {
                     // One failed stage ends the graph, as a failed critical process would.
                     hub.request_stop();
@@ -721,21 +721,5 @@ fn few_malloc_arenas() {
     // SAFETY: mallopt only changes a glibc malloc parameter.
     unsafe {
         libc::mallopt(libc::M_ARENA_MAX, 2);
-    }
-}
-
-/// Run the stage of `service` on `node` (a thread of `--in-process`) with
-/// command-line `argv` (argv[0] is the program name).
-fn run_stage(service: &str, node: &bus::Node, argv: &[String]) -> anyhow::Result<()> {
-    use stage::run_stage as run;
-    match service {
-        "scan-reader" => run::<scan_reader::ScanReader>(node, argv),
-        "segmenter" => run::<segmenter::SegmenterStage>(node, argv),
-        "segment-source" => run::<segment_source::SegmentSource>(node, argv),
-        "feature-builder" => run::<feature_builder::FeatureBuilder>(node, argv),
-        "partitioner" => run::<partitioner::Partitioner>(node, argv),
-        "map-worker" => run::<map_worker::MapWorker>(node, argv),
-        "label-aggregator" => run::<label_aggregator::LabelAggregator>(node, argv),
-        other => anyhow::bail!("no stage named '{other}'"),
     }
 }

@@ -1,6 +1,7 @@
 //! `feature-builder`: settled map segments in, the feature map out (segments
 //! with their features, pair relations, lines, corridors) as record chunks.
 
+use stage::{port, Channels, PayloadType, ServiceInfo};
 use std::collections::BTreeMap;
 
 use anyhow::Result;
@@ -241,7 +242,13 @@ pub fn send_chunks(
 pub struct FeatureBuilder;
 
 impl stage::Stage for FeatureBuilder {
-    const SERVICE: &'static str = "feature-builder";
+    const INFO: ServiceInfo = ServiceInfo {
+        name: "feature-builder",
+        inputs: &[port("segments", PayloadType::Segments)],
+        outputs: &[port("features", PayloadType::Features)],
+        channels: Channels::NONE,
+        summary: "computes segment features and spatial relations",
+    };
     type Args = Args;
     fn run(node: &bus::Node, args: Args) -> anyhow::Result<()> {
         run(node, args)

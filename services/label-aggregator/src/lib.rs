@@ -11,6 +11,7 @@ pub mod foxglove_schema;
 pub mod live;
 pub mod outputs;
 
+use stage::{optional_port, port, Channels, PayloadType, ServiceInfo};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -607,7 +608,22 @@ pub fn report_outputs(
 pub struct LabelAggregator;
 
 impl stage::Stage for LabelAggregator {
-    const SERVICE: &'static str = "label-aggregator";
+    const INFO: ServiceInfo = ServiceInfo {
+        name: "label-aggregator",
+        // `live_scans` and `live_segments` feed the live view (`--foxglove`).
+        inputs: &[
+            port("labels", PayloadType::Labels),
+            optional_port("live_scans", PayloadType::Scans),
+            optional_port("live_segments", PayloadType::Segments),
+        ],
+        outputs: &[],
+        channels: Channels {
+            answered: None,
+            announces: None,
+            reads: Some("plans"),
+        },
+        summary: "collects the labels of all partitions into the labelled map",
+    };
     type Args = Args;
     fn run(node: &bus::Node, args: Args) -> anyhow::Result<()> {
         run(node, args)

@@ -2,6 +2,7 @@
 //! partition's core and halo and labels them all at once by MAP inference;
 //! only the core's labels count, the halo is context.
 
+use stage::{port, Channels, PayloadType, ServiceInfo};
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
@@ -151,7 +152,13 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
 pub struct MapWorker;
 
 impl stage::Stage for MapWorker {
-    const SERVICE: &'static str = "map-worker";
+    const INFO: ServiceInfo = ServiceInfo {
+        name: "map-worker",
+        inputs: &[port("partitions", PayloadType::Partitions)],
+        outputs: &[port("labels", PayloadType::Labels)],
+        channels: Channels::NONE,
+        summary: "grounds the CRALC model on a partition and runs MAP inference",
+    };
     type Args = Args;
     fn run(node: &bus::Node, args: Args) -> anyhow::Result<()> {
         run(node, args)

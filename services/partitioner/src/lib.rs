@@ -4,6 +4,7 @@
 
 pub mod dispatch;
 
+use stage::{port, Answered, Channels, PayloadType, ServiceInfo};
 use std::collections::{HashSet, VecDeque};
 use std::time::{Duration, Instant};
 
@@ -425,7 +426,23 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
 pub struct Partitioner;
 
 impl stage::Stage for Partitioner {
-    const SERVICE: &'static str = "partitioner";
+    const INFO: ServiceInfo = ServiceInfo {
+        name: "partitioner",
+        inputs: &[port("features", PayloadType::Features)],
+        outputs: &[port("partitions", PayloadType::Partitions)],
+        channels: Channels {
+            // The workers answer each partition on `acks`, and the load is
+            // balanced on what is in flight.
+            answered: Some(Answered {
+                output: "partitions",
+                answers: "acks",
+            }),
+            // Each epoch's plan, to the label aggregator.
+            announces: Some("plans"),
+            reads: None,
+        },
+        summary: "splits the relational graph into independent partitions",
+    };
     type Args = Args;
     fn run(node: &bus::Node, args: Args) -> anyhow::Result<()> {
         run(node, args)

@@ -1,6 +1,7 @@
 //! `scan-reader`: replays a recording into the graph, with the flags robotics
 //! users know from `ros2 bag play`.
 
+use stage::{port, Channels, PayloadType, ServiceInfo};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -239,7 +240,18 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
 pub struct ScanReader;
 
 impl stage::Stage for ScanReader {
-    const SERVICE: &'static str = "scan-reader";
+    const INFO: ServiceInfo = ServiceInfo {
+        name: "scan-reader",
+        inputs: &[],
+        // `live_scans`: the newest scan at most 30 times a second, for a
+        // live view (wired by `lintel run --foxglove`).
+        outputs: &[
+            port("scans", PayloadType::Scans),
+            port("live_scans", PayloadType::Scans),
+        ],
+        channels: Channels::NONE,
+        summary: "replays the laser scans of an MCAP recording",
+    };
     type Args = Args;
     fn run(node: &bus::Node, args: Args) -> anyhow::Result<()> {
         run(node, args)

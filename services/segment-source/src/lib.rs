@@ -2,6 +2,7 @@
 //! graph's input, instead of a recording. Labels in the file travel along as
 //! ground truth.
 
+use stage::{port, Channels, PayloadType, ServiceInfo};
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
@@ -57,7 +58,13 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
 pub struct SegmentSource;
 
 impl stage::Stage for SegmentSource {
-    const SERVICE: &'static str = "segment-source";
+    const INFO: ServiceInfo = ServiceInfo {
+        name: "segment-source",
+        inputs: &[],
+        outputs: &[port("segments", PayloadType::Segments)],
+        channels: Channels::NONE,
+        summary: "reads a segment map file and publishes its segments",
+    };
     type Args = Args;
     fn run(node: &bus::Node, args: Args) -> anyhow::Result<()> {
         run(node, args)

@@ -3,6 +3,7 @@
 use anyhow::Result;
 use bus::{Event, Node};
 use geometry::{MapSegment, ScanRef, Segmenter, SegmenterParams, SegmenterProfile};
+use stage::{port, Channels, PayloadType, ServiceInfo};
 use wire::{segment_flag, Scans, SegmentBatchHeader, Segments, WireSegment};
 
 #[derive(clap::Parser, Debug, Clone)]
@@ -125,7 +126,18 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
 pub struct SegmenterStage;
 
 impl stage::Stage for SegmenterStage {
-    const SERVICE: &'static str = "segmenter";
+    const INFO: ServiceInfo = ServiceInfo {
+        name: "segmenter",
+        inputs: &[port("scans", PayloadType::Scans)],
+        // `live_segments`: the segments changed since the last frame, at
+        // most 30 frames a second, for a live view.
+        outputs: &[
+            port("segments", PayloadType::Segments),
+            port("live_segments", PayloadType::Segments),
+        ],
+        channels: Channels::NONE,
+        summary: "extracts line segments from scans and fuses them into a map",
+    };
     type Args = Args;
     fn run(node: &bus::Node, args: Args) -> anyhow::Result<()> {
         run(node, args)

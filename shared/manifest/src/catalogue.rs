@@ -1,5 +1,6 @@
-//! The built-in catalogue of lintel's services: which input ports each one
-//! needs and which outputs it produces, with their payload types.
+//! What a service declares of itself — which input ports it needs and which
+//! outputs it produces, with their payload types, and the channels the
+//! launcher adds — and the [`Catalogue`] of the services a manifest may name.
 
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -66,7 +67,7 @@ pub struct Port {
 pub struct ServiceInfo {
     /// The binary's file name (next to the `lintel` executable).
     pub name: &'static str,
-    /// Every input is required.
+    /// Its inputs, each required unless [`Port::optional`].
     pub inputs: &'static [Port],
     pub outputs: &'static [Port],
     /// Channels the launcher adds beside the manifest's edges, declared here
@@ -96,11 +97,14 @@ pub struct Answered {
     pub answers: &'static str,
 }
 
-const NO_CHANNELS: Channels = Channels {
-    answered: None,
-    announces: None,
-    reads: None,
-};
+impl Channels {
+    /// No channel beside the manifest's edges.
+    pub const NONE: Channels = Channels {
+        answered: None,
+        announces: None,
+        reads: None,
+    };
+}
 
 impl ServiceInfo {
     pub fn input(&self, name: &str) -> Option<&Port> {
@@ -112,7 +116,8 @@ impl ServiceInfo {
     }
 }
 
-const fn port(name: &'static str, payload: PayloadType) -> Port {
+/// A required port.
+pub const fn port(name: &'static str, payload: PayloadType) -> Port {
     Port {
         name,
         payload,
@@ -120,7 +125,8 @@ const fn port(name: &'static str, payload: PayloadType) -> Port {
     }
 }
 
-const fn optional_port(name: &'static str, payload: PayloadType) -> Port {
+/// An optional input (see [`Port::optional`]).
+pub const fn optional_port(name: &'static str, payload: PayloadType) -> Port {
     Port {
         name,
         payload,
@@ -128,86 +134,20 @@ const fn optional_port(name: &'static str, payload: PayloadType) -> Port {
     }
 }
 
-/// The known services, in pipeline order.
-pub const CATALOGUE: &[ServiceInfo] = &[
-    ServiceInfo {
-        name: "scan-reader",
-        inputs: &[],
-        // `live_scans`: the newest scan at most 30 times a second, for a
-        // live view (wired by `lintel run --foxglove`).
-        outputs: &[
-            port("scans", PayloadType::Scans),
-            port("live_scans", PayloadType::Scans),
-        ],
-        channels: NO_CHANNELS,
-        summary: "replays the laser scans of an MCAP recording",
-    },
-    ServiceInfo {
-        name: "segment-source",
-        inputs: &[],
-        outputs: &[port("segments", PayloadType::Segments)],
-        channels: NO_CHANNELS,
-        summary: "reads a segment map file and publishes its segments",
-    },
-    ServiceInfo {
-        name: "segmenter",
-        inputs: &[port("scans", PayloadType::Scans)],
-        // `live_segments`: the segments changed since the last frame, at
-        // most 30 frames a second, for a live view.
-        outputs: &[
-            port("segments", PayloadType::Segments),
-            port("live_segments", PayloadType::Segments),
-        ],
-        channels: NO_CHANNELS,
-        summary: "extracts line segments from scans and fuses them into a map",
-    },
-    ServiceInfo {
-        name: "feature-builder",
-        inputs: &[port("segments", PayloadType::Segments)],
-        outputs: &[port("features", PayloadType::Features)],
-        channels: NO_CHANNELS,
-        summary: "computes segment features and spatial relations",
-    },
-    ServiceInfo {
-        name: "partitioner",
-        inputs: &[port("features", PayloadType::Features)],
-        outputs: &[port("partitions", PayloadType::Partitions)],
-        channels: Channels {
-            answered: Some(Answered {
-                output: "partitions",
-                answers: "acks",
-            }),
-            announces: Some("plans"),
-            reads: None,
-        },
-        summary: "splits the relational graph into independent partitions",
-    },
-    ServiceInfo {
-        name: "map-worker",
-        inputs: &[port("partitions", PayloadType::Partitions)],
-        outputs: &[port("labels", PayloadType::Labels)],
-        channels: NO_CHANNELS,
-        summary: "grounds the CRALC model on a partition and runs MAP inference",
-    },
-    ServiceInfo {
-        name: "label-aggregator",
-        // `live_scans` and `live_segments` feed the live view (`--foxglove`).
-        inputs: &[
-            port("labels", PayloadType::Labels),
-            optional_port("live_scans", PayloadType::Scans),
-            optional_port("live_segments", PayloadType::Segments),
-        ],
-        outputs: &[],
-        channels: Channels {
-            answered: None,
-            announces: None,
-            reads: Some("plans"),
-        },
-        summary: "collects the labels of all partitions into the labelled map",
-    },
-];
+/// The services a manifest may name, each declared beside its service's
+/// code (its stage's `INFO`) and gathered by the launcher: the manifest
+/// crate itself knows no service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Catalogue(pub &'static [ServiceInfo]);
 
-/// The catalogue entry of a service, if it is a known one.
-pub fn service_info(name: &str) -> Option<&'static ServiceInfo> {
-    CATALOGUE.iter().find(|s| s.name == name)
+impl Catalogue {
+    /// The entry of a service, if it is a known one.
+    pub fn service(&self, name: &str) -> Option<&'static ServiceInfo> {
+        self.0.iter().find(|s| s.name == name)
+    }
+
+    /// Every known service's name, in catalogue order.
+    pub fn names(&self) -> impl Iterator<Item = &'static str> + '_ {
+        self.0.iter().map(|s| s.name)
+    }
 }

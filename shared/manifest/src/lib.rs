@@ -1,6 +1,7 @@
 //! manifest: the TOML description of lintel's process graph.
 //!
-//! [`load_manifest`] reads a file and returns a [`Manifest`] only if it has
+//! [`load_manifest`] reads a file against a [`Catalogue`] of the services it
+//! may name (the launcher's, gathered from each service's declaration) and returns a [`Manifest`] only if it has
 //! no problem at all; otherwise [`ManifestErrors`] lists every problem, each
 //! naming file, line, column, node and field. See `README.md` for the schema.
 
@@ -12,7 +13,9 @@ mod parse;
 mod problem;
 mod validate;
 
-pub use catalogue::{service_info, PayloadType, Port, ServiceInfo, CATALOGUE};
+pub use catalogue::{
+    optional_port, port, Answered, Catalogue, Channels, PayloadType, Port, ServiceInfo,
+};
 pub use duration::{format_duration, parse_duration};
 pub use graph::{Edge, InstanceInput, NodeInstance, ResolveError};
 pub use model::{
@@ -26,7 +29,7 @@ use std::path::Path;
 
 /// Read, parse and validate a manifest. `Ok` only when there is no problem;
 /// `Err` holds every problem (syntax, fields, graph), in file order.
-pub fn load_manifest(path: &Path) -> Result<Manifest, ManifestErrors> {
+pub fn load_manifest(path: &Path, catalogue: Catalogue) -> Result<Manifest, ManifestErrors> {
     let text = std::fs::read_to_string(path).map_err(|e| ManifestErrors {
         problems: vec![Problem {
             file: path.to_path_buf(),
@@ -37,13 +40,17 @@ pub fn load_manifest(path: &Path) -> Result<Manifest, ManifestErrors> {
             message: format!("cannot read the manifest: {e}"),
         }],
     })?;
-    parse_manifest(&text, path)
+    parse_manifest(&text, path, catalogue)
 }
 
 /// As [`load_manifest`], for text already read; `file` is used in messages
 /// and to resolve relative binary paths.
-pub fn parse_manifest(text: &str, file: &Path) -> Result<Manifest, ManifestErrors> {
-    let parsed = parse::parse_lenient(text, file);
+pub fn parse_manifest(
+    text: &str,
+    file: &Path,
+    catalogue: Catalogue,
+) -> Result<Manifest, ManifestErrors> {
+    let parsed = parse::parse_lenient(text, file, catalogue);
     let mut problems = parsed.problems;
     // Graph checks run on the nodes that parsed, so one broken node does not
     // hide the graph's other problems.

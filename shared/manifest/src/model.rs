@@ -1,6 +1,6 @@
 //! The parsed manifest: the graph section and its nodes.
 
-use crate::catalogue::PayloadType;
+use crate::catalogue::{Catalogue, PayloadType, ServiceInfo};
 use crate::problem::Location;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -21,6 +21,8 @@ pub struct Manifest {
     pub graph: GraphSpec,
     /// In file order.
     pub nodes: Vec<NodeSpec>,
+    /// The services it was read against.
+    pub catalogue: Catalogue,
 }
 
 /// The `[graph]` section.
@@ -112,24 +114,28 @@ pub struct NodeSpec {
 }
 
 impl NodeSpec {
-    /// A node running a known service with the catalogue's outputs and every
-    /// other field at its default (for manifests built in code).
-    pub fn for_service(id: impl Into<String>, service: &str) -> NodeSpec {
-        let outputs = crate::catalogue::service_info(service)
-            .map(|s| {
-                s.outputs
-                    .iter()
-                    .map(|p| (p.name.to_string(), p.payload))
-                    .collect()
-            })
-            .unwrap_or_default();
+    /// A node running `service` with its declared outputs and every other
+    /// field at its default (for manifests built in code).
+    pub fn for_service(id: impl Into<String>, service: &ServiceInfo) -> NodeSpec {
+        let mut node = NodeSpec::unnamed_service(id);
+        node.binary = BinarySource::Service(service.name.to_string());
+        node.outputs = service
+            .outputs
+            .iter()
+            .map(|p| (p.name.to_string(), p.payload))
+            .collect();
+        node
+    }
+
+    /// A node with every field at its default, its service not yet named.
+    pub(crate) fn unnamed_service(id: impl Into<String>) -> NodeSpec {
         NodeSpec {
             id: id.into(),
-            binary: BinarySource::Service(service.to_string()),
+            binary: BinarySource::Service(String::new()),
             args: Vec::new(),
             env: BTreeMap::new(),
             inputs: BTreeMap::new(),
-            outputs,
+            outputs: BTreeMap::new(),
             replicas: Replicas::Count(1),
             restart: RestartPolicy::Never,
             max_restarts: DEFAULT_MAX_RESTARTS,

@@ -5,7 +5,7 @@
 //! deserialized on its own with serde, so one bad field does not hide the
 //! problems of the others, and each problem names its exact field.
 
-use crate::catalogue::{service_info, PayloadType};
+use crate::catalogue::{Catalogue, PayloadType};
 use crate::duration::parse_duration;
 use crate::model::*;
 use crate::problem::{did_you_mean, Location, Problem, ProblemKind};
@@ -44,6 +44,7 @@ pub(crate) struct Parsed {
 struct Ctx<'a> {
     text: &'a str,
     file: &'a Path,
+    catalogue: Catalogue,
     problems: Vec<Problem>,
 }
 
@@ -98,10 +99,11 @@ fn unknown_field_message(key: &str, known: &[&str]) -> String {
     }
 }
 
-pub(crate) fn parse_lenient(text: &str, file: &Path) -> Parsed {
+pub(crate) fn parse_lenient(text: &str, file: &Path, catalogue: Catalogue) -> Parsed {
     let mut ctx = Ctx {
         text,
         file,
+        catalogue,
         problems: Vec::new(),
     };
     let default_name = file
@@ -117,6 +119,7 @@ pub(crate) fn parse_lenient(text: &str, file: &Path) -> Parsed {
             locations: Locations::default(),
         },
         nodes: Vec::new(),
+        catalogue,
     };
     let mut dropped_ids = HashSet::new();
 
@@ -341,7 +344,7 @@ fn parse_node(
 
     let mut service: Option<String> = None;
     let mut path: Option<String> = None;
-    let mut node = NodeSpec::for_service(name, "");
+    let mut node = NodeSpec::unnamed_service(name);
     let mut outputs_written = false;
 
     for (key, item) in table.iter() {
@@ -449,7 +452,7 @@ fn parse_node(
     node.binary = match (service, path) {
         (Some(s), None) => {
             if !outputs_written {
-                if let Some(info) = service_info(&s) {
+                if let Some(info) = ctx.catalogue.service(&s) {
                     node.outputs = info
                         .outputs
                         .iter()

@@ -1,6 +1,5 @@
 //! Checks of a parsed manifest as a graph: ids, services, edges, types, cycles.
 
-use crate::catalogue::{service_info, CATALOGUE};
 use crate::model::*;
 use crate::problem::{did_you_mean, Problem, ProblemKind};
 use std::collections::{BTreeMap, HashMap, HashSet};
@@ -25,7 +24,7 @@ pub fn check_binaries(manifest: &Manifest, exe_dir: &Path) -> Vec<Problem> {
     let mut problems = Vec::new();
     for node in &manifest.nodes {
         let field = match &node.binary {
-            BinarySource::Service(s) if service_info(s).is_some() => "service",
+            BinarySource::Service(s) if manifest.catalogue.service(s).is_some() => "service",
             BinarySource::Path(_) if manifest.graph.allow_external_binaries => "path",
             _ => continue,
         };
@@ -125,17 +124,14 @@ pub(crate) fn validate_except(manifest: &Manifest, dropped: &HashSet<String>) ->
         // The binary.
         let info = match &node.binary {
             BinarySource::Service(s) => {
-                let info = service_info(s);
+                let catalogue = manifest.catalogue;
+                let info = catalogue.service(s);
                 if info.is_none() {
-                    let hint = match did_you_mean(s, CATALOGUE.iter().map(|c| c.name)) {
+                    let hint = match did_you_mean(s, catalogue.names()) {
                         Some(m) => format!(" (did you mean '{m}'?)"),
                         None => format!(
                             " (known services: {})",
-                            CATALOGUE
-                                .iter()
-                                .map(|c| c.name)
-                                .collect::<Vec<_>>()
-                                .join(", ")
+                            catalogue.names().collect::<Vec<_>>().join(", ")
                         ),
                     };
                     if !s.is_empty() {

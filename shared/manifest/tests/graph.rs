@@ -1,6 +1,8 @@
 //! The manifest as a process graph: the shipped manifests, edges, order,
 //! replica expansion, binary resolution and the pictures.
 
+mod common;
+
 use manifest::*;
 use std::path::{Path, PathBuf};
 
@@ -12,7 +14,8 @@ fn launch(name: &str) -> PathBuf {
 
 #[test]
 fn the_default_manifest_is_the_laser_pipeline() {
-    let m = load_manifest(&launch("default.toml")).unwrap_or_else(|e| panic!("{e}"));
+    let m =
+        load_manifest(&launch("default.toml"), common::LINTEL).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(m.graph.name, "default");
     assert_eq!(m.graph.stop_grace, std::time::Duration::from_secs(2));
     let order: Vec<&str> = m
@@ -42,7 +45,8 @@ fn the_default_manifest_is_the_laser_pipeline() {
 
 #[test]
 fn the_segments_manifest_starts_from_a_segment_map() {
-    let m = load_manifest(&launch("segments.toml")).unwrap_or_else(|e| panic!("{e}"));
+    let m =
+        load_manifest(&launch("segments.toml"), common::LINTEL).unwrap_or_else(|e| panic!("{e}"));
     let order: Vec<&str> = m
         .topological_order()
         .unwrap()
@@ -78,7 +82,7 @@ fn the_segments_manifest_starts_from_a_segment_map() {
 
 #[test]
 fn replicas_expand_to_numbered_instances_that_feed_every_consumer() {
-    let m = load_manifest(&launch("default.toml")).unwrap();
+    let m = load_manifest(&launch("default.toml"), common::LINTEL).unwrap();
     let instances = m.expand_replicas(3);
     let ids: Vec<&str> = instances.iter().map(|i| i.instance_id.as_str()).collect();
     assert_eq!(
@@ -120,7 +124,7 @@ fn replicas_expand_to_numbered_instances_that_feed_every_consumer() {
 #[test]
 fn a_fixed_replica_count_ignores_cores() {
     let text = "[[node]]\nid = \"segment-source\"\nservice = \"segment-source\"\nreplicas = 2\n";
-    let m = parse_manifest(text, Path::new("x.toml")).unwrap();
+    let m = parse_manifest(text, Path::new("x.toml"), common::LINTEL).unwrap();
     let ids: Vec<String> = m
         .expand_replicas(16)
         .into_iter()
@@ -132,7 +136,7 @@ fn a_fixed_replica_count_ignores_cores() {
 #[test]
 fn services_resolve_next_to_the_executable() {
     let dir = tempfile::tempdir().unwrap();
-    let m = load_manifest(&launch("default.toml")).unwrap();
+    let m = load_manifest(&launch("default.toml"), common::LINTEL).unwrap();
     let reader = m.node("scan-reader").unwrap();
     let err = m.resolve_binary(reader, dir.path()).unwrap_err();
     let expected = dir
@@ -166,7 +170,7 @@ fn explicit_paths_resolve_relative_to_the_manifest_only_when_allowed() {
         format!("[graph]\nallow_external_binaries = true\n{body}"),
     )
     .unwrap();
-    let m = load_manifest(&file).unwrap();
+    let m = load_manifest(&file, common::LINTEL).unwrap();
     let node = m.node("custom").unwrap();
     assert_eq!(
         m.resolve_binary(node, Path::new("/nonexistent")).unwrap(),
@@ -184,7 +188,7 @@ fn explicit_paths_resolve_relative_to_the_manifest_only_when_allowed() {
 
 #[test]
 fn a_service_name_cannot_be_a_path() {
-    let mut node = NodeSpec::for_service("evil", "segmenter");
+    let mut node = NodeSpec::for_service("evil", common::service("segmenter"));
     node.binary = BinarySource::Service("../../bin/sh".into());
     let m = Manifest {
         file: "x.toml".into(),
@@ -195,6 +199,7 @@ fn a_service_name_cannot_be_a_path() {
             locations: Locations::default(),
         },
         nodes: vec![node.clone()],
+        catalogue: common::LINTEL,
     };
     assert!(matches!(
         m.resolve_binary(&node, Path::new(".")),
@@ -206,9 +211,9 @@ fn a_service_name_cannot_be_a_path() {
 
 #[test]
 fn validate_works_on_manifests_built_in_code() {
-    let mut src = NodeSpec::for_service("src", "segment-source");
+    let mut src = NodeSpec::for_service("src", common::service("segment-source"));
     src.replicas = Replicas::Count(0);
-    let fb = NodeSpec::for_service("fb", "feature-builder");
+    let fb = NodeSpec::for_service("fb", common::service("feature-builder"));
     let m = Manifest {
         file: "built-in".into(),
         graph: GraphSpec {
@@ -218,6 +223,7 @@ fn validate_works_on_manifests_built_in_code() {
             locations: Locations::default(),
         },
         nodes: vec![src, fb],
+        catalogue: common::LINTEL,
     };
     let shown: Vec<String> = validate(&m).iter().map(|p| p.to_string()).collect();
     assert_eq!(
@@ -231,7 +237,7 @@ fn validate_works_on_manifests_built_in_code() {
 
 #[test]
 fn mermaid_and_dot_show_every_node_and_edge() {
-    let m = load_manifest(&launch("default.toml")).unwrap();
+    let m = load_manifest(&launch("default.toml"), common::LINTEL).unwrap();
     let mermaid = m.to_mermaid();
     assert!(mermaid.starts_with("flowchart LR\n"));
     assert!(
@@ -252,7 +258,8 @@ fn mermaid_and_dot_show_every_node_and_edge() {
 #[test]
 fn edge_labels_name_ports_when_they_differ_from_the_type() {
     let text = "[graph]\nallow_external_binaries = true\n[[node]]\nid = \"src\"\npath = \"bin/src\"\noutputs = { out = \"segments\" }\n[[node]]\nid = \"fb\"\nservice = \"feature-builder\"\ninputs = { segments = \"src/out\" }\n";
-    let m = parse_manifest(text, Path::new("x.toml")).unwrap_or_else(|e| panic!("{e}"));
+    let m =
+        parse_manifest(text, Path::new("x.toml"), common::LINTEL).unwrap_or_else(|e| panic!("{e}"));
     assert!(
         m.to_dot().contains("[label=\"out → segments : segments\"]"),
         "{}",

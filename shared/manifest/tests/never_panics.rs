@@ -1,6 +1,8 @@
 //! Arbitrary input never panics the parser, and every problem it reports
 //! has a location inside the text.
 
+mod common;
+
 use manifest::parse_manifest;
 use proptest::prelude::*;
 use std::path::Path;
@@ -14,7 +16,7 @@ fn cases(default: u32) -> u32 {
 }
 
 fn check(text: &str) {
-    if let Err(e) = parse_manifest(text, Path::new("fuzz.toml")) {
+    if let Err(e) = parse_manifest(text, Path::new("fuzz.toml"), common::LINTEL) {
         assert!(!e.problems.is_empty());
         let lines = text.split('\n').count();
         for p in &e.problems {
@@ -26,7 +28,7 @@ fn check(text: &str) {
                 );
             }
         }
-    } else if let Ok(m) = parse_manifest(text, Path::new("fuzz.toml")) {
+    } else if let Ok(m) = parse_manifest(text, Path::new("fuzz.toml"), common::LINTEL) {
         // A manifest that loads can be ordered, expanded and drawn.
         let _ = m.expand_replicas(4);
         let _ = m.to_mermaid();

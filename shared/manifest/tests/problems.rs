@@ -1,6 +1,8 @@
 //! Every kind of manifest problem, each asserted with its file:line:column,
 //! node, field and message.
 
+mod common;
+
 use manifest::{parse_manifest, ProblemKind};
 use std::path::Path;
 
@@ -8,14 +10,14 @@ const FILE: &str = "launch/x.toml";
 
 /// The displayed problems of `text`, in file order (empty if it loads).
 fn problems(text: &str) -> Vec<String> {
-    match parse_manifest(text, Path::new(FILE)) {
+    match parse_manifest(text, Path::new(FILE), common::LINTEL) {
         Ok(_) => Vec::new(),
         Err(e) => e.problems.iter().map(|p| p.to_string()).collect(),
     }
 }
 
 fn kinds(text: &str) -> Vec<ProblemKind> {
-    match parse_manifest(text, Path::new(FILE)) {
+    match parse_manifest(text, Path::new(FILE), common::LINTEL) {
         Ok(_) => Vec::new(),
         Err(e) => e.problems.iter().map(|p| p.kind).collect(),
     }
@@ -372,7 +374,8 @@ colour = \"blue\"
 
 #[test]
 fn a_missing_file_is_an_io_problem() {
-    let e = manifest::load_manifest(Path::new("no/such/manifest.toml")).unwrap_err();
+    let e =
+        manifest::load_manifest(Path::new("no/such/manifest.toml"), common::LINTEL).unwrap_err();
     assert_eq!(e.problems.len(), 1);
     assert_eq!(e.problems[0].kind, ProblemKind::Io);
     assert!(e.problems[0]
@@ -385,7 +388,7 @@ fn missing_binaries_are_named_with_their_field() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("m.toml");
     let text = "[graph]\nallow_external_binaries = true\n\n[[node]]\nid = \"segment-source\"\nservice = \"segment-source\"\n\n[[node]]\nid = \"custom\"\npath = \"bin/custom\"\ninputs = { segments = \"segment-source/segments\" }\noutputs = { segments = \"segments\" }\n";
-    let m = parse_manifest(text, &file).unwrap();
+    let m = parse_manifest(text, &file, common::LINTEL).unwrap();
     let exe_dir = dir.path().join("target");
     let found: Vec<(ProblemKind, String)> = manifest::check_binaries(&m, &exe_dir)
         .iter()
@@ -439,7 +442,7 @@ fn bad_cpu_lists() {
     }
     let text = format!("{SOURCE}cpus = [0, 1023]\n");
     assert_eq!(problems(&text), Vec::<String>::new());
-    let m = parse_manifest(&text, Path::new(FILE)).expect("loads");
+    let m = parse_manifest(&text, Path::new(FILE), common::LINTEL).expect("loads");
     assert_eq!(m.nodes[0].cpus, vec![0, 1023]);
 }
 
@@ -523,7 +526,7 @@ fn a_replicated_node_cannot_feed_a_replicated_node() {
 #[test]
 fn more_replicas_than_cpus_is_a_warning() {
     let text = format!("{SOURCE}replicas = 8\n");
-    let m = manifest::parse_manifest(&text, Path::new(FILE)).unwrap();
+    let m = manifest::parse_manifest(&text, Path::new(FILE), common::LINTEL).unwrap();
     let w: Vec<String> = manifest::check_replicas(&m, 2)
         .iter()
         .map(|p| p.to_string())

@@ -17,10 +17,16 @@ use clap::Parser;
 
 pub mod live_feed;
 
-/// One service's stage: its name in manifests, its command line, its loop.
+/// What a stage declares of itself: the launcher gathers these into the
+/// catalogue manifests are checked against.
+pub use manifest::{optional_port, port, Answered, Channels, PayloadType, ServiceInfo};
+
+/// One service's stage: its declaration, its command line, its loop.
 pub trait Stage {
-    /// The service's name in manifests and the launch catalogue.
-    const SERVICE: &'static str;
+    /// The service's name in manifests, its ports with their payloads, and
+    /// the channels the launcher adds for it. The ports `run` opens are
+    /// these.
+    const INFO: ServiceInfo;
     /// Its command line (a manifest node's `args`).
     type Args: Parser;
     /// Run on `node` until its inputs end or a stop comes.
@@ -35,7 +41,7 @@ pub fn run_stage<S: Stage>(node: &Node, argv: &[String]) -> anyhow::Result<()> {
 /// The whole `main` of a service binary: parse the command line, join the
 /// graph, run, report. Exit codes: 0 ok, 1 error, 2 usage, 3 data loss.
 pub fn service_main<S: Stage>() -> ExitCode {
-    let service = S::SERVICE;
+    let service = S::INFO.name;
     let argv: Vec<String> = std::env::args().collect();
     // Usage errors first, before joining the graph (clap exits 2 with its message).
     let args = match S::Args::try_parse_from(&argv) {
