@@ -1,36 +1,15 @@
 //! The feature map as flat wire records ([`FeatureRecord`]), and back.
 //!
-//! Record layouts (`values` slots are named in [`segment_value`],
-//! [`line_value`] and [`corridor_value`]; unused slots are 0; `NaN` means
-//! "none"):
-//! - segment: `a` id, `b` line id (`u64::MAX` none), `kind` truth label,
-//!   `flags` [`record_flag`]s, `revision`, `geom` endpoints, `values` =
-//!   length, orientation, depth, angle to line, angle to corridor,
-//!   single aligned (0/1), sharp turn (0/1), neighbours, position in line,
-//!   run length.
-//! - relation: `a`, `b` segment ids, `kind` [`RelationKind`] index.
-//! - line: `a` line id, `geom` = centroid x, y, direction x, y; `values` =
-//!   length, aligned length, corridor id (−1 none), corridor side.
-//! - corridor: `a` corridor id, `values` = line 0, line 1, direction x, y,
-//!   width, overlap.
+//! One typed record per segment, relation, wall line and corridor
+//! ([`wire::records`]); ids are the segments' own, indices are renumbered
+//! densely by [`decode`].
 
 use rustc_hash::FxHashMap as HashMap;
 
 use features::{Corridor, FeatureMap, Relation, RelationKind, SegmentFeatures, WallLine};
 use geometry::{Point2, Segment, Vector2};
-use wire::{
-    corridor_value, line_value, record_flag, record_tag, segment_value, FeatureRecord, NO_LABEL,
-};
-
-const NONE: u64 = u64::MAX;
-
-fn opt(v: Option<f64>) -> f64 {
-    v.unwrap_or(f64::NAN)
-}
-
-fn back(v: f64) -> Option<f64> {
-    (!v.is_nan()).then_some(v)
-}
+use wire::records::{CorridorRecord, LineRecord, Record, RelationRecord, SegmentRecord};
+use wire::FeatureRecord;
 
 /// One segment as it travels with its features.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -92,73 +71,55 @@ pub fn encode_each<E>(
     mut out: impl FnMut(FeatureRecord) -> Result<(), E>,
 ) -> Result<(), E> {
     for (s, f) in segments.iter().zip(&fm.segments) {
-        out(FeatureRecord {
-            tag: record_tag::SEGMENT,
-            kind: s.truth as u32,
-            flags: if s.core { record_flag::CORE } else { 0 },
+        out(SegmentRecord {
+            id: s.id,
             revision: s.revision,
-            a: s.id,
-            b: f.line.map(|l| l as u64).unwrap_or(NONE),
-            geom: crate::convert::geom_of(&s.segment),
-            values: {
-                use segment_value as v;
-                let mut values = [0.0; 10];
-                values[v::LENGTH] = f.length;
-                values[v::ORIENTATION] = f.orientation;
-                values[v::DEPTH] = opt(f.depth);
-                values[v::ANGLE_TO_LINE] = opt(f.angle_to_line);
-                values[v::ANGLE_TO_CORRIDOR] = opt(f.angle_to_corridor);
-                values[v::SINGLE_ALIGNED] = f.single_aligned as u8 as f64;
-                values[v::SHARP_TURN] = f.sharp_turn as u8 as f64;
-                values[v::NEIGHBOURS] = f.neighbours as f64;
-                values[v::LINE_POSITION] = f.line_position.map(|p| p as f64).unwrap_or(f64::NAN);
-                values[v::RUN_LENGTH] = f.run_length;
-                values
-            },
-        })?;
+            truth: s.truth,
+            core: s.core,
+            ends: crate::convert::geom_of(&s.segment),
+            line: f.line.map(|l| l as u64),
+            length: f.length,
+            orientation: f.orientation,
+            depth: f.depth,
+            angle_to_line: f.angle_to_line,
+            angle_to_corridor: f.angle_to_corridor,
+            single_aligned: f.single_aligned,
+            sharp_turn: f.sharp_turn,
+            neighbours: f.neighbours,
+            line_position: f.line_position,
+            run_length: f.run_length,
+        }
+        .into())?;
     }
     for r in &fm.relations {
-        out(FeatureRecord {
-            tag: record_tag::RELATION,
-            kind: RelationKind::ALL.iter().position(|k| *k == r.kind).unwrap() as u32,
+        out(RelationRecord {
             a: segments[r.a].id,
             b: segments[r.b].id,
-            ..Default::default()
-        })?;
+            kind: RelationKind::ALL.iter().position(|k| *k == r.kind).unwrap() as u32,
+        }
+        .into())?;
     }
     for (i, l) in fm.lines.iter().enumerate() {
-        out(FeatureRecord {
-            tag: record_tag::LINE,
-            a: i as u64,
-            geom: [l.centroid.x, l.centroid.y, l.direction.x, l.direction.y],
-            values: {
-                let mut values = [0.0; 10];
-                values[line_value::LENGTH] = l.length;
-                values[line_value::ALIGNED_LENGTH] = l.aligned_length;
-                values[line_value::CORRIDOR] = l.corridor.map(|c| c as f64).unwrap_or(-1.0);
-                values[line_value::CORRIDOR_SIDE] = l.corridor_side as f64;
-                values
-            },
-            ..Default::default()
-        })?;
+        out(LineRecord {
+            id: i as u64,
+            centroid: [l.centroid.x, l.centroid.y],
+            direction: [l.direction.x, l.direction.y],
+            length: l.length,
+            aligned_length: l.aligned_length,
+            corridor: l.corridor.map(|c| c as u64),
+            corridor_side: l.corridor_side,
+        }
+        .into())?;
     }
     for (i, c) in fm.corridors.iter().enumerate() {
-        out(FeatureRecord {
-            tag: record_tag::CORRIDOR,
-            a: i as u64,
-            values: {
-                use corridor_value as v;
-                let mut values = [0.0; 10];
-                values[v::LINE_0] = c.lines[0] as f64;
-                values[v::LINE_1] = c.lines[1] as f64;
-                values[v::DIRECTION_X] = c.direction.x;
-                values[v::DIRECTION_Y] = c.direction.y;
-                values[v::WIDTH] = c.width;
-                values[v::OVERLAP] = c.overlap;
-                values
-            },
-            ..Default::default()
-        })?;
+        out(CorridorRecord {
+            id: i as u64,
+            lines: [c.lines[0] as u64, c.lines[1] as u64],
+            direction: [c.direction.x, c.direction.y],
+            width: c.width,
+            overlap: c.overlap,
+        }
+        .into())?;
     }
     Ok(())
 }
@@ -221,52 +182,49 @@ impl SegmentIndex {
 pub fn decode(records: &[FeatureRecord]) -> Decoded {
     let mut segments = Vec::new();
     let mut feats = Vec::new();
-    let mut line_records: HashMap<u64, &FeatureRecord> = HashMap::default();
-    let mut corridor_records: HashMap<u64, &FeatureRecord> = HashMap::default();
+    let mut line_records: HashMap<u64, LineRecord> = HashMap::default();
+    let mut corridor_records: HashMap<u64, CorridorRecord> = HashMap::default();
+    let mut relation_records = Vec::new();
     for r in records {
-        match r.tag {
-            record_tag::SEGMENT => {
+        match r.typed() {
+            Record::Segment(r) => {
                 segments.push(SegmentInfo {
-                    id: r.a,
+                    id: r.id,
                     revision: r.revision,
-                    truth: if r.kind > u8::MAX as u32 {
-                        NO_LABEL
-                    } else {
-                        r.kind as u8
-                    },
-                    core: r.flags & record_flag::CORE != 0,
-                    segment: crate::convert::segment_from_geom(&r.geom),
+                    truth: r.truth,
+                    core: r.core,
+                    segment: crate::convert::segment_from_geom(&r.ends),
                 });
-                let v = r.values;
                 feats.push((
-                    r.b,
+                    r.line,
                     SegmentFeatures {
-                        length: v[segment_value::LENGTH],
-                        orientation: v[segment_value::ORIENTATION],
+                        length: r.length,
+                        orientation: r.orientation,
                         line: None,
-                        line_position: back(v[segment_value::LINE_POSITION]).map(|p| p as usize),
-                        depth: back(v[segment_value::DEPTH]),
-                        angle_to_line: back(v[segment_value::ANGLE_TO_LINE]),
-                        angle_to_corridor: back(v[segment_value::ANGLE_TO_CORRIDOR]),
-                        single_aligned: v[segment_value::SINGLE_ALIGNED] != 0.0,
-                        sharp_turn: v[segment_value::SHARP_TURN] != 0.0,
-                        neighbours: v[segment_value::NEIGHBOURS] as u32,
-                        run_length: v[segment_value::RUN_LENGTH],
+                        line_position: r.line_position,
+                        depth: r.depth,
+                        angle_to_line: r.angle_to_line,
+                        angle_to_corridor: r.angle_to_corridor,
+                        single_aligned: r.single_aligned,
+                        sharp_turn: r.sharp_turn,
+                        neighbours: r.neighbours,
+                        run_length: r.run_length,
                     },
                 ));
             }
-            record_tag::LINE => {
-                line_records.insert(r.a, r);
+            Record::Relation(r) => relation_records.push(r),
+            Record::Line(r) => {
+                line_records.insert(r.id, r);
             }
-            record_tag::CORRIDOR => {
-                corridor_records.insert(r.a, r);
+            Record::Corridor(r) => {
+                corridor_records.insert(r.id, r);
             }
-            _ => {}
+            Record::Unknown(_) => {}
         }
     }
     let seg_index = SegmentIndex::new(segments.iter().map(|s| s.id));
     let mut relations = Vec::new();
-    for r in records.iter().filter(|r| r.tag == record_tag::RELATION) {
+    for r in &relation_records {
         if let (Some(a), Some(b), Some(&kind)) = (
             seg_index.get(r.a),
             seg_index.get(r.b),
@@ -282,7 +240,7 @@ pub fn decode(records: &[FeatureRecord]) -> Decoded {
     let mut members: Vec<Vec<(usize, usize)>> = Vec::new();
     let mut seg_feats = Vec::with_capacity(feats.len());
     for (i, (line_id, mut f)) in feats.into_iter().enumerate() {
-        if line_id != NONE {
+        if let Some(line_id) = line_id {
             if let Some(rec) = line_records.get(&line_id) {
                 let li = *line_local.entry(line_id).or_insert_with(|| {
                     line_ids.push(line_id);
@@ -291,13 +249,12 @@ pub fn decode(records: &[FeatureRecord]) -> Decoded {
                         members: Vec::new(),
                         start: 0,
                         end: 0,
-                        direction: Vector2::new(rec.geom[2], rec.geom[3]),
-                        centroid: Point2::new(rec.geom[0], rec.geom[1]),
-                        length: rec.values[line_value::LENGTH],
-                        aligned_length: rec.values[line_value::ALIGNED_LENGTH],
-                        corridor: (rec.values[line_value::CORRIDOR] >= 0.0)
-                            .then_some(rec.values[line_value::CORRIDOR] as usize),
-                        corridor_side: rec.values[line_value::CORRIDOR_SIDE] as i8,
+                        direction: Vector2::new(rec.direction[0], rec.direction[1]),
+                        centroid: Point2::new(rec.centroid[0], rec.centroid[1]),
+                        length: rec.length,
+                        aligned_length: rec.aligned_length,
+                        corridor: rec.corridor.map(|c| c as usize),
+                        corridor_side: rec.corridor_side,
                     });
                     lines.len() - 1
                 });
@@ -321,23 +278,17 @@ pub fn decode(records: &[FeatureRecord]) -> Decoded {
     // Corridors whose two lines are both present.
     let mut corridors = Vec::new();
     let mut corridor_local: HashMap<u64, usize> = HashMap::default();
-    let mut ids: Vec<(&u64, &&FeatureRecord)> = corridor_records.iter().collect();
+    let mut ids: Vec<(&u64, &CorridorRecord)> = corridor_records.iter().collect();
     ids.sort_by_key(|(id, _)| **id);
     for (id, rec) in ids {
-        let (l0, l1) = (
-            rec.values[corridor_value::LINE_0] as u64,
-            rec.values[corridor_value::LINE_1] as u64,
-        );
+        let [l0, l1] = rec.lines;
         if let (Some(&a), Some(&b)) = (line_local.get(&l0), line_local.get(&l1)) {
             corridor_local.insert(*id, corridors.len());
             corridors.push(Corridor {
                 lines: [a, b],
-                direction: Vector2::new(
-                    rec.values[corridor_value::DIRECTION_X],
-                    rec.values[corridor_value::DIRECTION_Y],
-                ),
-                width: rec.values[corridor_value::WIDTH],
-                overlap: rec.values[corridor_value::OVERLAP],
+                direction: Vector2::new(rec.direction[0], rec.direction[1]),
+                width: rec.width,
+                overlap: rec.overlap,
             });
         }
     }

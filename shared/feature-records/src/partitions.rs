@@ -73,9 +73,8 @@ pub fn partition_records(
     for l in lines.iter() {
         if let Some(&ri) = index.lines.get(l) {
             out.push(all[ri]);
-            let c = all[ri].values[wire::line_value::CORRIDOR];
-            if c >= 0.0 {
-                corridors.push(c as u64);
+            if let Some(c) = all[ri].line_corridor() {
+                corridors.push(c);
             }
         }
     }

@@ -6,6 +6,8 @@
 //! (hello handshake, data, end of stream) and the per-publisher sequence
 //! number that makes loss visible.
 
+pub mod records;
+
 use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
 
@@ -190,43 +192,6 @@ pub mod record_tag {
     pub const CORRIDOR: u32 = 3;
 }
 
-/// Slots of [`FeatureRecord::values`] in a segment record.
-pub mod segment_value {
-    pub const LENGTH: usize = 0;
-    pub const ORIENTATION: usize = 1;
-    /// Signed distance to the segment's line (`NaN`: no line).
-    pub const DEPTH: usize = 2;
-    pub const ANGLE_TO_LINE: usize = 3;
-    pub const ANGLE_TO_CORRIDOR: usize = 4;
-    /// 0 or 1.
-    pub const SINGLE_ALIGNED: usize = 5;
-    /// 0 or 1.
-    pub const SHARP_TURN: usize = 6;
-    pub const NEIGHBOURS: usize = 7;
-    /// Position along the line (`NaN`: none).
-    pub const LINE_POSITION: usize = 8;
-    pub const RUN_LENGTH: usize = 9;
-}
-
-/// Slots of [`FeatureRecord::values`] in a line record.
-pub mod line_value {
-    pub const LENGTH: usize = 0;
-    pub const ALIGNED_LENGTH: usize = 1;
-    /// The corridor's id, −1 for none.
-    pub const CORRIDOR: usize = 2;
-    pub const CORRIDOR_SIDE: usize = 3;
-}
-
-/// Slots of [`FeatureRecord::values`] in a corridor record.
-pub mod corridor_value {
-    pub const LINE_0: usize = 0;
-    pub const LINE_1: usize = 1;
-    pub const DIRECTION_X: usize = 2;
-    pub const DIRECTION_Y: usize = 3;
-    pub const WIDTH: usize = 4;
-    pub const OVERLAP: usize = 5;
-}
-
 /// Flags of [`FeatureRecord::flags`].
 pub mod record_flag {
     /// In a partition: the segment belongs to the partition's core (the
@@ -234,8 +199,9 @@ pub mod record_flag {
     pub const CORE: u32 = 1;
 }
 
-/// One record of the feature map: a segment, a relation or a line, in one
-/// fixed-size layout so that a batch is one flat slice.
+/// One record of the feature map: a segment, a relation, a wall line or a
+/// corridor, in one fixed-size layout so that a batch is one flat slice.
+/// Written and read through the typed records of [`records`].
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
 #[type_name("lintel::wire::FeatureRecord")]
@@ -253,10 +219,10 @@ pub struct FeatureRecord {
     /// Second segment of a relation; line of a segment (`u64::MAX` = none).
     pub b: u64,
     /// Geometry. Segments: x1, y1, x2, y2. Lines: centroid x, y and unit
-    /// direction x, y (as `feature_records::codec` writes them). Relations
-    /// and corridors: unused.
+    /// direction x, y. Relations and corridors: unused.
     pub geom: [f64; 4],
-    /// Scalar features; meaning per tag documented in `feature_records::codec`.
+    /// Scalar features, per tag: see [`records`], which reads and writes
+    /// every field of every tag.
     pub values: [f64; 10],
 }
 
