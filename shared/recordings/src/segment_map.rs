@@ -26,9 +26,9 @@ use std::collections::HashMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-/// One segment of a map, with its id, optional label and optional group.
+/// One segment as a map file gives it: its id, optional label and optional group.
 #[derive(Debug, Clone, PartialEq)]
-pub struct SegmentRecord {
+pub struct MapFileSegment {
     pub id: String,
     pub segment: Segment,
     pub label: Option<Label>,
@@ -41,7 +41,7 @@ pub struct SegmentRecord {
 #[derive(Debug, Clone, PartialEq)]
 pub struct SegmentMapFile {
     pub path: PathBuf,
-    pub segments: Vec<SegmentRecord>,
+    pub segments: Vec<MapFileSegment>,
 }
 
 impl SegmentMapFile {
@@ -214,7 +214,7 @@ pub fn parse_segment_map(
     path: &Path,
     format: SegmentMapFormat,
     scale: f64,
-) -> Result<Vec<SegmentRecord>, SegmentMapError> {
+) -> Result<Vec<MapFileSegment>, SegmentMapError> {
     if !(scale.is_finite() && scale > 0.0) {
         return Err(SegmentMapError::BadScale {
             path: path.to_path_buf(),
@@ -263,7 +263,7 @@ pub fn parse_segment_map(
     drop(seen);
     Ok(raw
         .into_iter()
-        .map(|r| SegmentRecord {
+        .map(|r| MapFileSegment {
             segment: Segment::from_coords(r.x1 * scale, r.y1 * scale, r.x2 * scale, r.y2 * scale),
             id: r.id,
             label: r.label,
@@ -868,7 +868,7 @@ fn parse_json_text(text: &str, path: &Path) -> Result<Vec<RawRecord>, SegmentMap
 /// goes to a temporary file beside `path`, which is then renamed over it.
 /// Coordinates are written in full precision, so reading back gives the same
 /// numbers.
-pub fn write_segment_map(path: &Path, segments: &[SegmentRecord]) -> Result<(), SegmentMapError> {
+pub fn write_segment_map(path: &Path, segments: &[MapFileSegment]) -> Result<(), SegmentMapError> {
     let format = match format_of(path) {
         Some(Format::Csv) => Format::Csv,
         Some(Format::Json) => Format::Json,
@@ -977,11 +977,11 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), SegmentMapError> {
 mod tests {
     use super::*;
 
-    fn parse(text: &str, format: SegmentMapFormat) -> Result<Vec<SegmentRecord>, SegmentMapError> {
+    fn parse(text: &str, format: SegmentMapFormat) -> Result<Vec<MapFileSegment>, SegmentMapError> {
         parse_segment_map(text, Path::new("test.x"), format, 1.0)
     }
 
-    fn problem(r: Result<Vec<SegmentRecord>, SegmentMapError>) -> (Place, Problem) {
+    fn problem(r: Result<Vec<MapFileSegment>, SegmentMapError>) -> (Place, Problem) {
         match r {
             Err(SegmentMapError::Invalid { place, problem, .. }) => (place, problem),
             other => panic!("expected an Invalid error, got {other:?}"),
@@ -1054,10 +1054,10 @@ mod tests {
     #[test]
     fn csv_ids_with_commas_quotes_and_newlines_round_trip() {
         let ids = ["plain", "a,b", "say \"door\"", "two\nlines", "x y"];
-        let recs: Vec<SegmentRecord> = ids
+        let recs: Vec<MapFileSegment> = ids
             .iter()
             .enumerate()
-            .map(|(i, id)| SegmentRecord {
+            .map(|(i, id)| MapFileSegment {
                 id: id.to_string(),
                 segment: Segment::from_coords(i as f64, 0.0, i as f64 + 1.0, 0.5),
                 label: Some(Label::Wall),
