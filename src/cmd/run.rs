@@ -389,11 +389,10 @@ pub fn run(args: Args) -> Result<ExitCode> {
             anyhow::bail!("segment map {} does not exist", s.display());
         }
         overrides.push((SEGMENT_SOURCE.into(), "--segments".into(), abs(s)));
-        overrides.push((LABEL_AGGREGATOR.into(), "--segments".into(), abs(s)));
+        overrides.push((LABEL_AGGREGATOR.into(), "--title".into(), abs(s)));
     }
     if let Some(scale) = args.scale {
         overrides.push((SEGMENT_SOURCE.into(), "--scale".into(), scale.to_string()));
-        overrides.push((LABEL_AGGREGATOR.into(), "--scale".into(), scale.to_string()));
     }
     if let Some(m) = &args.model {
         overrides.push((MAP_WORKER.into(), "--model".into(), abs(m)));

@@ -298,6 +298,7 @@ fn create_services(plan: &RunPlan, prefix: &str) -> Result<bus::ipc::RunServices
         match e.payload {
             EdgePayload::Data(PayloadType::Scans) => s.create_edge::<wire::Scans>(&e.name)?,
             EdgePayload::Data(PayloadType::Segments) => s.create_edge::<wire::Segments>(&e.name)?,
+            EdgePayload::Data(PayloadType::Names) => s.create_edge::<wire::Names>(&e.name)?,
             EdgePayload::Data(PayloadType::Features) => s.create_edge::<wire::Features>(&e.name)?,
             EdgePayload::Data(PayloadType::Partitions) => {
                 s.create_edge::<wire::Partitions>(&e.name)?

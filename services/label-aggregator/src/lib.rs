@@ -20,7 +20,7 @@ use bus::{Event, Node};
 use feature_records::Stitcher;
 use geometry::{Label, Segment};
 use serde::Serialize;
-use wire::{Labels, PlannedPartition, Plans, Scans, Segments};
+use wire::{Labels, NameDecoder, Names, PlannedPartition, Plans, Scans, Segments};
 
 use crate::live::LiveView;
 
@@ -37,9 +37,6 @@ pub struct Args {
     /// Output directory (default: the run directory).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// The segment map file the run started from, to write its original ids.
-    #[arg(long)]
-    pub segments: Option<PathBuf>,
     /// A recording whose `/ground_truth` channel (from `lintel simulate`)
     /// scores the labels: each segment takes the label of the primitive it
     /// overlaps (see `sim::ground_truth::label_segment`).
@@ -48,9 +45,6 @@ pub struct Args {
     /// Title of the map picture (default: the input's name).
     #[arg(long)]
     pub title: Option<PathBuf>,
-    /// Scale of that file (as given to the segment source).
-    #[arg(long, default_value_t = 1.0)]
-    pub scale: f64,
     /// Serve the run live on HOST:PORT with the Foxglove SDK's WebSocket
     /// server (see [`crate::live`]): the labels as partitions are
     /// classified, and the scans, poses and segments of the `scans` and
@@ -124,19 +118,13 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         true => Some(node.input::<Plans>("plans")?),
         false => None,
     };
-    // The segment ids are read while the workers run (a million-segment map
-    // takes a second to parse): at the end they are waited for, not read.
-    let ids_reader = args.segments.clone().map(|p| {
-        let scale = args.scale;
-        std::thread::spawn(move || -> Result<Vec<String>> {
-            Ok(recordings::segment_map::read_segment_map(&p, scale)
-                .with_context(|| format!("reading {}", p.display()))?
-                .segments
-                .into_iter()
-                .map(|s| s.id)
-                .collect())
-        })
-    });
+    // The names of the segments (a segment map file's ids), when the graph
+    // starts from one: they come from the segment source, while the workers run.
+    let mut names = match node.config().inputs.contains_key("names") {
+        true => Some(node.input::<Names>("names")?),
+        false => None,
+    };
+    let mut name_decoder = names.as_ref().map(|_| NameDecoder::default());
     // The live view's extra inputs (present in a `--foxglove` run).
     let mut scans = match node
         .config()
@@ -217,6 +205,26 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                 None => plans_closed = false,
             }
         }
+        let mut names_closed = true;
+        if let Some(input) = names.as_mut() {
+            match input.try_recv()? {
+                Some(Event::Input(b)) => {
+                    if let Some(d) = name_decoder.as_mut() {
+                        d.add(b.header(), b.items())
+                            .map_err(|e| anyhow::anyhow!("input `names`: {e}"))?;
+                    }
+                    progressed = true;
+                    names_closed = false;
+                }
+                Some(Event::InputClosed) => names = None,
+                Some(Event::Stop) => {
+                    node.note("interrupted", "true");
+                    interrupted = true;
+                    break;
+                }
+                None => names_closed = false,
+            }
+        }
         // The live inputs: drained as they come (their producers also feed
         // the pipeline, which must not wait on the view).
         let mut live_closed = true;
@@ -256,7 +264,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                 None => live_closed = false,
             }
         }
-        if labels_closed && plans_closed && live_closed {
+        if labels_closed && plans_closed && names_closed && live_closed {
             break;
         }
         if !progressed {
@@ -277,19 +285,15 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         }
         stitcher = s;
     }
-    let ids: Option<Vec<String>> = match ids_reader {
-        Some(h) => Some(
-            h.join()
-                .unwrap_or_else(|_| Err(anyhow::anyhow!("reading the segment ids panicked")))?,
-        ),
-        None => None,
-    };
+    let ids: Option<Vec<String>> = name_decoder.map(NameDecoder::into_names);
     let stitched = stitcher.stitch();
     let mut out = Vec::with_capacity(stitched.len());
     for (seg, pid, l) in &stitched {
         let id = ids
             .as_ref()
-            .and_then(|v| v.get(*seg as usize).cloned())
+            .and_then(|v| v.get(*seg as usize))
+            .filter(|name| !name.is_empty())
+            .cloned()
             .unwrap_or_else(|| seg.to_string());
         out.push(LabelledSegment {
             id,
@@ -344,7 +348,6 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         let title = args
             .title
             .as_ref()
-            .or(args.segments.as_ref())
             .and_then(|p| p.file_name())
             .map(|n| format!("lintel · {}", n.to_string_lossy()))
             .unwrap_or_else(|| "lintel labelled map".into());
@@ -611,8 +614,10 @@ impl stage::Stage for LabelAggregator {
     const INFO: ServiceInfo = ServiceInfo {
         name: "label-aggregator",
         // `live_scans` and `live_segments` feed the live view (`--foxglove`).
+        // `names`: the segment map file's ids (from the segment source).
         inputs: &[
             port("labels", PayloadType::Labels),
+            optional_port("names", PayloadType::Names),
             optional_port("live_scans", PayloadType::Scans),
             optional_port("live_segments", PayloadType::Segments),
         ],

@@ -1,13 +1,13 @@
 //! `segment-source`: a segment map file (radish-rm `.map`, CSV, JSON) as the
 //! graph's input, instead of a recording. Labels in the file travel along as
-//! ground truth.
+//! ground truth, and the file's ids as the segments' names.
 
 use stage::{port, Channels, PayloadType, ServiceInfo};
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use bus::Node;
-use wire::{SegmentBatchHeader, Segments, WireSegment};
+use wire::{Names, SegmentBatchHeader, Segments, WireSegment};
 
 use feature_records::convert::label_to_wire;
 
@@ -45,12 +45,21 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         stage::stopped(node)?;
         out.send(SegmentBatchHeader::default(), chunk)?;
     }
+    out.close()?;
+    // The file's ids, in segment order: the label aggregator writes them
+    // (the graph numbers segments 0..n).
+    let mut names = node.output::<Names>("names")?;
+    let ids: Vec<&str> = map.segments.iter().map(|s| s.id.as_str()).collect();
+    for (header, bytes) in wire::encode_names(&ids) {
+        stage::stopped(node)?;
+        names.send(header, &bytes)?;
+    }
+    names.close()?;
     node.count("segments", wires.len() as u64);
     node.count(
         "labelled",
         map.segments.iter().filter(|s| s.label.is_some()).count() as u64,
     );
-    out.close()?;
     Ok(())
 }
 
@@ -61,9 +70,13 @@ impl stage::Stage for SegmentSource {
     const INFO: ServiceInfo = ServiceInfo {
         name: "segment-source",
         inputs: &[],
-        outputs: &[port("segments", PayloadType::Segments)],
+        // `names`: the file's ids, for the label aggregator.
+        outputs: &[
+            port("segments", PayloadType::Segments),
+            port("names", PayloadType::Names),
+        ],
         channels: Channels::NONE,
-        summary: "reads a segment map file and publishes its segments",
+        summary: "reads a segment map file and publishes its segments and their ids",
     };
     type Args = Args;
     fn run(node: &bus::Node, args: Args) -> anyhow::Result<()> {

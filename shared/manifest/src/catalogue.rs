@@ -12,15 +12,17 @@ use std::str::FromStr;
 pub enum PayloadType {
     Scans,
     Segments,
+    Names,
     Features,
     Partitions,
     Labels,
 }
 
 impl PayloadType {
-    pub const ALL: [PayloadType; 5] = [
+    pub const ALL: [PayloadType; 6] = [
         PayloadType::Scans,
         PayloadType::Segments,
+        PayloadType::Names,
         PayloadType::Features,
         PayloadType::Partitions,
         PayloadType::Labels,
@@ -30,6 +32,7 @@ impl PayloadType {
         match self {
             PayloadType::Scans => "scans",
             PayloadType::Segments => "segments",
+            PayloadType::Names => "names",
             PayloadType::Features => "features",
             PayloadType::Partitions => "partitions",
             PayloadType::Labels => "labels",
@@ -49,7 +52,7 @@ impl FromStr for PayloadType {
         PayloadType::ALL
             .into_iter()
             .find(|p| p.as_str() == s)
-            .ok_or_else(|| format!("unknown payload type '{s}' (expected one of scans, segments, features, partitions, labels)"))
+            .ok_or_else(|| format!("unknown payload type '{s}' (expected one of scans, segments, names, features, partitions, labels)"))
     }
 }
 

@@ -98,7 +98,7 @@ fn unknown_restart_policy_and_payload_type() {
         problems(text),
         vec![
             "launch/x.toml:4:11: node 'segment-source', field 'restart': unknown variant `always`, expected `never` or `on-failure`",
-            "launch/x.toml:5:24: node 'segment-source', field 'outputs.segments': unknown variant `segmnts`, expected one of `scans`, `segments`, `features`, `partitions`, `labels`",
+            "launch/x.toml:5:24: node 'segment-source', field 'outputs.segments': unknown variant `segmnts`, expected one of `scans`, `segments`, `names`, `features`, `partitions`, `labels`",
         ]
     );
 }
@@ -156,7 +156,7 @@ fn input_from_an_unknown_output() {
     let text = format!("{SOURCE}\n[[node]]\nid = \"fb\"\nservice = \"feature-builder\"\ninputs = {{ segments = \"segment-source/segs\" }}\n");
     assert_eq!(
         problems(&text),
-        vec!["launch/x.toml:8:23: node 'fb', field 'inputs.segments': node 'segment-source' has no output 'segs' (its outputs: segments)"]
+        vec!["launch/x.toml:8:23: node 'fb', field 'inputs.segments': node 'segment-source' has no output 'segs' (its outputs: names, segments)"]
     );
 }
 

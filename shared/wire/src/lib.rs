@@ -180,6 +180,101 @@ impl Payload for Segments {
     const NAME: &'static str = "segments";
 }
 
+/// A chunk of the segments' names (the ids a segment map file gives them),
+/// in segment order: each name is its length as a little-endian `u32`, then
+/// its UTF-8 bytes ([`encode_names`], [`NameDecoder`]).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
+#[type_name("lintel::wire::NameBatchHeader")]
+pub struct NameBatchHeader {
+    pub env: Envelope,
+    /// The segment id of the chunk's first name.
+    pub first: u64,
+    /// Names in the chunk.
+    pub count: u64,
+}
+wire_header!(NameBatchHeader);
+
+pub struct Names;
+impl Payload for Names {
+    type Header = NameBatchHeader;
+    type Item = u8;
+    const NAME: &'static str = "names";
+    const MAX_BATCH: usize = 1 << 20;
+}
+
+/// The names of segments `0..names.len()` as chunks of at most
+/// [`Names::MAX_BATCH`] bytes (a longer name is a chunk of its own): each
+/// chunk's header and bytes.
+pub fn encode_names<S: AsRef<str>>(names: &[S]) -> Vec<(NameBatchHeader, Vec<u8>)> {
+    let mut chunks = Vec::new();
+    let mut bytes = Vec::new();
+    let mut header = NameBatchHeader::default();
+    for (i, name) in names.iter().enumerate() {
+        let name = name.as_ref().as_bytes();
+        if !bytes.is_empty() && bytes.len() + 4 + name.len() > Names::MAX_BATCH {
+            chunks.push((header, std::mem::take(&mut bytes)));
+            header = NameBatchHeader {
+                first: i as u64,
+                ..Default::default()
+            };
+        }
+        bytes.extend_from_slice(&(name.len() as u32).to_le_bytes());
+        bytes.extend_from_slice(name);
+        header.count += 1;
+    }
+    if !bytes.is_empty() {
+        chunks.push((header, bytes));
+    }
+    chunks
+}
+
+/// Collects [`Names`] chunks back into one name per segment id.
+#[derive(Debug, Default)]
+pub struct NameDecoder {
+    names: Vec<String>,
+}
+
+impl NameDecoder {
+    /// Adds one chunk. Fails, naming the problem, on a chunk that does not
+    /// hold what its header says.
+    pub fn add(&mut self, header: &NameBatchHeader, bytes: &[u8]) -> Result<(), String> {
+        let mut rest = bytes;
+        let mut names = Vec::with_capacity(header.count as usize);
+        while !rest.is_empty() {
+            let (len, tail) = rest
+                .split_first_chunk::<4>()
+                .ok_or("a name's length is cut short")?;
+            let len = u32::from_le_bytes(*len) as usize;
+            let name = tail.get(..len).ok_or("a name is cut short")?;
+            let name =
+                std::str::from_utf8(name).map_err(|e| format!("a name is not UTF-8: {e}"))?;
+            names.push(name.to_string());
+            rest = &tail[len..];
+        }
+        if names.len() as u64 != header.count {
+            return Err(format!(
+                "the chunk holds {} names, its header says {}",
+                names.len(),
+                header.count
+            ));
+        }
+        let first = header.first as usize;
+        if self.names.len() < first + names.len() {
+            self.names.resize(first + names.len(), String::new());
+        }
+        for (k, name) in names.into_iter().enumerate() {
+            self.names[first + k] = name;
+        }
+        Ok(())
+    }
+
+    /// The name of each segment id (empty where none came).
+    pub fn into_names(self) -> Vec<String> {
+        self.names
+    }
+}
+
 /// Tags of [`FeatureRecord`].
 pub mod record_tag {
     /// A segment with its geometry and scalar features.
@@ -493,6 +588,35 @@ impl Checksum {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn names_come_back_whole_across_chunks() {
+        // Long enough for several chunks; names a CSV quotes, empty and unicode.
+        let mut names: Vec<String> = (0..300_000).map(|i| format!("L{}_{i}", i % 7)).collect();
+        names[3] = "a, \"quoted\"\nname".into();
+        names[4] = String::new();
+        names[5] = "Tür".into();
+        let chunks = encode_names(&names);
+        assert!(chunks.len() > 1, "{} chunk(s)", chunks.len());
+        assert!(chunks.iter().all(|(_, b)| b.len() <= Names::MAX_BATCH));
+        let mut decoder = NameDecoder::default();
+        // In any order: each chunk says where it starts.
+        for (h, b) in chunks.iter().rev() {
+            decoder.add(h, b).unwrap();
+        }
+        assert_eq!(decoder.into_names(), names);
+        let (h, b) = &chunks[0];
+        let mut d = NameDecoder::default();
+        assert!(
+            d.add(h, &b[..b.len() - 1]).is_err(),
+            "a cut chunk is refused"
+        );
+        let wrong = NameBatchHeader {
+            count: h.count + 1,
+            ..*h
+        };
+        assert!(d.add(&wrong, b).unwrap_err().contains("header says"));
+    }
 
     #[test]
     fn checksum_sees_every_change() {

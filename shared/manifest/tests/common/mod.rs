@@ -21,9 +21,12 @@ pub const LINTEL: Catalogue = Catalogue(&[
     ServiceInfo {
         name: "segment-source",
         inputs: &[],
-        outputs: &[port("segments", PayloadType::Segments)],
+        outputs: &[
+            port("segments", PayloadType::Segments),
+            port("names", PayloadType::Names),
+        ],
         channels: Channels::NONE,
-        summary: "reads a segment map file and publishes its segments",
+        summary: "reads a segment map file and publishes its segments and their ids",
     },
     ServiceInfo {
         name: "segmenter",
@@ -67,6 +70,7 @@ pub const LINTEL: Catalogue = Catalogue(&[
         name: "label-aggregator",
         inputs: &[
             port("labels", PayloadType::Labels),
+            optional_port("names", PayloadType::Names),
             optional_port("live_scans", PayloadType::Scans),
             optional_port("live_segments", PayloadType::Segments),
         ],
