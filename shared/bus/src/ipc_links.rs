@@ -19,6 +19,35 @@ use crate::ipc::{self as shm, IpcNode};
 use crate::transport::{Batch, Filled, Loan, NodeLink, RecvLink, SendLink};
 use crate::{ipc_err, signal, BusError};
 
+/// The publish-subscribe service of edge `service` (the launcher created it).
+fn edge<P: Payload>(
+    node: &IpcNode,
+    port: &str,
+    service: &str,
+) -> Result<publish_subscribe::PortFactory<ipc::Service, [P::Item], P::Header>, BusError> {
+    node.node
+        .service_builder(&shm::service_name(&shm::edge_service(service))?)
+        .publish_subscribe::<[P::Item]>()
+        .user_header::<P::Header>()
+        .open()
+        .map_err(|e| BusError::Port {
+            port: port.into(),
+            problem: format!("opening '{service}': {e:?}"),
+        })
+}
+
+/// The event service on which edge `service`'s subscribers acknowledge hellos.
+fn acks(
+    node: &IpcNode,
+    service: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, BusError> {
+    node.node
+        .service_builder(&shm::service_name(&shm::ack_service(service))?)
+        .event()
+        .open()
+        .map_err(ipc_err)
+}
+
 impl NodeLink for IpcNode {
     fn wait(&self, timeout: Duration) -> Result<(), BusError> {
         IpcNode::wait(self, timeout)
@@ -50,16 +79,7 @@ impl<P: Payload> IpcSender<P> {
         wake: &str,
         backpressure_timeout: Duration,
     ) -> Result<IpcSender<P>, BusError> {
-        let factory = node
-            .node
-            .service_builder(&shm::service_name(&shm::edge_service(service))?)
-            .publish_subscribe::<[P::Item]>()
-            .user_header::<P::Header>()
-            .open()
-            .map_err(|e| BusError::Port {
-                port: port.into(),
-                problem: format!("opening '{service}': {e:?}"),
-            })?;
+        let factory = edge::<P>(node, port, service)?;
         let publisher = factory
             .publisher_builder()
             // Sized for the largest batch up front: a segment that grows
@@ -80,12 +100,7 @@ impl<P: Payload> IpcSender<P> {
             })
             .create()
             .map_err(ipc_err)?;
-        let ack = node
-            .node
-            .service_builder(&shm::service_name(&shm::ack_service(service))?)
-            .event()
-            .open()
-            .map_err(ipc_err)?
+        let ack = acks(node, service)?
             .listener_builder()
             .create()
             .map_err(ipc_err)?;
@@ -166,28 +181,14 @@ impl<P: Payload> IpcReceiver<P> {
         port: &str,
         service: &str,
     ) -> Result<IpcReceiver<P>, BusError> {
-        let sub = node
-            .node
-            .service_builder(&shm::service_name(&shm::edge_service(service))?)
-            .publish_subscribe::<[P::Item]>()
-            .user_header::<P::Header>()
-            .open()
-            .map_err(|e| BusError::Port {
-                port: port.into(),
-                problem: format!("opening '{service}': {e:?}"),
-            })?
+        let sub = edge::<P>(node, port, service)?
             .subscriber_builder()
             .buffer_size(shm::SUBSCRIBER_BUFFER)
             .create()
             .map_err(ipc_err)?;
         // Receive once right away: iceoryx2 connects a subscriber on receive.
         let _ = sub.receive();
-        let ack = node
-            .node
-            .service_builder(&shm::service_name(&shm::ack_service(service))?)
-            .event()
-            .open()
-            .map_err(ipc_err)?
+        let ack = acks(node, service)?
             .notifier_builder()
             .create()
             .map_err(ipc_err)?;
