@@ -52,6 +52,8 @@ enum Command {
     Bench(cmd::bench::Args),
     /// Score lintel's labels against ground truth (leave-one-map-out on labelled maps)
     Eval(cmd::eval::Args),
+    /// Map workers on this host for a run on another (`lintel run --listen`), over Zenoh.
+    Worker(cmd::worker::Args),
 }
 
 /// Environment variable overriding the file-creation mask (octal, e.g. `022`).
@@ -84,6 +86,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Run(a) => cmd::run::run(a),
         Command::Validate(a) => cmd::validate::run(a),
+        Command::Worker(a) => cmd::worker::run(a),
         Command::Graph(a) => cmd::graph::run(a),
         Command::Logs(a) => cmd::logs::run(a),
         Command::Clean(a) => cmd::clean::run(a),

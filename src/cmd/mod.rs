@@ -21,3 +21,4 @@ pub mod simulate;
 pub mod solve;
 pub mod train;
 pub mod validate;
+pub mod worker;

@@ -87,6 +87,19 @@ fn add_output(
     out.wake.push(consumer.to_string());
 }
 
+/// The node that answers an answered output (the map workers, which answer
+/// the partitioner), as the catalogue declares it.
+pub fn answering_node(m: &Manifest) -> Option<String> {
+    m.edges().into_iter().find_map(|e| {
+        let answered = m
+            .node(&e.from)
+            .and_then(NodeSpec::service)
+            .and_then(|s| m.catalogue.service(s))
+            .and_then(|info| info.channels.answered)?;
+        (answered.output == e.output).then(|| e.to.clone())
+    })
+}
+
 pub fn plan_run(m: &Manifest, s: &PlanSettings) -> Result<RunPlan> {
     let instances = m.expand_replicas(s.cores);
     let replicas_of = |id: &str| instances.iter().filter(|i| i.node_id == id).count();

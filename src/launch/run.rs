@@ -25,6 +25,74 @@ pub struct RunOptions {
     pub overrides: Vec<(String, String, String)>,
     /// Show a progress bar from the scan reader's progress lines.
     pub progress: bool,
+    /// Take map workers from other hosts (`--listen`).
+    pub remote: Option<RemoteOptions>,
+}
+
+/// Map workers on other hosts: where the run listens, and how many slots
+/// (map-worker replicas the gateway serves) it has for them.
+#[derive(Debug, Clone)]
+pub struct RemoteOptions {
+    pub listen: String,
+    pub slots: usize,
+}
+
+/// Which replicas of which node the gateway serves.
+#[derive(Debug, Clone)]
+pub struct SlotPlan {
+    pub node_id: String,
+    /// Replicas below this are local processes.
+    pub local: usize,
+    pub listen: String,
+}
+
+impl SlotPlan {
+    fn is_slot(&self, inst: &InstancePlan) -> bool {
+        inst.node_id == self.node_id && inst.config.replica as usize >= self.local
+    }
+}
+
+/// The manifest with `slots` more replicas of the node that answers the
+/// partitioner (the map workers), which the gateway serves.
+fn with_remote_slots(
+    manifest: &Manifest,
+    r: &RemoteOptions,
+    cores: usize,
+) -> Result<(Manifest, SlotPlan)> {
+    remote::check_endpoint(&r.listen).context("--listen")?;
+    if r.slots == 0 {
+        bail!("--remote-slots must be at least 1 with --listen");
+    }
+    let node_id = super::plan::answering_node(manifest).ok_or_else(|| {
+        anyhow!(
+            "{}: no node answers an answered output (the map workers), so there is nothing for remote workers to do",
+            manifest.file.display()
+        )
+    })?;
+    let mut m = manifest.clone();
+    let node = m
+        .nodes
+        .iter_mut()
+        .find(|n| n.id == node_id)
+        .expect("the answering node is in the manifest");
+    let local = node.replicas.count(cores);
+    let total = local + r.slots;
+    if total > manifest::MAX_REPLICAS as usize {
+        bail!(
+            "{local} local and {} remote workers is more than the bus allows: at most {} replicas of node '{node_id}'",
+            r.slots,
+            manifest::MAX_REPLICAS
+        );
+    }
+    node.replicas = manifest::Replicas::Count(total as u32);
+    Ok((
+        m,
+        SlotPlan {
+            node_id,
+            local,
+            listen: r.listen.clone(),
+        },
+    ))
 }
 
 pub struct RunResult {
@@ -207,6 +275,18 @@ fn apply_overrides(plan: &mut RunPlan, opts: &RunOptions, manifest_dir: &Path) {
 }
 
 pub fn run_graph(manifest: &Manifest, opts: &RunOptions) -> Result<RunResult> {
+    let with_slots;
+    let (manifest, slots) = match &opts.remote {
+        None => (manifest, None),
+        Some(_) if opts.in_process => {
+            bail!("--listen takes workers from other hosts into a run of processes: it cannot be combined with --in-process")
+        }
+        Some(r) => {
+            let (m, sp) = with_remote_slots(manifest, r, opts.cores)?;
+            with_slots = m;
+            (&with_slots, Some(sp))
+        }
+    };
     if !opts.in_process {
         few_malloc_arenas();
     }
@@ -275,7 +355,7 @@ pub fn run_graph(manifest: &Manifest, opts: &RunOptions) -> Result<RunResult> {
         Ok(result)
     } else {
         clean_stale_runs(false);
-        let result = run_processes(manifest, &plan, opts, &run_dir, &prefix);
+        let result = run_processes(manifest, &plan, opts, &run_dir, &prefix, slots.as_ref());
         // Every child is gone now: nothing of the run may stay in shared memory.
         bus::ipc::remove_run_files(&prefix);
         let result = result?;
@@ -350,6 +430,7 @@ fn run_processes(
     opts: &RunOptions,
     run_dir: &Path,
     prefix: &str,
+    slots: Option<&SlotPlan>,
 ) -> Result<RunResult> {
     let exe_dir = std::env::current_exe()
         .context("locating the lintel executable")?
@@ -359,8 +440,15 @@ fn run_processes(
     // Resolve every binary before starting anything: a missing one is an error, not a half-started graph.
     let allowed = super::supervisor::allowed_cpus();
     let mut specs = Vec::new();
+    let mut slot_configs = Vec::new();
     for inst in &plan.instances {
         let node = manifest.node(&inst.node_id).expect("planned node exists");
+        if let Some(sp) = slots.filter(|sp| sp.is_slot(inst)) {
+            // Served by the gateway, not a process of its own.
+            let _ = sp;
+            slot_configs.push(inst.config.clone());
+            continue;
+        }
         // A CPU this machine (or this launcher's own CPU set) lacks: refused
         // before anything starts, with where the manifest says it.
         if let Some(&c) = node.cpus.iter().find(|c| !allowed.contains(c)) {
@@ -405,6 +493,9 @@ fn run_processes(
             critical: inst.critical,
             cpus: node.cpus.clone(),
         });
+    }
+    if let Some(sp) = slots {
+        specs.push(gateway_spec(plan, sp, &slot_configs, &exe_dir)?);
     }
     // Before the shared memory exists: a signal from now on is a stop that
     // removes it, never the default action that leaves it behind.
@@ -572,6 +663,22 @@ fn run_processes(
         p.finish_and_clear();
     }
     drop(services);
+    if let Some(sp) = slots {
+        // The slots lived and ended with the gateway.
+        if let Some(g) = outcomes.get(GATEWAY_INSTANCE) {
+            let (status, restarts, wall) = (g.status.clone(), g.restarts, g.wall);
+            for inst in plan.instances.iter().filter(|i| sp.is_slot(i)) {
+                outcomes.insert(
+                    inst.config.instance_id.clone(),
+                    NodeOutcome {
+                        status: status.clone(),
+                        restarts,
+                        wall,
+                    },
+                );
+            }
+        }
+    }
     let stats = read_stats(plan, run_dir);
     let mut report = report(plan, &stats, &outcomes, !interrupted);
     if memory.peak_kib > 0 {
@@ -604,6 +711,70 @@ fn run_processes(
         report,
         failed,
         interrupted,
+    })
+}
+
+/// The gateway's instance id in logs and the summary.
+pub const GATEWAY_INSTANCE: &str = "remote-gateway";
+
+/// The gateway process: the slots' configurations, the endpoint, and the
+/// model and solver width the local workers have (sent to remote workers).
+fn gateway_spec(
+    plan: &RunPlan,
+    sp: &SlotPlan,
+    slot_configs: &[bus::NodeConfig],
+    exe_dir: &Path,
+) -> Result<ChildSpec> {
+    let program = exe_dir.join(format!("remote-gateway{}", std::env::consts::EXE_SUFFIX));
+    if !program.is_file() {
+        bail!(
+            "--listen needs the remote-gateway binary beside lintel, at {} (cargo build --release --workspace)",
+            program.display()
+        );
+    }
+    let worker = plan
+        .instances
+        .iter()
+        .find(|i| i.node_id == sp.node_id)
+        .expect("the slots' node has instances");
+    let arg_of = |flag: &str| {
+        worker
+            .args
+            .iter()
+            .position(|a| a == flag)
+            .and_then(|i| worker.args.get(i + 1))
+            .cloned()
+    };
+    let model = arg_of("--model").ok_or_else(|| {
+        anyhow!(
+            "node '{}' has no --model to send to remote workers",
+            sp.node_id
+        )
+    })?;
+    let mut args = vec![
+        "--listen".to_string(),
+        sp.listen.clone(),
+        "--model".into(),
+        model,
+    ];
+    if let Some(w) = arg_of("--max-width") {
+        args.extend(["--max-width".to_string(), w]);
+    }
+    let mut env = BTreeMap::new();
+    env.insert(
+        remote_gateway::SLOT_CONFIGS_ENV.to_string(),
+        serde_json::to_string(slot_configs).expect("node configs serialise"),
+    );
+    Ok(ChildSpec {
+        instance_id: GATEWAY_INSTANCE.into(),
+        program,
+        args,
+        env,
+        restart: Restart::Never,
+        // It ends when the slots' streams do; a gateway that fails stops
+        // the run as any failed node does.
+        critical: false,
+        cpus: Vec::new(),
     })
 }
 

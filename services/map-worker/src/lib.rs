@@ -8,10 +8,9 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use bus::{Event, Node};
 use inference::SolveOptions;
-use wire::{Acks, LabelBatchHeader, Labels, Partitions, WireLabel, WorkAck};
+use wire::{Acks, Labels, Partitions, WorkAck};
 
-use feature_records::codec::decode;
-use labelling::classify::{classify, partition_labels};
+use labelling::classify::label_partition;
 
 pub use feature_records::READY;
 
@@ -92,31 +91,15 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
             ..Default::default()
         }],
     )?;
-    let mut labels: Vec<WireLabel> = Vec::new();
     loop {
         match input.recv()? {
             Event::Input(b) => {
                 let h = *b.header();
-                let decoded = decode(b.items());
-                let geometry = decoded.geometry();
-                let c =
-                    classify(&onto, &geometry, &decoded.features, &opts).with_context(|| {
-                        format!("partition {} ({} segments)", h.partition, geometry.len())
-                    })?;
+                let (header, labels, counts) = label_partition(&onto, &opts, &h, b.items())?;
+                drop(b);
                 if args.delay_ms > 0 {
                     std::thread::sleep(std::time::Duration::from_millis(args.delay_ms));
                 }
-                labels.clear();
-                labels.extend(partition_labels(&decoded, &c));
-                let header = LabelBatchHeader {
-                    partition: h.partition,
-                    revision: h.revision,
-                    method: c.method,
-                    log_prob: c.log_prob,
-                    solve_ns: c.solve_ns,
-                    ground_ns: c.ground_ns,
-                    ..Default::default()
-                };
                 out.send(header, &labels)?;
                 // Ack after the labels are out: an unacked partition is re-sent if this worker dies.
                 acks.send(
@@ -130,13 +113,13 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                     }],
                 )?;
                 node.count("partitions", 1);
+                node.count("segments", counts.core_segments);
+                node.count("solve_ns", header.solve_ns);
+                node.count("ground_ns", header.ground_ns);
                 node.count(
-                    "segments",
-                    decoded.segments.iter().filter(|s| s.core).count() as u64,
+                    ["exact", "approximate", "credal"][header.method as usize],
+                    1,
                 );
-                node.count("solve_ns", c.solve_ns);
-                node.count("ground_ns", c.ground_ns);
-                node.count(["exact", "approximate", "credal"][c.method as usize], 1);
             }
             Event::InputClosed => break,
             Event::Stop => return Err(bus::BusError::Stopped.into()),

@@ -79,6 +79,11 @@ struct Worker {
     suspect_since: Option<Instant>,
     /// Reported as stalled (the incarnation reported).
     reported: bool,
+    /// A slot with no worker behind it now (`ack_flag::AWAY`): given nothing.
+    away: bool,
+    /// Reached through the run's gateway (`ack_flag::REMOTE`): the launcher
+    /// cannot restart it, so it is never reported as stalled.
+    remote: bool,
 }
 
 /// What a greeting means.
@@ -149,7 +154,28 @@ impl Dispatcher {
     /// old incarnation held that no other worker holds are returned, oldest
     /// first, to be sent again.
     pub fn greet(&mut self, w: usize, pid: u32, now: Instant) -> (Greeting, Vec<Queued>) {
-        self.first_greeting.get_or_insert(now);
+        self.greet_with(w, pid, 0, now)
+    }
+
+    /// [`Dispatcher::greet`], with the greeting's [`wire::ack_flag`]s: an
+    /// away slot is healthy and gets nothing; a remote worker's silence
+    /// hands its partitions to the others but is never reported.
+    pub fn greet_with(
+        &mut self,
+        w: usize,
+        pid: u32,
+        flags: u32,
+        now: Instant,
+    ) -> (Greeting, Vec<Queued>) {
+        {
+            let wk = &mut self.workers[w];
+            wk.away = flags & wire::ack_flag::AWAY != 0;
+            wk.remote = flags & wire::ack_flag::REMOTE != 0;
+        }
+        // An empty slot says nothing of when the workers started.
+        if flags & wire::ack_flag::AWAY == 0 {
+            self.first_greeting.get_or_insert(now);
+        }
         let previous = self.workers[w].incarnation.replace(pid);
         let kind = match previous {
             None => Greeting::First,
@@ -234,7 +260,7 @@ impl Dispatcher {
     /// A worker may get new work: it greeted and is not suspect.
     fn available(&self, w: usize) -> bool {
         let wk = &self.workers[w];
-        wk.incarnation.is_some() && wk.suspect_since.is_none() && !wk.reported
+        wk.incarnation.is_some() && !wk.away && wk.suspect_since.is_none() && !wk.reported
     }
 
     /// The available worker with the fewest unanswered partitions (lowest
@@ -256,8 +282,13 @@ impl Dispatcher {
 
     /// Every worker greeted and none is suspect: closing the stream will
     /// reach each of them.
+    /// An away or remote slot is served by the run's gateway, which is
+    /// there to hear the end whatever became of the remote worker.
     pub fn all_healthy(&self) -> bool {
-        (0..self.workers.len()).all(|w| self.available(w))
+        (0..self.workers.len()).all(|w| {
+            let wk = &self.workers[w];
+            self.available(w) || (wk.incarnation.is_some() && (wk.away || wk.remote))
+        })
     }
 
     pub fn sent(&mut self, w: usize, queued: Queued, now: Instant) {
@@ -323,6 +354,12 @@ impl Dispatcher {
                     && silent > self.deadlines.stall
                 {
                     let pid = wk.incarnation;
+                    if wk.remote {
+                        // Nobody here can restart it: it stays without work
+                        // until it answers, or its gateway says it is gone.
+                        self.workers[w].reported = true;
+                        continue;
+                    }
                     self.workers[w].reported = true;
                     self.stalled_reported += 1;
                     stalled.push(Stalled {
@@ -560,5 +597,60 @@ mod tests {
         assert!(d.check(ms(t, 450)).0.is_empty());
         assert_eq!(d.answer(0, 2, ms(t, 200)), Answer::First);
         assert!(d.check(ms(t, 10_000)).0.is_empty(), "idle is not stalled");
+    }
+
+    #[test]
+    fn an_away_slot_is_healthy_and_gets_nothing_until_a_worker_takes_it() {
+        let t = Instant::now();
+        let mut d = Dispatcher::new(2, deadlines());
+        d.greet(0, 10, t);
+        d.greet_with(1, 900, wire::ack_flag::AWAY, t);
+        assert!(d.all_healthy(), "the end of stream may go to an empty slot");
+        d.sent(0, part(1, 10), t);
+        assert_eq!(
+            d.least_loaded(),
+            Some(0),
+            "the busy local worker, not the empty slot"
+        );
+        let (kind, lost) = d.greet_with(1, 901, wire::ack_flag::REMOTE, ms(t, 10));
+        assert_eq!(kind, Greeting::Restarted);
+        assert!(lost.is_empty());
+        assert_eq!(d.least_loaded(), Some(1), "a remote worker took the slot");
+    }
+
+    #[test]
+    fn an_away_slot_does_not_start_the_greeting_clock() {
+        let t = Instant::now();
+        let mut d = Dispatcher::new(2, deadlines());
+        d.greet_with(1, 900, wire::ack_flag::AWAY, t);
+        assert!(d.check(ms(t, 60_000)).1.is_empty());
+    }
+
+    #[test]
+    fn a_silent_remote_worker_loses_its_partitions_but_is_never_reported() {
+        let t = Instant::now();
+        let mut d = Dispatcher::new(2, deadlines());
+        d.greet(0, 10, t);
+        d.greet_with(1, 901, wire::ack_flag::REMOTE, t);
+        d.sent(1, part(7, 100), t);
+        let (redo, stalled) = d.check(ms(t, 5100));
+        assert_eq!(
+            redo.len(),
+            1,
+            "past the first deadline it goes to another worker"
+        );
+        assert!(stalled.is_empty());
+        let (_, stalled) = d.check(ms(t, 60_000));
+        assert!(
+            stalled.is_empty(),
+            "the launcher cannot restart a remote host"
+        );
+        assert_eq!(d.least_loaded(), Some(0));
+        assert!(d.all_healthy(), "its gateway slot still hears the end");
+        // The gateway says it is gone: what it held is lost with it.
+        d.sent(0, part(7, 100), ms(t, 5100));
+        let (kind, lost) = d.greet_with(1, 902, wire::ack_flag::AWAY, ms(t, 60_000));
+        assert_eq!(kind, Greeting::Restarted);
+        assert!(lost.is_empty(), "partition 7 is held by worker 0 now");
     }
 }

@@ -149,15 +149,15 @@ fn finish_workers(
     loop {
         match acks.try_recv()? {
             Some(Event::Input(b)) => {
-                let greeted: Vec<(usize, u32)> = b
+                let greeted: Vec<(usize, u32, u32)> = b
                     .items()
                     .iter()
                     .filter(|a| a.partition == READY && (a.worker as usize) < d.workers())
-                    .map(|a| (a.worker as usize, a.incarnation))
+                    .map(|a| (a.worker as usize, a.incarnation, a.flags))
                     .collect();
                 drop(b);
-                for (w, pid) in greeted {
-                    let (kind, _) = d.greet(w, pid, Instant::now());
+                for (w, pid, flags) in greeted {
+                    let (kind, _) = d.greet_with(w, pid, flags, Instant::now());
                     if kind != Greeting::Again {
                         eprintln!("partitioner: worker {w} greeted after the end: ending its stream again");
                         out.end_again(w)?;
@@ -274,12 +274,19 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                         }
                         if a.partition == READY {
                             greeted.push(w);
-                            let (kind, mut lost) = d.greet(w, a.incarnation, now);
+                            let (kind, mut lost) = d.greet_with(w, a.incarnation, a.flags, now);
                             // What a deadline already queued again goes out once.
                             lost.retain(|l| !queue.iter().any(|q| q.0 == l.0));
                             if kind == Greeting::Restarted {
+                                let what = if a.flags & wire::ack_flag::AWAY != 0 {
+                                    "is empty: its remote worker left"
+                                } else if a.flags & wire::ack_flag::REMOTE != 0 {
+                                    "has a new remote worker"
+                                } else {
+                                    "restarted"
+                                };
                                 eprintln!(
-                                    "partitioner: worker {w} restarted; re-sending {} of its partitions",
+                                    "partitioner: worker {w} {what}; re-sending {} of its partitions",
                                     lost.len()
                                 );
                                 out.reconnect(w);

@@ -242,6 +242,53 @@ pub fn classify_with(
     })
 }
 
+/// One partition as a map worker answers it: its records decoded, the
+/// model grounded over them and solved, and the labels batch to send back
+/// (the header carries the partition, its revision and the solve's figures).
+pub fn label_partition(
+    onto: &Ontology,
+    opts: &SolveOptions,
+    header: &wire::PartitionHeader,
+    records: &[wire::FeatureRecord],
+) -> Result<(
+    wire::LabelBatchHeader,
+    Vec<wire::WireLabel>,
+    PartitionCounts,
+)> {
+    let decoded = feature_records::codec::decode(records);
+    let geometry = decoded.geometry();
+    let c = classify(onto, &geometry, &decoded.features, opts).with_context(|| {
+        format!(
+            "partition {:016x} ({} segments)",
+            header.partition,
+            geometry.len()
+        )
+    })?;
+    let labels = partition_labels(&decoded, &c);
+    let out = wire::LabelBatchHeader {
+        partition: header.partition,
+        revision: header.revision,
+        method: c.method,
+        log_prob: c.log_prob,
+        solve_ns: c.solve_ns,
+        ground_ns: c.ground_ns,
+        ..Default::default()
+    };
+    let counts = PartitionCounts {
+        core_segments: decoded.segments.iter().filter(|s| s.core).count() as u64,
+        segments: geometry.len(),
+    };
+    Ok((out, labels, counts))
+}
+
+/// What a worker counts of a partition it labelled.
+#[derive(Debug, Clone, Copy)]
+pub struct PartitionCounts {
+    pub core_segments: u64,
+    /// Core and halo.
+    pub segments: usize,
+}
+
 /// The wire labels of one classified partition: every core and halo segment,
 /// the halo flagged so the aggregator prefers a core answer.
 pub fn partition_labels(

@@ -27,7 +27,17 @@ pub enum EnvelopeKind {
 
 /// The stream-protocol prefix of every header.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::NoUninit)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    Eq,
+    ZeroCopySend,
+    bytemuck::NoUninit,
+    bytemuck::AnyBitPattern,
+)]
 #[type_name("lintel::wire::Envelope")]
 pub struct Envelope {
     /// An [`EnvelopeKind`] as `u32`.
@@ -298,7 +308,16 @@ pub mod record_flag {
 /// corridor, in one fixed-size layout so that a batch is one flat slice.
 /// Written and read through the typed records of [`records`].
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    ZeroCopySend,
+    bytemuck::NoUninit,
+    bytemuck::AnyBitPattern,
+)]
 #[type_name("lintel::wire::FeatureRecord")]
 pub struct FeatureRecord {
     /// A [`record_tag`].
@@ -345,7 +364,16 @@ impl Payload for Features {
 /// One partition to classify: its core and halo segments with the relations
 /// among them.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    ZeroCopySend,
+    bytemuck::NoUninit,
+    bytemuck::AnyBitPattern,
+)]
 #[type_name("lintel::wire::PartitionHeader")]
 pub struct PartitionHeader {
     pub env: Envelope,
@@ -369,7 +397,16 @@ impl Payload for Partitions {
 
 /// The label of one segment as a worker decided it.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    ZeroCopySend,
+    bytemuck::NoUninit,
+    bytemuck::AnyBitPattern,
+)]
 #[type_name("lintel::wire::WireLabel")]
 pub struct WireLabel {
     pub segment: u64,
@@ -393,7 +430,16 @@ pub struct WireLabel {
 }
 
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::NoUninit)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    ZeroCopySend,
+    bytemuck::NoUninit,
+    bytemuck::AnyBitPattern,
+)]
 #[type_name("lintel::wire::LabelBatchHeader")]
 pub struct LabelBatchHeader {
     pub env: Envelope,
@@ -436,8 +482,21 @@ pub struct WorkAck {
     /// The worker process's id, in every ack: a new one in a greeting
     /// means the worker was restarted and lost what it held.
     pub incarnation: u32,
-    /// Zero (keeps the struct free of padding).
-    pub reserved: u32,
+    /// [`ack_flag`]s of a greeting (zero in an answer); also keeps the
+    /// struct free of padding.
+    pub flags: u32,
+}
+
+/// What a greeting ([`WorkAck`] with the `READY` partition) says of its slot.
+pub mod ack_flag {
+    /// A slot with no worker behind it now (a remote slot no remote worker
+    /// holds): healthy, and given nothing.
+    pub const AWAY: u32 = 1;
+    /// A worker on another host, reached through the run's gateway: the
+    /// launcher cannot restart it, so a silent one is never reported as
+    /// stalled; its partitions go to the others, and the gateway says when
+    /// it is gone.
+    pub const REMOTE: u32 = 2;
 }
 
 pub struct Acks;

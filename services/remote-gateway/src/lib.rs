@@ -1,0 +1,414 @@
+//! `remote-gateway`: the run's door to map workers on other hosts.
+//!
+//! The launcher plans `--remote-slots` more replicas of the map-worker node
+//! than it starts; this one process serves all of them, each a node of the
+//! graph with the replica's own ports (`LINTEL_SLOT_CONFIGS`). To the
+//! partitioner and the label aggregator a slot is a map worker like the
+//! others. Behind it is at most one remote `lintel worker` at a time,
+//! reached over Zenoh (the conversation is in the `remote` crate):
+//!
+//! - an empty slot greets the partitioner as *away* (`ack_flag::AWAY`):
+//!   healthy, given nothing;
+//! - a remote worker whose liveliness token appears takes a free slot, which
+//!   greets again as a *remote* worker (`ack_flag::REMOTE`, a new
+//!   incarnation): the partitioner sends it work;
+//! - each partition goes to the worker as a frame; its labels come back,
+//!   are checked against what the slot sent, and go to the aggregator with
+//!   the ack, as a local worker's would;
+//! - when the token disappears the slot greets as away again, with a new
+//!   incarnation: the partitioner re-sends what it held to the others;
+//! - at the end of the stream the slot tells its worker, and closes.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use bus::{Event, Input, Node, NodeConfig, Output};
+use clap::Parser;
+use remote::{keys, LabelFrame, ModelOffer, PartitionFrame};
+use wire::{ack_flag, Acks, Labels, Partitions, WorkAck};
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+use zenoh::Wait;
+
+/// The slots' node configurations, as a JSON array (set by the launcher).
+pub const SLOT_CONFIGS_ENV: &str = "LINTEL_SLOT_CONFIGS";
+
+/// The greeting's partition (as a map worker's).
+const READY: u64 = u64::MAX;
+
+#[derive(Parser, Debug, Clone)]
+#[command(
+    name = "remote-gateway",
+    about = "Serve a run's remote map-worker slots over Zenoh"
+)]
+pub struct Args {
+    /// The Zenoh endpoint remote workers connect to (`tcp/HOST:PORT`).
+    #[arg(long)]
+    pub listen: String,
+    /// The CRALC model the run's workers label with; sent to each remote
+    /// worker when it joins, with its checksum.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// The local workers' `--max-width`, sent along.
+    #[arg(long, default_value_t = 18)]
+    pub max_width: usize,
+}
+
+/// The remote worker holding a slot.
+struct Holder {
+    id: u64,
+    /// The slot's incarnation while this worker holds it: frames carry it,
+    /// so labels meant for an earlier holder are recognised.
+    binding: u32,
+    /// Sent and not answered, in order: partition, revision, segments.
+    pending: VecDeque<(u64, u32, usize)>,
+}
+
+struct Slot {
+    node: Node,
+    replica: u32,
+    input: Input<Partitions>,
+    labels: Output<Labels>,
+    acks: Output<Acks>,
+    holder: Option<Holder>,
+    closed: bool,
+}
+
+impl Slot {
+    fn greet(&mut self, incarnation: u32, flags: u32) -> Result<()> {
+        self.acks.send(
+            Default::default(),
+            &[WorkAck {
+                worker: self.replica,
+                partition: READY,
+                incarnation,
+                flags,
+                ..Default::default()
+            }],
+        )?;
+        Ok(())
+    }
+}
+
+/// Distinct incarnations for every greeting of this gateway's slots.
+struct Incarnations(u32);
+
+impl Incarnations {
+    fn next(&mut self) -> u32 {
+        self.0 = self.0.wrapping_add(1);
+        self.0
+    }
+}
+
+pub fn main() -> ExitCode {
+    let args = match Args::try_parse() {
+        Ok(a) => a,
+        Err(e) => {
+            let _ = e.print();
+            return ExitCode::from(e.exit_code() as u8);
+        }
+    };
+    match run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            if matches!(
+                e.downcast_ref::<bus::BusError>(),
+                Some(bus::BusError::Stopped)
+            ) {
+                eprintln!("remote-gateway: stopped");
+                return ExitCode::SUCCESS;
+            }
+            eprintln!("remote-gateway: error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn read_offer(args: &Args) -> Result<ModelOffer> {
+    let text = std::fs::read_to_string(&args.model)
+        .with_context(|| format!("reading the model {}", args.model.display()))?;
+    let name = args.model.display().to_string();
+    // The remote side gets one file: check it stands alone, as it will be read there.
+    cralc::parse_ontology(&text, &name).map_err(|e| {
+        anyhow::anyhow!("{e}\n(a remote worker gets the model as one file: includes are not sent)")
+    })?;
+    Ok(ModelOffer::new(&name, text, args.max_width))
+}
+
+pub fn run(args: Args) -> Result<()> {
+    bus::signal::install_stop_handlers();
+    let offer = read_offer(&args)?.to_bytes();
+    let raw = std::env::var(SLOT_CONFIGS_ENV).with_context(|| {
+        format!("{SLOT_CONFIGS_ENV} is not set: this service is started by `lintel run --listen`")
+    })?;
+    let configs: Vec<NodeConfig> =
+        serde_json::from_str(&raw).with_context(|| format!("{SLOT_CONFIGS_ENV} is not valid"))?;
+    if configs.is_empty() {
+        bail!("{SLOT_CONFIGS_ENV} lists no slot");
+    }
+    let config = remote::session_config(remote::Role::Listen, &args.listen)?;
+    let session = zenoh::open(config)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .with_context(|| format!("listening on {}", args.listen))?;
+    let zerr = |e: zenoh::Error| anyhow::anyhow!("zenoh: {e}");
+    let _gateway_token = session
+        .liveliness()
+        .declare_token(keys::GATEWAY)
+        .wait()
+        .map_err(zerr)?;
+    let model_queries = session
+        .declare_queryable(keys::MODEL)
+        .wait()
+        .map_err(zerr)?;
+    let alive = session
+        .liveliness()
+        .declare_subscriber(keys::ALIVE_ANY)
+        .history(true)
+        .wait()
+        .map_err(zerr)?;
+    let labels_in = session
+        .declare_subscriber(keys::LABELS_ANY)
+        .wait()
+        .map_err(zerr)?;
+    eprintln!(
+        "remote-gateway: listening on {} for {} remote worker(s)",
+        args.listen,
+        configs.len()
+    );
+
+    let mut births = Incarnations(std::process::id().wrapping_mul(1 << 12));
+    let mut slots = Vec::new();
+    for c in configs {
+        let replica = c.replica;
+        let node = Node::from_config(c)?;
+        let input = node.input::<Partitions>("partitions")?;
+        let labels = node.output::<Labels>("labels")?;
+        let acks = node.output::<Acks>("acks")?;
+        let mut slot = Slot {
+            node,
+            replica,
+            input,
+            labels,
+            acks,
+            holder: None,
+            closed: false,
+        };
+        slot.greet(births.next(), ack_flag::AWAY)?;
+        slots.push(slot);
+    }
+    // Remote workers alive and not holding a slot, in the order they came.
+    let mut waiting: VecDeque<u64> = VecDeque::new();
+    // Every worker seen, to tell each one the run is over.
+    let mut seen: BTreeMap<u64, ()> = BTreeMap::new();
+    let put = |key: String, bytes: Vec<u8>| -> Result<()> {
+        session
+            .put(key, bytes)
+            .congestion_control(CongestionControl::Block)
+            .wait()
+            .map_err(|e| anyhow::anyhow!("zenoh: {e}"))
+    };
+    let mut pending_label: Option<zenoh::sample::Sample> = None;
+    loop {
+        // The partitioner's side.
+        for slot in slots.iter_mut().filter(|s| !s.closed) {
+            while let Some(ev) = slot.input.try_recv()? {
+                match ev {
+                    Event::Input(b) => {
+                        let h = *b.header();
+                        let Some(holder) = slot.holder.as_mut() else {
+                            // Sent before the partitioner read that the slot
+                            // is empty; it re-sends what the slot held.
+                            slot.node.count("sent_to_empty_slot", 1);
+                            continue;
+                        };
+                        let frame =
+                            PartitionFrame::encode(u64::from(holder.binding), &h, b.items());
+                        slot.node.count("wire_bytes_out", frame.len() as u64);
+                        slot.node.count(
+                            "partition_bytes",
+                            (std::mem::size_of_val(&h) + std::mem::size_of_val(b.items())) as u64,
+                        );
+                        let segments = (h.core_segments + h.halo_segments) as usize;
+                        holder
+                            .pending
+                            .push_back((h.partition, h.revision, segments));
+                        put(keys::partitions(holder.id), frame)?;
+                    }
+                    Event::InputClosed => {
+                        if let Some(h) = &slot.holder {
+                            put(keys::end(h.id), Vec::new())?;
+                        }
+                        slot.labels.close()?;
+                        slot.acks.close()?;
+                        slot.closed = true;
+                        break;
+                    }
+                    Event::Stop => return Err(bus::BusError::Stopped.into()),
+                }
+            }
+        }
+        if slots.iter().all(|s| s.closed) {
+            break;
+        }
+        if slots[0].node.stop_requested() {
+            return Err(bus::BusError::Stopped.into());
+        }
+        // Workers coming and going.
+        while let Some(s) = alive.try_recv().map_err(zerr)? {
+            let Some(id) = keys::id_of(s.key_expr().as_str()) else {
+                continue;
+            };
+            match s.kind() {
+                SampleKind::Put => {
+                    if seen.insert(id, ()).is_none() {
+                        eprintln!("remote-gateway: remote worker {id:016x} joined");
+                        waiting.push_back(id);
+                    }
+                }
+                SampleKind::Delete => {
+                    waiting.retain(|w| *w != id);
+                    if let Some(slot) = slots
+                        .iter_mut()
+                        .find(|s| s.holder.as_ref().is_some_and(|h| h.id == id))
+                    {
+                        let held = slot.holder.take().map_or(0, |h| h.pending.len());
+                        eprintln!(
+                            "remote-gateway: remote worker {id:016x} is gone (slot {}, {held} partition(s) unanswered): the partitioner re-sends them",
+                            slot.replica
+                        );
+                        slot.node.count("workers_lost", 1);
+                        if !slot.closed {
+                            slot.greet(births.next(), ack_flag::AWAY)?;
+                        }
+                    }
+                }
+            }
+        }
+        // A waiting worker takes a free slot.
+        while !waiting.is_empty() {
+            let Some(slot) = slots.iter_mut().find(|s| s.holder.is_none() && !s.closed) else {
+                break;
+            };
+            let id = waiting.pop_front().expect("not empty");
+            let binding = births.next();
+            slot.holder = Some(Holder {
+                id,
+                binding,
+                pending: VecDeque::new(),
+            });
+            slot.node.count("workers_joined", 1);
+            eprintln!(
+                "remote-gateway: remote worker {id:016x} takes slot {}",
+                slot.replica
+            );
+            slot.greet(binding, ack_flag::REMOTE)?;
+        }
+        // The model, to whoever asks.
+        while let Some(q) = model_queries.try_recv().map_err(zerr)? {
+            q.reply(keys::MODEL, offer.clone()).wait().map_err(zerr)?;
+        }
+        // Labels back.
+        loop {
+            let s = match pending_label.take() {
+                Some(s) => s,
+                None => match labels_in.try_recv().map_err(zerr)? {
+                    Some(s) => s,
+                    None => break,
+                },
+            };
+            take_labels(&mut slots, &s)?;
+        }
+        // Wait for labels (the usual next event), briefly: partitions and
+        // greetings are read at the top of the loop.
+        pending_label = labels_in
+            .recv_timeout(Duration::from_millis(1))
+            .map_err(zerr)?;
+    }
+    // Workers still waiting for a slot: the run is over for them too.
+    for (id, ()) in &seen {
+        if !slots
+            .iter()
+            .any(|s| s.holder.as_ref().is_some_and(|h| h.id == *id))
+        {
+            put(keys::end(*id), Vec::new())?;
+        }
+    }
+    let mut lost = 0;
+    for slot in &slots {
+        let stats = slot.node.finish()?;
+        lost += stats.dropped();
+    }
+    if lost > 0 {
+        bail!("{lost} batches lost on the slots' streams");
+    }
+    Ok(())
+}
+
+/// Labels from a remote worker: accepted only from the worker holding the
+/// slot, for the partition it is due to answer, with a label per segment.
+fn take_labels(slots: &mut [Slot], s: &zenoh::sample::Sample) -> Result<()> {
+    let id = keys::id_of(s.key_expr().as_str());
+    let bytes = s.payload().to_bytes();
+    let slot = slots
+        .iter_mut()
+        .find(|sl| sl.holder.as_ref().is_some_and(|h| Some(h.id) == id));
+    let Some(slot) = slot else {
+        // A worker that holds no slot (it was dropped, or never had one).
+        eprintln!(
+            "remote-gateway: refused labels from {}: it holds no slot",
+            s.key_expr()
+        );
+        return Ok(());
+    };
+    let frame = match LabelFrame::decode(&bytes) {
+        Ok(f) => f,
+        Err(e) => {
+            slot.node.count("refused_labels", 1);
+            eprintln!("remote-gateway: refused labels from {}: {e}", s.key_expr());
+            return Ok(());
+        }
+    };
+    let holder = slot.holder.as_mut().expect("found by its holder");
+    let due = holder.pending.front().copied();
+    let ok = frame.binding == u64::from(holder.binding)
+        && due.is_some_and(|(p, r, n)| {
+            p == frame.header.partition && r == frame.header.revision && n == frame.labels.len()
+        });
+    if !ok {
+        slot.node.count("refused_labels", 1);
+        eprintln!(
+            "remote-gateway: refused labels from {} for partition {:016x} ({} labels): not what slot {} sent it",
+            s.key_expr(),
+            frame.header.partition,
+            frame.labels.len(),
+            slot.replica
+        );
+        return Ok(());
+    }
+    holder.pending.pop_front();
+    let binding = holder.binding;
+    slot.node.count("wire_bytes_in", bytes.len() as u64);
+    slot.labels.send(frame.header, &frame.labels)?;
+    slot.acks.send(
+        Default::default(),
+        &[WorkAck {
+            worker: slot.replica,
+            revision: frame.header.revision,
+            partition: frame.header.partition,
+            incarnation: binding,
+            ..Default::default()
+        }],
+    )?;
+    slot.node.count("partitions", 1);
+    slot.node.count(
+        "segments",
+        frame.labels.iter().filter(|l| l.core == 1).count() as u64,
+    );
+    slot.node.count("solve_ns", frame.header.solve_ns);
+    slot.node.count("ground_ns", frame.header.ground_ns);
+    Ok(())
+}

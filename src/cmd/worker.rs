@@ -1,0 +1,195 @@
+//! `lintel worker`: map workers on this host for a run on another
+//! (`lintel run --listen`), over Zenoh. Each worker fetches the run's model
+//! (checked against its checksum), announces itself, labels the partitions
+//! the run's gateway sends it until the run ends, and says how many it did.
+
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+use inference::SolveOptions;
+use remote::{keys, LabelFrame, ModelOffer, PartitionFrame};
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+use zenoh::Wait;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The run's endpoint, as its `--listen` (e.g. `tcp/10.0.0.5:7447`).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: String,
+    /// Map workers to run on this host.
+    #[arg(long, default_value_t = 1)]
+    pub workers: usize,
+    /// How long to wait for the run to answer before giving up (seconds).
+    #[arg(long, default_value_t = 60.0)]
+    pub wait: f64,
+}
+
+/// What one worker did.
+#[derive(Debug, Default, Clone, Copy)]
+struct Done {
+    partitions: u64,
+    segments: u64,
+}
+
+pub fn run(a: Args) -> Result<ExitCode> {
+    if a.workers == 0 {
+        bail!("--workers must be at least 1");
+    }
+    remote::check_endpoint(&a.connect)?;
+    let config = remote::session_config(remote::Role::Connect, &a.connect)?;
+    let session = zenoh::open(config)
+        .wait()
+        .map_err(|e| anyhow!("zenoh: {e}"))
+        .with_context(|| format!("connecting to {}", a.connect))?;
+    eprintln!(
+        "lintel worker: {} worker(s) for the run at {} (plain TCP: any peer that reaches this address is trusted)",
+        a.workers, a.connect
+    );
+    let deadline = Instant::now() + Duration::from_secs_f64(a.wait.max(0.0));
+    let offer = fetch_model(&session, deadline)?;
+    let onto = cralc::parse_ontology(&offer.text, &offer.name)
+        .map_err(|e| anyhow!("{e}"))
+        .with_context(|| format!("the run's model `{}`", offer.name))?;
+    eprintln!(
+        "lintel worker: model `{}` (checksum {:016x}, {} bytes)",
+        offer.name,
+        offer.checksum,
+        offer.text.len()
+    );
+    let opts = SolveOptions {
+        max_induced_width: offer.max_width,
+        ..Default::default()
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    bus::signal::install_stop_handlers();
+    let results: Vec<Result<Done>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..a.workers)
+            .map(|_| {
+                let (session, onto, opts, stop) = (&session, &onto, &opts, stop.clone());
+                s.spawn(move || serve(session, onto, opts, &stop))
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(anyhow!("a worker thread panicked")))
+            })
+            .collect()
+    });
+    let mut total = Done::default();
+    let mut failed = false;
+    for (k, r) in results.into_iter().enumerate() {
+        match r {
+            Ok(d) => {
+                total.partitions += d.partitions;
+                total.segments += d.segments;
+            }
+            Err(e) => {
+                failed = true;
+                eprintln!("lintel worker: worker {k}: {e:#}");
+            }
+        }
+    }
+    println!(
+        "lintel worker: classified {} partition(s), {} core segment(s), with {} worker(s)",
+        total.partitions, total.segments, a.workers
+    );
+    Ok(if failed {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// The run's model, asked of its gateway until it answers or `deadline`.
+fn fetch_model(session: &zenoh::Session, deadline: Instant) -> Result<ModelOffer> {
+    loop {
+        let replies = session
+            .get(keys::MODEL)
+            .timeout(Duration::from_millis(500))
+            .wait()
+            .map_err(|e| anyhow!("zenoh: {e}"))?;
+        if let Ok(reply) = replies.recv() {
+            return match reply.result() {
+                Ok(sample) => Ok(ModelOffer::from_bytes(&sample.payload().to_bytes())?),
+                Err(e) => bail!("the gateway refused the model query: {:?}", e.payload()),
+            };
+        }
+        if Instant::now() >= deadline {
+            bail!(
+                "no run answered within the --wait time (is `lintel run --listen` running there?)"
+            );
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// One worker: announce, label what comes, until the run says it is over.
+fn serve(
+    session: &zenoh::Session,
+    onto: &cralc::Ontology,
+    opts: &SolveOptions,
+    stop: &AtomicBool,
+) -> Result<Done> {
+    let zerr = |e: zenoh::Error| anyhow!("zenoh: {e}");
+    let id: u64 = rand::random();
+    let partitions = session
+        .declare_subscriber(keys::partitions(id))
+        .wait()
+        .map_err(zerr)?;
+    let end = session
+        .declare_subscriber(keys::end(id))
+        .wait()
+        .map_err(zerr)?;
+    let gateway = session
+        .liveliness()
+        .declare_subscriber(keys::GATEWAY)
+        .history(true)
+        .wait()
+        .map_err(zerr)?;
+    // Declared after the subscriptions: when the gateway sees it, they exist.
+    let _token = session
+        .liveliness()
+        .declare_token(keys::alive(id))
+        .wait()
+        .map_err(zerr)?;
+    let labels_key = keys::labels(id);
+    let mut done = Done::default();
+    loop {
+        if let Some(s) = partitions
+            .recv_timeout(Duration::from_millis(50))
+            .map_err(zerr)?
+        {
+            let bytes = s.payload().to_bytes();
+            let f = PartitionFrame::decode(&bytes).context("a partition from the gateway")?;
+            let (header, labels, counts) =
+                labelling::classify::label_partition(onto, opts, &f.header, &f.records)?;
+            session
+                .put(&labels_key, LabelFrame::encode(f.binding, &header, &labels))
+                .congestion_control(CongestionControl::Block)
+                .wait()
+                .map_err(zerr)?;
+            done.partitions += 1;
+            done.segments += counts.core_segments;
+            continue;
+        }
+        if end.try_recv().map_err(zerr)?.is_some() {
+            return Ok(done);
+        }
+        while let Some(g) = gateway.try_recv().map_err(zerr)? {
+            if g.kind() == SampleKind::Delete {
+                eprintln!("lintel worker: the run's gateway is gone");
+                return Ok(done);
+            }
+        }
+        if stop.load(Ordering::Relaxed) || bus::signal::stop_requested() {
+            stop.store(true, Ordering::Relaxed);
+            return Ok(done);
+        }
+    }
+}
