@@ -26,6 +26,9 @@ pub struct Args {
     /// How long to wait for the run to answer before giving up (seconds).
     #[arg(long, default_value_t = 60.0)]
     pub wait: f64,
+    /// Testing aid: sleep this many milliseconds per partition (a slow host).
+    #[arg(long, default_value_t = 0, hide = true)]
+    pub delay_ms: u64,
 }
 
 /// What one worker did.
@@ -70,7 +73,8 @@ pub fn run(a: Args) -> Result<ExitCode> {
         let handles: Vec<_> = (0..a.workers)
             .map(|_| {
                 let (session, onto, opts, stop) = (&session, &onto, &opts, stop.clone());
-                s.spawn(move || serve(session, onto, opts, &stop))
+                let delay = Duration::from_millis(a.delay_ms);
+                s.spawn(move || serve(session, onto, opts, delay, &stop))
             })
             .collect();
         handles
@@ -134,6 +138,7 @@ fn serve(
     session: &zenoh::Session,
     onto: &cralc::Ontology,
     opts: &SolveOptions,
+    delay: Duration,
     stop: &AtomicBool,
 ) -> Result<Done> {
     let zerr = |e: zenoh::Error| anyhow!("zenoh: {e}");
@@ -169,6 +174,7 @@ fn serve(
             let f = PartitionFrame::decode(&bytes).context("a partition from the gateway")?;
             let (header, labels, counts) =
                 labelling::classify::label_partition(onto, opts, &f.header, &f.records)?;
+            std::thread::sleep(delay);
             session
                 .put(&labels_key, LabelFrame::encode(f.binding, &header, &labels))
                 .congestion_control(CongestionControl::Block)

@@ -1,0 +1,347 @@
+//! Map workers on other hosts (issue 23), with real processes on one host
+//! over loopback: a remote `lintel worker` gives the labels the local
+//! workers give; one killed mid-run loses nothing; a peer that answers
+//! what it was never given, or answers garbage, changes nothing.
+//!
+//! The service binaries must be built next to `lintel`
+//! (`cargo build --release --workspace`, as the README's test command does).
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use zenoh::Wait;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn lintel() -> Command {
+    let exe = PathBuf::from(env!("CARGO_BIN_EXE_lintel"));
+    let gateway = exe.parent().unwrap().join("remote-gateway");
+    assert!(
+        gateway.is_file(),
+        "{} is missing: run `cargo build --release --workspace` before the tests",
+        gateway.display()
+    );
+    let mut c = Command::new(exe);
+    c.current_dir(root());
+    c
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lintel-remote-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A loopback endpoint on a port nobody holds now.
+fn free_endpoint() -> String {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "status {:?}\nstdout:\n{}\nstderr:\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// The segments manifest with a slow local worker (300 ms a partition) and
+/// partitions of at most 40 segments: radish-rm's l makes nine, so a run
+/// lasts long enough for a remote worker to take some.
+fn slow_manifest(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("launch/segments.toml")).unwrap();
+    let args = "args = [\"--model\", \"models/default.cralc\"]";
+    assert!(
+        text.contains(args),
+        "the manifest's map worker args changed"
+    );
+    let text = text
+        .replace(
+            args,
+            &format!(
+                "args = [\"--model\", \"{}\", \"--delay-ms\", \"300\"]",
+                root().join("launch/models/default.cralc").display()
+            ),
+        )
+        .replace(
+            "inputs = { features = \"feature-builder/features\" }",
+            "inputs = { features = \"feature-builder/features\" }\nargs = [\"--max-segments\", \"40\"]",
+        );
+    let p = dir.join("slow.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn run_args(manifest: &Path, out: &Path, listen: Option<&str>) -> Vec<String> {
+    let mut a: Vec<String> = [
+        "run",
+        "-q",
+        "--manifest",
+        manifest.to_str().unwrap(),
+        "--segments",
+        "../shared/datasets/radish-rm/l.map",
+        "--scale",
+        "10",
+        "--workers",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]
+    .map(String::from)
+    .to_vec();
+    if let Some(ep) = listen {
+        a.extend(["--listen".to_string(), ep.to_string()]);
+    }
+    a
+}
+
+fn run(args: &[String]) -> Output {
+    common::output_within(
+        lintel().args(args),
+        Duration::from_secs(120),
+        Duration::from_secs(8),
+    )
+}
+
+fn labels(out: &Path) -> Vec<u8> {
+    let dir = std::fs::canonicalize(out.join("latest")).expect("a run directory");
+    std::fs::read(dir.join("labels.json")).unwrap()
+}
+
+/// The labels of the run with its one local worker only.
+fn reference(work: &Path, manifest: &Path) -> Vec<u8> {
+    let out = work.join("local");
+    let o = run(&run_args(manifest, &out, None));
+    assert!(o.status.success(), "{}", text(&o));
+    labels(&out)
+}
+
+fn worker(endpoint: &str, extra: &[&str]) -> Child {
+    lintel()
+        .args(["worker", "--connect", endpoint, "--wait", "60"])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn finish(mut child: Child, limit: Duration) -> Output {
+    let start = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            panic!("`lintel worker` did not exit within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
+
+/// How many partitions `lintel worker` says it classified.
+fn classified(o: &Output) -> u64 {
+    let out = String::from_utf8_lossy(&o.stdout);
+    let line = out
+        .lines()
+        .find(|l| l.contains("classified"))
+        .unwrap_or_else(|| panic!("no summary line: {}", text(o)));
+    line.split_whitespace()
+        .skip_while(|w| *w != "classified")
+        .nth(1)
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("unreadable summary line: {line}"))
+}
+
+#[test]
+fn a_remote_worker_gives_the_labels_the_local_workers_give() {
+    let work = tmp("same");
+    let manifest = slow_manifest(&work);
+    let local = reference(&work, &manifest);
+    let ep = free_endpoint();
+    // Started first: it waits for the run to come up.
+    let w = worker(&ep, &[]);
+    let out = work.join("remote");
+    let o = run(&run_args(&manifest, &out, Some(&ep)));
+    assert!(o.status.success(), "{}", text(&o));
+    let wo = finish(w, Duration::from_secs(30));
+    assert!(wo.status.success(), "{}", text(&wo));
+    let n = classified(&wo);
+    assert!(n >= 1, "the remote worker got no work: {}", text(&o));
+    assert!(
+        labels(&out) == local,
+        "labels differ with a remote worker ({n} partitions remote)"
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("takes slot"), "{err}");
+}
+
+#[test]
+fn a_remote_worker_killed_mid_run_loses_nothing() {
+    let work = tmp("killed");
+    let manifest = slow_manifest(&work);
+    let local = reference(&work, &manifest);
+    let ep = free_endpoint();
+    let mut w = worker(&ep, &["--delay-ms", "400"]);
+    let out = work.join("remote");
+    let mut run = lintel()
+        .args(run_args(&manifest, &out, Some(&ep)))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The run's stderr, line by line: kill the worker once it has held its
+    // slot for a partition and a half.
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    let err = run.stderr.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        let mut all = String::new();
+        for line in BufReader::new(err).lines().map_while(Result::ok) {
+            let _ = tx.send(line.clone());
+            all.push_str(&line);
+            all.push('\n');
+        }
+        all
+    });
+    let start = Instant::now();
+    loop {
+        let line = rx
+            .recv_timeout(Duration::from_secs(60))
+            .expect("the remote worker never took a slot");
+        if line.contains("takes slot") {
+            break;
+        }
+    }
+    std::thread::sleep(Duration::from_millis(600));
+    w.kill().unwrap();
+    let _ = w.wait();
+    while run.try_wait().unwrap().is_none() {
+        assert!(start.elapsed() < Duration::from_secs(120), "the run hung");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let status = run.wait().unwrap();
+    let err = reader.join().unwrap();
+    assert!(status.success(), "{err}");
+    assert!(
+        err.contains("is gone"),
+        "the gateway saw the worker go: {err}"
+    );
+    assert!(
+        labels(&out) == local,
+        "labels differ after a remote worker was killed: {err}"
+    );
+}
+
+#[test]
+fn a_peer_that_answers_what_it_was_not_given_changes_nothing() {
+    let work = tmp("rogue");
+    let manifest = slow_manifest(&work);
+    let local = reference(&work, &manifest);
+    let ep = free_endpoint();
+    let config = remote::session_config(remote::Role::Connect, &ep).unwrap();
+    let session = zenoh::open(config).wait().unwrap();
+    let id = 0x0bad_0bad_0bad_0bad;
+    let partitions = session
+        .declare_subscriber(remote::keys::partitions(id))
+        .wait()
+        .unwrap();
+    let _token = session
+        .liveliness()
+        .declare_token(remote::keys::alive(id))
+        .wait()
+        .unwrap();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let rogue = {
+        let (session, stop) = (session.clone(), stop.clone());
+        std::thread::spawn(move || {
+            let mut answered = 0;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let Ok(Some(s)) = partitions.recv_timeout(Duration::from_millis(50)) else {
+                    continue;
+                };
+                let f = remote::PartitionFrame::decode(&s.payload().to_bytes()).unwrap();
+                // Labels for another partition, then a cut frame, then a
+                // right-looking answer with no labels in it.
+                let other = wire::LabelBatchHeader {
+                    partition: f.header.partition ^ 1,
+                    revision: f.header.revision,
+                    ..Default::default()
+                };
+                let key = remote::keys::labels(id);
+                let lie = remote::LabelFrame::encode(f.binding, &other, &[]);
+                session.put(&key, lie.clone()).wait().unwrap();
+                session
+                    .put(&key, lie[..lie.len() / 2].to_vec())
+                    .wait()
+                    .unwrap();
+                let empty = wire::LabelBatchHeader {
+                    partition: f.header.partition,
+                    revision: f.header.revision,
+                    ..Default::default()
+                };
+                let empty = remote::LabelFrame::encode(f.binding, &empty, &[]);
+                session.put(&key, empty).wait().unwrap();
+                // And labels from a worker that holds no slot at all.
+                let stranger = remote::keys::labels(0x5eed);
+                session.put(&stranger, lie).wait().unwrap();
+                answered += 1;
+            }
+            answered
+        })
+    };
+    let out = work.join("remote");
+    let o = run(&run_args(&manifest, &out, Some(&ep)));
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let answered = rogue.join().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(answered >= 1, "the rogue peer got no partition: {err}");
+    assert!(err.contains("refused labels"), "{err}");
+    assert!(err.contains("holds no slot"), "{err}");
+    assert!(
+        labels(&out) == local,
+        "labels differ with a lying peer: {err}"
+    );
+}
+
+#[test]
+fn listen_takes_an_endpoint_and_refuses_in_process_runs() {
+    let work = tmp("flags");
+    let args = |listen: &str, extra: &[&str]| {
+        let mut a = vec![
+            "run".to_string(),
+            "--segments".into(),
+            "../shared/datasets/radish-rm/u.map".into(),
+            "--scale".into(),
+            "10".into(),
+            "--out".into(),
+            work.to_str().unwrap().into(),
+            "--listen".into(),
+            listen.into(),
+        ];
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    let o = run(&args("127.0.0.1:7447", &[]));
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("PROTOCOL/HOST:PORT"),
+        "{}",
+        text(&o)
+    );
+    let o = run(&args("tcp/127.0.0.1:7447", &["--in-process"]));
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("--in-process"),
+        "{}",
+        text(&o)
+    );
+}
