@@ -192,8 +192,16 @@ fn a_remote_worker_killed_mid_run_loses_nothing() {
     let ep = free_endpoint();
     let mut w = worker(&ep, &["--delay-ms", "400"]);
     let out = work.join("remote");
+    // This run takes its remote workers from the manifest's `[remote]`.
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    let with_remote = work.join("with-remote.toml");
+    std::fs::write(
+        &with_remote,
+        format!("{text}\n[remote]\nlisten = \"{ep}\"\nslots = 1\n"),
+    )
+    .unwrap();
     let mut run = lintel()
-        .args(run_args(&manifest, &out, Some(&ep)))
+        .args(run_args(&with_remote, &out, None))
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -335,6 +343,25 @@ fn listen_takes_an_endpoint_and_refuses_in_process_runs() {
     assert!(
         String::from_utf8_lossy(&o.stderr).contains("PROTOCOL/HOST:PORT"),
         "{}",
+        text(&o)
+    );
+    let bad = work.join("bad.toml");
+    let shipped = std::fs::read_to_string(root().join("launch/segments.toml")).unwrap();
+    std::fs::write(&bad, format!("{shipped}\n[remote]\nlisten = \"7447\"\n")).unwrap();
+    let o = common::output_within(
+        lintel().args(["validate", bad.to_str().unwrap()]),
+        Duration::from_secs(30),
+        Duration::from_secs(1),
+    );
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let lines = shipped.lines().count();
+    let want = format!(
+        "bad.toml:{}:10: field 'remote.listen': endpoint `7447`",
+        lines + 3
+    );
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains(&want),
+        "{want}: {}",
         text(&o)
     );
     let o = run(&args("tcp/127.0.0.1:7447", &["--in-process"]));

@@ -89,12 +89,13 @@ pub struct Args {
     /// Take map workers from other hosts: listen on this Zenoh endpoint for
     /// `lintel worker --connect` (e.g. `tcp/127.0.0.1:7447`; plain TCP
     /// trusts any peer that reaches it, so keep it on loopback or a private
-    /// network).
+    /// network). Overrides the manifest's `[remote] listen`.
     #[arg(long, value_name = "ENDPOINT")]
     pub listen: Option<String>,
-    /// How many remote workers the run takes at once (with --listen).
-    #[arg(long, value_name = "N", default_value_t = 2, requires = "listen")]
-    pub remote_slots: usize,
+    /// How many remote workers the run takes at once (default: the
+    /// manifest's `[remote] slots`, else 2).
+    #[arg(long, value_name = "N")]
+    pub remote_slots: Option<usize>,
 }
 
 /// `--workers`: what a manifest's `replicas` may be.
@@ -415,13 +416,11 @@ pub fn run(args: Args) -> Result<ExitCode> {
         connect_timeout: Duration::from_secs(30),
         overrides,
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
-        remote: args
-            .listen
-            .clone()
-            .map(|listen| crate::launch::run::RemoteOptions {
-                listen,
-                slots: args.remote_slots,
-            }),
+        remote: crate::launch::run::remote_options(
+            &manifest,
+            args.listen.as_deref(),
+            args.remote_slots,
+        )?,
     };
     let result = run_graph(&manifest, &opts)?;
     eprintln!();

@@ -25,6 +25,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             }
             let missing = manifest::check_binaries(&m, &exe_dir);
             let mut errors = 0;
+            if let Err(e) = crate::launch::run::remote_options(&m, None, None) {
+                errors += 1;
+                eprintln!("{e}");
+            }
             for p in &missing {
                 if p.field.as_deref() == Some("path") {
                     errors += 1;

@@ -37,6 +37,38 @@ pub struct RemoteOptions {
     pub slots: usize,
 }
 
+/// Remote workers for a run: `--listen` (and `--remote-slots`) if given,
+/// else the manifest's `[remote]` section, its endpoint checked with where
+/// the manifest says it.
+pub fn remote_options(
+    manifest: &Manifest,
+    listen: Option<&str>,
+    slots: Option<usize>,
+) -> Result<Option<RemoteOptions>> {
+    let (listen, manifest_slots) = match (listen, &manifest.remote) {
+        (Some(l), r) => (l.to_string(), r.as_ref().map(|r| r.slots as usize)),
+        (None, Some(r)) => {
+            if let Err(e) = remote::check_endpoint(&r.listen) {
+                let at = r
+                    .locations
+                    .of("listen")
+                    .map(|l| format!(":{}:{}", l.line, l.column))
+                    .unwrap_or_default();
+                bail!(
+                    "{}{at}: field 'remote.listen': {e}",
+                    manifest.file.display()
+                );
+            }
+            (r.listen.clone(), Some(r.slots as usize))
+        }
+        (None, None) => return Ok(None),
+    };
+    let slots = slots
+        .or(manifest_slots)
+        .unwrap_or(manifest::DEFAULT_REMOTE_SLOTS as usize);
+    Ok(Some(RemoteOptions { listen, slots }))
+}
+
 /// Which replicas of which node the gateway serves.
 #[derive(Debug, Clone)]
 pub struct SlotPlan {

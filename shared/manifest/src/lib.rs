@@ -19,8 +19,9 @@ pub use catalogue::{
 pub use duration::{format_duration, parse_duration};
 pub use graph::{Edge, InstanceInput, NodeInstance, ResolveError};
 pub use model::{
-    BinarySource, GraphSpec, InputRef, Locations, Manifest, NodeSpec, Replicas, RestartPolicy,
-    DEFAULT_MAX_RESTARTS, DEFAULT_RESTART_DELAY, DEFAULT_STOP_GRACE, MAX_REPLICAS,
+    BinarySource, GraphSpec, InputRef, Locations, Manifest, NodeSpec, RemoteSpec, Replicas,
+    RestartPolicy, DEFAULT_MAX_RESTARTS, DEFAULT_REMOTE_SLOTS, DEFAULT_RESTART_DELAY,
+    DEFAULT_STOP_GRACE, MAX_REPLICAS,
 };
 pub use problem::{Location, ManifestErrors, Problem, ProblemKind};
 pub use validate::{check_binaries, check_replicas, loader_variable, validate};

@@ -23,7 +23,23 @@ pub struct Manifest {
     pub nodes: Vec<NodeSpec>,
     /// The services it was read against.
     pub catalogue: Catalogue,
+    /// The `[remote]` section: map workers on other hosts.
+    pub remote: Option<RemoteSpec>,
 }
+
+/// The `[remote]` section: the run takes map workers from other hosts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RemoteSpec {
+    /// The endpoint remote workers connect to (`tcp/HOST:PORT`), checked by
+    /// the launcher, which knows the transport.
+    pub listen: String,
+    /// How many remote workers the run takes at once.
+    pub slots: u32,
+    pub locations: Locations,
+}
+
+/// Remote workers a run takes at once unless `[remote] slots` says.
+pub const DEFAULT_REMOTE_SLOTS: u32 = 2;
 
 /// The `[graph]` section.
 #[derive(Debug, Clone, PartialEq)]

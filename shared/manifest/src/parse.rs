@@ -16,6 +16,7 @@ use std::path::Path;
 use toml_edit::{ImDocument, Item, TableLike};
 
 pub(crate) const GRAPH_FIELDS: &[&str] = &["name", "stop_grace", "allow_external_binaries"];
+pub(crate) const REMOTE_FIELDS: &[&str] = &["listen", "slots"];
 pub(crate) const NODE_FIELDS: &[&str] = &[
     "id",
     "service",
@@ -120,6 +121,7 @@ pub(crate) fn parse_lenient(text: &str, file: &Path, catalogue: Catalogue) -> Pa
         },
         nodes: Vec::new(),
         catalogue,
+        remote: None,
     };
     let mut dropped_ids = HashSet::new();
 
@@ -140,12 +142,13 @@ pub(crate) fn parse_lenient(text: &str, file: &Path, catalogue: Catalogue) -> Pa
     for (key, item) in root.iter() {
         match key {
             "graph" => parse_graph(&mut ctx, root, item, &mut manifest.graph),
+            "remote" => manifest.remote = parse_remote(&mut ctx, root, item),
             "node" => {
                 saw_node = true;
                 parse_node_list(&mut ctx, root, item, &mut manifest.nodes, &mut dropped_ids)
             }
             other => {
-                let msg = unknown_field_message(other, &["graph", "node"]);
+                let msg = unknown_field_message(other, &["graph", "node", "remote"]);
                 ctx.problem(
                     key_span(root, other),
                     None,
@@ -231,6 +234,101 @@ fn parse_graph(ctx: &mut Ctx, root: &dyn TableLike, item: &Item, graph: &mut Gra
             }
         }
     }
+}
+
+fn parse_remote(ctx: &mut Ctx, root: &dyn TableLike, item: &Item) -> Option<RemoteSpec> {
+    let Some(table) = item.as_table_like() else {
+        let msg = format!("[remote] must be a table, not {}", item.type_name());
+        ctx.problem(
+            entry_span(root, "remote", item),
+            None,
+            Some("remote"),
+            ProblemKind::InvalidValue,
+            msg,
+        );
+        return None;
+    };
+    let mut locations = Locations::default();
+    if let Some(span) = item.span().or_else(|| key_span(root, "remote")) {
+        locations
+            .0
+            .insert(String::new(), Location::of_offset(ctx.text, span.start));
+    }
+    let (mut listen, mut slots) = (None, DEFAULT_REMOTE_SLOTS);
+    let mut ok = true;
+    for (key, value) in table.iter() {
+        let span = entry_span(table, key, value);
+        let field = format!("remote.{key}");
+        if let Some(s) = &span {
+            locations
+                .0
+                .insert(key.to_string(), Location::of_offset(ctx.text, s.start));
+        }
+        match key {
+            "listen" => match de::<String>(value) {
+                Ok(l) if !l.trim().is_empty() => listen = Some(l),
+                Ok(_) => {
+                    ok = false;
+                    ctx.problem(
+                        span,
+                        None,
+                        Some(&field),
+                        ProblemKind::InvalidValue,
+                        "the endpoint is empty (e.g. \"tcp/127.0.0.1:7447\")",
+                    )
+                }
+                Err(e) => {
+                    ok = false;
+                    ctx.problem(span, None, Some(&field), ProblemKind::InvalidValue, e)
+                }
+            },
+            "slots" => match de::<i64>(value) {
+                Ok(n) if (1..=i64::from(MAX_REPLICAS)).contains(&n) => slots = n as u32,
+                Ok(n) => {
+                    ok = false;
+                    ctx.problem(
+                        span,
+                        None,
+                        Some(&field),
+                        ProblemKind::InvalidValue,
+                        format!("{n} slots: a run takes 1 to {MAX_REPLICAS} remote workers"),
+                    )
+                }
+                Err(e) => {
+                    ok = false;
+                    ctx.problem(span, None, Some(&field), ProblemKind::InvalidValue, e)
+                }
+            },
+            other => {
+                ok = false;
+                let msg = unknown_field_message(other, REMOTE_FIELDS);
+                ctx.problem(
+                    key_span(table, other),
+                    None,
+                    Some(&field),
+                    ProblemKind::UnknownField,
+                    msg,
+                );
+            }
+        }
+    }
+    let Some(listen) = listen else {
+        if ok {
+            ctx.problem(
+                item.span().or_else(|| key_span(root, "remote")),
+                None,
+                Some("remote.listen"),
+                ProblemKind::MissingField,
+                "[remote] needs `listen`, the endpoint remote workers connect to (e.g. \"tcp/127.0.0.1:7447\")",
+            );
+        }
+        return None;
+    };
+    ok.then_some(RemoteSpec {
+        listen,
+        slots,
+        locations,
+    })
 }
 
 fn parse_node_list(

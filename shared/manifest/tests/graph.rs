@@ -200,6 +200,7 @@ fn a_service_name_cannot_be_a_path() {
         },
         nodes: vec![node.clone()],
         catalogue: common::LINTEL,
+        remote: None,
     };
     assert!(matches!(
         m.resolve_binary(&node, Path::new(".")),
@@ -224,6 +225,7 @@ fn validate_works_on_manifests_built_in_code() {
         },
         nodes: vec![src, fb],
         catalogue: common::LINTEL,
+        remote: None,
     };
     let shown: Vec<String> = validate(&m).iter().map(|p| p.to_string()).collect();
     assert_eq!(

@@ -570,3 +570,33 @@ fn an_aggregator_out_in_the_manifest_is_refused() {
     let text = shipped.replace(anchor, &format!("{anchor}args = [\"--scale\", \"10\"]\n"));
     assert_eq!(problems(&text), Vec::<String>::new());
 }
+
+#[test]
+fn a_remote_section_reads_its_endpoint_and_slots() {
+    let text = format!("{SOURCE}\n[remote]\nlisten = \"tcp/127.0.0.1:7447\"\nslots = 3\n");
+    let m = parse_manifest(&text, Path::new(FILE), common::LINTEL).unwrap();
+    let r = m.remote.unwrap();
+    assert_eq!((r.listen.as_str(), r.slots), ("tcp/127.0.0.1:7447", 3));
+    assert_eq!(r.locations.of("listen").map(|l| l.line), Some(6));
+    let text = format!("{SOURCE}\n[remote]\nlisten = \"tcp/127.0.0.1:7447\"\n");
+    let m = parse_manifest(&text, Path::new(FILE), common::LINTEL).unwrap();
+    assert_eq!(m.remote.unwrap().slots, manifest::DEFAULT_REMOTE_SLOTS);
+    let none = parse_manifest(SOURCE, Path::new(FILE), common::LINTEL).unwrap();
+    assert!(none.remote.is_none());
+}
+
+#[test]
+fn a_bad_remote_section_names_the_field() {
+    assert_eq!(
+        problems(&format!("{SOURCE}\n[remote]\nslots = 0\nlisten = 7447\nport = 1\n")),
+        vec![
+            "launch/x.toml:6:9: field 'remote.slots': 0 slots: a run takes 1 to 64 remote workers",
+            "launch/x.toml:7:10: field 'remote.listen': invalid type: integer `7447`, expected a string",
+            "launch/x.toml:8:1: field 'remote.port': unknown field 'port' (known fields: listen, slots)",
+        ]
+    );
+    assert_eq!(
+        problems(&format!("{SOURCE}\n[remote]\nslots = 2\n")),
+        vec!["launch/x.toml:5:1: field 'remote.listen': [remote] needs `listen`, the endpoint remote workers connect to (e.g. \"tcp/127.0.0.1:7447\")"]
+    );
+}
