@@ -36,6 +36,10 @@ pub struct Args {
 struct Done {
     partitions: u64,
     segments: u64,
+    /// Frames refused (not a partition, or not whole).
+    refused: u64,
+    /// From announcing itself to its first partition.
+    first_partition_after: Option<Duration>,
 }
 
 pub fn run(a: Args) -> Result<ExitCode> {
@@ -43,6 +47,7 @@ pub fn run(a: Args) -> Result<ExitCode> {
         bail!("--workers must be at least 1");
     }
     remote::check_endpoint(&a.connect)?;
+    let connecting = Instant::now();
     let config = remote::session_config(remote::Role::Connect, &a.connect)?;
     let session = zenoh::open(config)
         .wait()
@@ -69,6 +74,10 @@ pub fn run(a: Args) -> Result<ExitCode> {
     };
     let stop = Arc::new(AtomicBool::new(false));
     bus::signal::install_stop_handlers();
+    eprintln!(
+        "lintel worker: connected and given the model in {:.1} ms",
+        connecting.elapsed().as_secs_f64() * 1e3
+    );
     let results: Vec<Result<Done>> = std::thread::scope(|s| {
         let handles: Vec<_> = (0..a.workers)
             .map(|_| {
@@ -92,6 +101,13 @@ pub fn run(a: Args) -> Result<ExitCode> {
             Ok(d) => {
                 total.partitions += d.partitions;
                 total.segments += d.segments;
+                total.refused += d.refused;
+                if let Some(t) = d.first_partition_after {
+                    eprintln!(
+                        "lintel worker: worker {k}: first partition {:.1} ms after it announced itself",
+                        t.as_secs_f64() * 1e3
+                    );
+                }
             }
             Err(e) => {
                 failed = true;
@@ -103,6 +119,12 @@ pub fn run(a: Args) -> Result<ExitCode> {
         "lintel worker: classified {} partition(s), {} core segment(s), with {} worker(s)",
         total.partitions, total.segments, a.workers
     );
+    if total.refused > 0 {
+        eprintln!(
+            "lintel worker: refused {} frame(s) that were not whole partitions",
+            total.refused
+        );
+    }
     Ok(if failed {
         ExitCode::from(1)
     } else {
@@ -131,6 +153,28 @@ fn fetch_model(session: &zenoh::Session, deadline: Instant) -> Result<ModelOffer
         }
         std::thread::sleep(Duration::from_millis(100));
     }
+}
+
+/// The labels frame that answers a partition frame, and its core segments;
+/// `None` (said on stderr) for a frame that is not a whole partition.
+fn answer(
+    onto: &cralc::Ontology,
+    opts: &SolveOptions,
+    bytes: &[u8],
+) -> Result<Option<(Vec<u8>, u64)>> {
+    let f = match PartitionFrame::decode(bytes) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("lintel worker: refused a partition: {e}");
+            return Ok(None);
+        }
+    };
+    let (header, labels, counts) =
+        labelling::classify::label_partition(onto, opts, &f.header, &f.records)?;
+    Ok(Some((
+        LabelFrame::encode(f.binding, &header, &labels),
+        counts.core_segments,
+    )))
 }
 
 /// One worker: announce, label what comes, until the run says it is over.
@@ -163,6 +207,7 @@ fn serve(
         .declare_token(keys::alive(id))
         .wait()
         .map_err(zerr)?;
+    let announced = Instant::now();
     let labels_key = keys::labels(id);
     let mut done = Done::default();
     loop {
@@ -170,18 +215,23 @@ fn serve(
             .recv_timeout(Duration::from_millis(50))
             .map_err(zerr)?
         {
+            done.first_partition_after
+                .get_or_insert_with(|| announced.elapsed());
             let bytes = s.payload().to_bytes();
-            let f = PartitionFrame::decode(&bytes).context("a partition from the gateway")?;
-            let (header, labels, counts) =
-                labelling::classify::label_partition(onto, opts, &f.header, &f.records)?;
+            let Some((frame, cores)) = answer(onto, opts, &bytes)? else {
+                // Not a partition: said, and left unanswered (the run's
+                // deadline gives it to another worker).
+                done.refused += 1;
+                continue;
+            };
             std::thread::sleep(delay);
             session
-                .put(&labels_key, LabelFrame::encode(f.binding, &header, &labels))
+                .put(&labels_key, frame)
                 .congestion_control(CongestionControl::Block)
                 .wait()
                 .map_err(zerr)?;
             done.partitions += 1;
-            done.segments += counts.core_segments;
+            done.segments += cores;
             continue;
         }
         if end.try_recv().map_err(zerr)?.is_some() {
@@ -197,5 +247,48 @@ fn serve(
             stop.store(true, Ordering::Relaxed);
             return Ok(done);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cut_or_foreign_frame_is_refused_and_a_whole_one_answered() {
+        let onto = cralc::parse_ontology(
+            &std::fs::read_to_string(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/launch/models/default.cralc"
+            ))
+            .unwrap(),
+            "default.cralc",
+        )
+        .unwrap();
+        let opts = SolveOptions::default();
+        // An empty partition is whole: it is answered with no labels.
+        let h = wire::PartitionHeader {
+            partition: 5,
+            revision: 2,
+            ..Default::default()
+        };
+        let good = PartitionFrame::encode(9, &h, &[]);
+        let (frame, cores) = answer(&onto, &opts, &good).unwrap().expect("answered");
+        let back = LabelFrame::decode(&frame).unwrap();
+        assert_eq!(
+            (back.binding, back.header.partition, back.header.revision),
+            (9, 5, 2)
+        );
+        assert_eq!((back.labels.len(), cores), (0, 0));
+        assert!(answer(&onto, &opts, &good[..good.len() - 3])
+            .unwrap()
+            .is_none());
+        assert!(answer(&onto, &opts, b"not a frame at all")
+            .unwrap()
+            .is_none());
+        assert!(
+            answer(&onto, &opts, &frame).unwrap().is_none(),
+            "labels are not a partition"
+        );
     }
 }
