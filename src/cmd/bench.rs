@@ -1,6 +1,7 @@
 //! `lintel bench`: the figures of BENCHMARKS.md, each measured side by side
 //! in one run. One module per bench: `bench_ipc`, `bench_stitch`,
-//! `bench_scale`, `bench_soak`, `bench_hang`, `bench_reader`, `bench_bags`.
+//! `bench_scale`, `bench_soak`, `bench_hang`, `bench_reader`, `bench_bags`,
+//! `bench_remote`.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode, Stdio};
@@ -31,6 +32,8 @@ pub enum Which {
     BigRecording(super::bench_bags::BigArgs),
     /// The scan reader's loop on a bag with `/pose` against one with a TF tree.
     TfReplay(super::bench_bags::TfReplayArgs),
+    /// A map worker on another host (a network namespace) against a local one.
+    Remote(super::bench_remote::RemoteArgs),
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -43,6 +46,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Which::Reader(a) => super::bench_reader::run_reader(a),
         Which::BigRecording(a) => super::bench_bags::run_big(a),
         Which::TfReplay(a) => super::bench_bags::run_tf_replay(a),
+        Which::Remote(a) => super::bench_remote::run_remote(a),
     }
 }
 

@@ -4,6 +4,7 @@ pub mod bench_bags;
 pub mod bench_hang;
 pub mod bench_ipc;
 pub mod bench_reader;
+pub mod bench_remote;
 pub mod bench_scale;
 pub mod bench_soak;
 pub mod bench_stitch;
