@@ -96,6 +96,8 @@ pub struct Args {
     /// manifest's `[remote] slots`, else 2).
     #[arg(long, value_name = "N")]
     pub remote_slots: Option<usize>,
+    #[command(flatten)]
+    pub tls: remote::TlsArgs,
 }
 
 /// `--workers`: what a manifest's `replicas` may be.
@@ -420,6 +422,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
             &manifest,
             args.listen.as_deref(),
             args.remote_slots,
+            args.tls.files()?,
         )?,
     };
     let result = run_graph(&manifest, &opts)?;

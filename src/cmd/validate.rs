@@ -25,7 +25,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             }
             let missing = manifest::check_binaries(&m, &exe_dir);
             let mut errors = 0;
-            if let Err(e) = crate::launch::run::remote_options(&m, None, None) {
+            if let Err(e) = crate::launch::run::remote_options(&m, None, None, None) {
                 errors += 1;
                 eprintln!("{e}");
             }

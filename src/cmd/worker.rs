@@ -29,6 +29,8 @@ pub struct Args {
     /// Testing aid: sleep this many milliseconds per partition (a slow host).
     #[arg(long, default_value_t = 0, hide = true)]
     pub delay_ms: u64,
+    #[command(flatten)]
+    pub tls: remote::TlsArgs,
 }
 
 /// What one worker did.
@@ -48,14 +50,20 @@ pub fn run(a: Args) -> Result<ExitCode> {
     }
     remote::check_endpoint(&a.connect)?;
     let connecting = Instant::now();
-    let config = remote::session_config(remote::Role::Connect, &a.connect)?;
+    let tls = a.tls.files()?;
+    let config = remote::session_config(remote::Role::Connect, &a.connect, tls.as_ref())?;
     let session = zenoh::open(config)
         .wait()
         .map_err(|e| anyhow!("zenoh: {e}"))
         .with_context(|| format!("connecting to {}", a.connect))?;
     eprintln!(
-        "lintel worker: {} worker(s) for the run at {} (plain TCP: any peer that reaches this address is trusted)",
-        a.workers, a.connect
+        "lintel worker: {} worker(s) for the run at {}; {}",
+        a.workers,
+        a.connect,
+        tls.as_ref().map_or_else(
+            || "plain TCP: whoever answers at that address is trusted".to_string(),
+            remote::TlsFiles::describe
+        )
     );
     let deadline = Instant::now() + Duration::from_secs_f64(a.wait.max(0.0));
     let offer = fetch_model(&session, deadline)?;
@@ -147,9 +155,7 @@ fn fetch_model(session: &zenoh::Session, deadline: Instant) -> Result<ModelOffer
             };
         }
         if Instant::now() >= deadline {
-            bail!(
-                "no run answered within the --wait time (is `lintel run --listen` running there?)"
-            );
+            bail!("no run answered within the --wait time: is `lintel run --listen` running there, and (with TLS) do the run and this worker trust each other's certificates?");
         }
         std::thread::sleep(Duration::from_millis(100));
     }

@@ -35,38 +35,71 @@ pub struct RunOptions {
 pub struct RemoteOptions {
     pub listen: String,
     pub slots: usize,
+    /// Mutual TLS (a `tls/` endpoint).
+    pub tls: Option<remote::TlsFiles>,
 }
 
-/// Remote workers for a run: `--listen` (and `--remote-slots`) if given,
-/// else the manifest's `[remote]` section, its endpoint checked with where
-/// the manifest says it.
+/// Remote workers for a run: `--listen` (`--remote-slots`, the TLS flags)
+/// where given, else the manifest's `[remote]` section, whose problems are
+/// named with where the manifest says it. Checked before anything starts:
+/// the endpoint, and that TLS files come with a `tls/` endpoint, are there
+/// and are PEM.
 pub fn remote_options(
     manifest: &Manifest,
     listen: Option<&str>,
     slots: Option<usize>,
+    tls: Option<remote::TlsFiles>,
 ) -> Result<Option<RemoteOptions>> {
-    let (listen, manifest_slots) = match (listen, &manifest.remote) {
-        (Some(l), r) => (l.to_string(), r.as_ref().map(|r| r.slots as usize)),
-        (None, Some(r)) => {
-            if let Err(e) = remote::check_endpoint(&r.listen) {
-                let at = r
-                    .locations
-                    .of("listen")
-                    .map(|l| format!(":{}:{}", l.line, l.column))
-                    .unwrap_or_default();
-                bail!(
-                    "{}{at}: field 'remote.listen': {e}",
-                    manifest.file.display()
-                );
-            }
-            (r.listen.clone(), Some(r.slots as usize))
+    let spec = manifest.remote.as_ref();
+    let Some(endpoint) = listen.map(str::to_string).or(spec.map(|r| r.listen.clone())) else {
+        if tls.is_some() {
+            bail!("the TLS flags are for a run that takes remote workers: add --listen tls/HOST:PORT");
         }
-        (None, None) => return Ok(None),
+        return Ok(None);
     };
+    let from_manifest = listen.is_none();
+    let manifest_tls = spec.and_then(|r| {
+        let dir = manifest.file.parent().unwrap_or(Path::new("."));
+        let at = |p: &Option<PathBuf>| p.as_ref().map(|p| super::plan::absolute(&dir.join(p)));
+        match (at(&r.ca), at(&r.certificate), at(&r.key)) {
+            (None, None, None) => None,
+            (ca, certificate, key) => Some((ca, certificate, key)),
+        }
+    });
+    let where_ = |field: &str| {
+        let at = spec
+            .and_then(|r| r.locations.of(field))
+            .map(|l| format!(":{}:{}", l.line, l.column))
+            .unwrap_or_default();
+        format!("{}{at}: field 'remote.{field}'", manifest.file.display())
+    };
+    let tls = match (tls, manifest_tls) {
+        (Some(t), _) => Some(t),
+        (None, None) => None,
+        (None, Some((Some(ca), Some(certificate), Some(key)))) => Some(remote::TlsFiles {
+            ca,
+            certificate,
+            key,
+        }),
+        (None, Some(_)) => bail!(
+            "{}: mutual TLS needs all three of ca, certificate and key",
+            where_("ca")
+        ),
+    };
+    if let Err(e) = remote::session_config(remote::Role::Listen, &endpoint, tls.as_ref()) {
+        if from_manifest {
+            bail!("{}: {e}", where_("listen"));
+        }
+        bail!("--listen: {e}");
+    }
     let slots = slots
-        .or(manifest_slots)
+        .or(spec.map(|r| r.slots as usize))
         .unwrap_or(manifest::DEFAULT_REMOTE_SLOTS as usize);
-    Ok(Some(RemoteOptions { listen, slots }))
+    Ok(Some(RemoteOptions {
+        listen: endpoint,
+        slots,
+        tls,
+    }))
 }
 
 /// Which replicas of which node the gateway serves.
@@ -76,6 +109,7 @@ pub struct SlotPlan {
     /// Replicas below this are local processes.
     pub local: usize,
     pub listen: String,
+    pub tls: Option<remote::TlsFiles>,
 }
 
 impl SlotPlan {
@@ -91,7 +125,6 @@ fn with_remote_slots(
     r: &RemoteOptions,
     cores: usize,
 ) -> Result<(Manifest, SlotPlan)> {
-    remote::check_endpoint(&r.listen).context("--listen")?;
     if r.slots == 0 {
         bail!("--remote-slots must be at least 1 with --listen");
     }
@@ -123,6 +156,7 @@ fn with_remote_slots(
             node_id,
             local,
             listen: r.listen.clone(),
+            tls: r.tls.clone(),
         },
     ))
 }
@@ -791,6 +825,9 @@ fn gateway_spec(
     ];
     if let Some(w) = arg_of("--max-width") {
         args.extend(["--max-width".to_string(), w]);
+    }
+    if let Some(t) = &sp.tls {
+        args.extend(remote::TlsArgs::to_args(t));
     }
     let mut env = BTreeMap::new();
     env.insert(

@@ -55,6 +55,8 @@ pub struct Args {
     /// The local workers' `--max-width`, sent along.
     #[arg(long, default_value_t = 18)]
     pub max_width: usize,
+    #[command(flatten)]
+    pub tls: remote::TlsArgs,
 }
 
 /// The remote worker holding a slot.
@@ -149,7 +151,8 @@ pub fn run(args: Args) -> Result<()> {
     if configs.is_empty() {
         bail!("{SLOT_CONFIGS_ENV} lists no slot");
     }
-    let config = remote::session_config(remote::Role::Listen, &args.listen)?;
+    let tls = args.tls.files()?;
+    let config = remote::session_config(remote::Role::Listen, &args.listen, tls.as_ref())?;
     let session = zenoh::open(config)
         .wait()
         .map_err(|e| anyhow::anyhow!("{e}"))
@@ -175,9 +178,13 @@ pub fn run(args: Args) -> Result<()> {
         .wait()
         .map_err(zerr)?;
     eprintln!(
-        "remote-gateway: listening on {} for {} remote worker(s)",
+        "remote-gateway: listening on {} for {} remote worker(s); {}",
         args.listen,
-        configs.len()
+        configs.len(),
+        tls.as_ref().map_or_else(
+            || "plain TCP: any peer that reaches it may join".to_string(),
+            remote::TlsFiles::describe
+        )
     );
 
     let mut births = Incarnations(std::process::id().wrapping_mul(1 << 12));

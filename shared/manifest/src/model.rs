@@ -35,6 +35,12 @@ pub struct RemoteSpec {
     pub listen: String,
     /// How many remote workers the run takes at once.
     pub slots: u32,
+    /// Mutual TLS (with a `tls/` endpoint): the certificate authority, the
+    /// run's certificate and its private key, as written (relative to the
+    /// manifest's directory).
+    pub ca: Option<PathBuf>,
+    pub certificate: Option<PathBuf>,
+    pub key: Option<PathBuf>,
     pub locations: Locations,
 }
 

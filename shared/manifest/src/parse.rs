@@ -16,7 +16,7 @@ use std::path::Path;
 use toml_edit::{ImDocument, Item, TableLike};
 
 pub(crate) const GRAPH_FIELDS: &[&str] = &["name", "stop_grace", "allow_external_binaries"];
-pub(crate) const REMOTE_FIELDS: &[&str] = &["listen", "slots"];
+pub(crate) const REMOTE_FIELDS: &[&str] = &["listen", "slots", "ca", "certificate", "key"];
 pub(crate) const NODE_FIELDS: &[&str] = &[
     "id",
     "service",
@@ -255,6 +255,7 @@ fn parse_remote(ctx: &mut Ctx, root: &dyn TableLike, item: &Item) -> Option<Remo
             .insert(String::new(), Location::of_offset(ctx.text, span.start));
     }
     let (mut listen, mut slots) = (None, DEFAULT_REMOTE_SLOTS);
+    let (mut ca, mut certificate, mut key_file) = (None, None, None);
     let mut ok = true;
     for (key, value) in table.iter() {
         let span = entry_span(table, key, value);
@@ -275,6 +276,30 @@ fn parse_remote(ctx: &mut Ctx, root: &dyn TableLike, item: &Item) -> Option<Remo
                         Some(&field),
                         ProblemKind::InvalidValue,
                         "the endpoint is empty (e.g. \"tcp/127.0.0.1:7447\")",
+                    )
+                }
+                Err(e) => {
+                    ok = false;
+                    ctx.problem(span, None, Some(&field), ProblemKind::InvalidValue, e)
+                }
+            },
+            "ca" | "certificate" | "key" => match de::<String>(value) {
+                Ok(p) if !p.trim().is_empty() => {
+                    let p = Some(std::path::PathBuf::from(p));
+                    match key {
+                        "ca" => ca = p,
+                        "certificate" => certificate = p,
+                        _ => key_file = p,
+                    }
+                }
+                Ok(_) => {
+                    ok = false;
+                    ctx.problem(
+                        span,
+                        None,
+                        Some(&field),
+                        ProblemKind::InvalidValue,
+                        "the path is empty",
                     )
                 }
                 Err(e) => {
@@ -327,6 +352,9 @@ fn parse_remote(ctx: &mut Ctx, root: &dyn TableLike, item: &Item) -> Option<Remo
     ok.then_some(RemoteSpec {
         listen,
         slots,
+        ca,
+        certificate,
+        key: key_file,
         locations,
     })
 }

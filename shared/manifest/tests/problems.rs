@@ -592,7 +592,7 @@ fn a_bad_remote_section_names_the_field() {
         vec![
             "launch/x.toml:6:9: field 'remote.slots': 0 slots: a run takes 1 to 64 remote workers",
             "launch/x.toml:7:10: field 'remote.listen': invalid type: integer `7447`, expected a string",
-            "launch/x.toml:8:1: field 'remote.port': unknown field 'port' (known fields: listen, slots)",
+            "launch/x.toml:8:1: field 'remote.port': unknown field 'port' (known fields: listen, slots, ca, certificate, key)",
         ]
     );
     assert_eq!(

@@ -23,6 +23,8 @@
 //! short preamble, and a checksum over all of it: a partition costs its
 //! in-memory size plus 32 bytes on the wire.
 
+use std::path::{Path, PathBuf};
+
 use bytemuck::{AnyBitPattern, NoUninit};
 use serde::{Deserialize, Serialize};
 use wire::{FeatureRecord, LabelBatchHeader, PartitionHeader, WireLabel};
@@ -78,6 +80,8 @@ pub enum RemoteError {
     Config(String),
     #[error("the model sent by the gateway: {0}")]
     BadModel(String),
+    #[error("{}: {problem}", file.display())]
+    Tls { file: PathBuf, problem: String },
 }
 
 /// What the gateway answers on [`keys::MODEL`].
@@ -290,10 +294,120 @@ pub enum Role {
 /// How long a silent link lives: a cut cable is noticed after this.
 pub const LEASE_MS: u64 = 3000;
 
+/// Mutual TLS: the certificate authority both sides trust, and this side's
+/// own certificate and private key (PEM files). Each side proves it holds a
+/// certificate the authority signed; the worker also checks that the run's
+/// certificate names the host it connects to.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TlsFiles {
+    pub ca: PathBuf,
+    pub certificate: PathBuf,
+    pub key: PathBuf,
+}
+
+impl TlsFiles {
+    /// Every file there and readable, and PEM: named when one is not.
+    pub fn check(&self) -> Result<(), RemoteError> {
+        for (what, path, tag) in [
+            ("certificate authority", &self.ca, "CERTIFICATE"),
+            ("certificate", &self.certificate, "CERTIFICATE"),
+            ("private key", &self.key, "PRIVATE KEY"),
+        ] {
+            let bad = |problem: String| RemoteError::Tls {
+                file: path.clone(),
+                problem: format!("{what}: {problem}"),
+            };
+            let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
+            if !text.contains("-----BEGIN") || !text.contains(tag) {
+                return Err(bad(format!("not a PEM file with a {tag}")));
+            }
+        }
+        Ok(())
+    }
+
+    /// What a side trusts and shows, for its first lines of output.
+    pub fn describe(&self) -> String {
+        format!(
+            "mutual TLS: trusts peers whose certificate {} signed; shows {}",
+            self.ca.display(),
+            self.certificate.display()
+        )
+    }
+}
+
+/// The TLS flags of `lintel run`, `lintel worker` and the gateway.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct TlsArgs {
+    /// Mutual TLS (with a `tls/` endpoint): the certificate authority (PEM)
+    /// whose signature a peer must show.
+    #[arg(long, value_name = "PEM")]
+    pub tls_ca: Option<PathBuf>,
+    /// Mutual TLS: this side's certificate (PEM), signed by that authority.
+    #[arg(long, value_name = "PEM")]
+    pub tls_cert: Option<PathBuf>,
+    /// Mutual TLS: this side's private key (PEM).
+    #[arg(long, value_name = "PEM")]
+    pub tls_key: Option<PathBuf>,
+}
+
+impl TlsArgs {
+    /// All three files, or none.
+    pub fn files(&self) -> Result<Option<TlsFiles>, RemoteError> {
+        match (&self.tls_ca, &self.tls_cert, &self.tls_key) {
+            (None, None, None) => Ok(None),
+            (Some(ca), Some(certificate), Some(key)) => Ok(Some(TlsFiles {
+                ca: ca.clone(),
+                certificate: certificate.clone(),
+                key: key.clone(),
+            })),
+            _ => Err(RemoteError::Config(
+                "mutual TLS needs all of --tls-ca, --tls-cert and --tls-key".into(),
+            )),
+        }
+    }
+
+    /// The flags that give `files` again (for a child process).
+    pub fn to_args(files: &TlsFiles) -> Vec<String> {
+        vec![
+            "--tls-ca".into(),
+            files.ca.to_string_lossy().into(),
+            "--tls-cert".into(),
+            files.certificate.to_string_lossy().into(),
+            "--tls-key".into(),
+            files.key.to_string_lossy().into(),
+        ]
+    }
+}
+
 /// The Zenoh configuration of one side: a peer with the endpoint, no
 /// multicast scouting (a run is found by its address, not on the LAN).
-pub fn session_config(role: Role, endpoint: &str) -> Result<zenoh::Config, RemoteError> {
+/// A `tls/` endpoint needs `tls`, and `tls` needs a `tls/` endpoint.
+pub fn session_config(
+    role: Role,
+    endpoint: &str,
+    tls: Option<&TlsFiles>,
+) -> Result<zenoh::Config, RemoteError> {
     check_endpoint(endpoint)?;
+    let is_tls = endpoint.starts_with("tls/");
+    match (is_tls, tls) {
+        (true, None) => {
+            return Err(RemoteError::BadEndpoint {
+                endpoint: endpoint.into(),
+                problem: "a tls/ endpoint needs the TLS files (--tls-ca, --tls-cert, --tls-key)"
+                    .into(),
+            })
+        }
+        (false, Some(_)) => {
+            return Err(RemoteError::BadEndpoint {
+                endpoint: endpoint.into(),
+                problem: "TLS files are given: the endpoint must be tls/HOST:PORT".into(),
+            })
+        }
+        _ => {}
+    }
+    if let Some(t) = tls {
+        t.check()?;
+    }
     let mut c = zenoh::Config::default();
     let mut set = |key: &str, value: String| {
         c.insert_json5(key, &value)
@@ -303,6 +417,22 @@ pub fn session_config(role: Role, endpoint: &str) -> Result<zenoh::Config, Remot
     set("scouting/multicast/enabled", "false".into())?;
     set("transport/link/tx/lease", LEASE_MS.to_string())?;
     let eps = serde_json::to_string(&[endpoint]).expect("strings serialise");
+    if let Some(t) = tls {
+        let path = |p: &Path| serde_json::to_string(&p.to_string_lossy()).expect("strings serialise");
+        set("transport/link/tls/root_ca_certificate", path(&t.ca))?;
+        set("transport/link/tls/enable_mtls", "true".into())?;
+        match role {
+            Role::Listen => {
+                set("transport/link/tls/listen_certificate", path(&t.certificate))?;
+                set("transport/link/tls/listen_private_key", path(&t.key))?;
+            }
+            Role::Connect => {
+                set("transport/link/tls/connect_certificate", path(&t.certificate))?;
+                set("transport/link/tls/connect_private_key", path(&t.key))?;
+                set("transport/link/tls/verify_name_on_connect", "true".into())?;
+            }
+        }
+    }
     match role {
         Role::Listen => set("listen/endpoints", eps)?,
         Role::Connect => {
@@ -427,7 +557,40 @@ mod tests {
         ] {
             assert!(check_endpoint(bad).is_err(), "{bad}");
         }
-        assert!(session_config(Role::Listen, "tcp/127.0.0.1:0").is_ok());
-        assert!(session_config(Role::Connect, "tcp/127.0.0.1:7447").is_ok());
+        assert!(session_config(Role::Listen, "tcp/127.0.0.1:0", None).is_ok());
+        assert!(session_config(Role::Connect, "tcp/127.0.0.1:7447", None).is_ok());
+    }
+
+    #[test]
+    fn tls_needs_its_files_and_a_tls_endpoint() {
+        let dir = std::env::temp_dir().join(format!("remote-tls-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let pem = "-----BEGIN CERTIFICATE-----\nMIIB\n-----END CERTIFICATE-----\n";
+        let key = "-----BEGIN PRIVATE KEY-----\nMIIB\n-----END PRIVATE KEY-----\n";
+        std::fs::write(dir.join("ca.pem"), pem).unwrap();
+        std::fs::write(dir.join("me.pem"), pem).unwrap();
+        std::fs::write(dir.join("me.key"), key).unwrap();
+        let files = TlsFiles {
+            ca: dir.join("ca.pem"),
+            certificate: dir.join("me.pem"),
+            key: dir.join("me.key"),
+        };
+        assert!(session_config(Role::Listen, "tls/127.0.0.1:7447", Some(&files)).is_ok());
+        let e = session_config(Role::Listen, "tls/127.0.0.1:7447", None).unwrap_err();
+        assert!(e.to_string().contains("needs the TLS files"), "{e}");
+        let e = session_config(Role::Connect, "tcp/127.0.0.1:7447", Some(&files)).unwrap_err();
+        assert!(e.to_string().contains("must be tls/"), "{e}");
+        let missing = TlsFiles {
+            key: dir.join("nope.key"),
+            ..files.clone()
+        };
+        let e = session_config(Role::Connect, "tls/127.0.0.1:7447", Some(&missing)).unwrap_err();
+        assert!(e.to_string().contains("nope.key: private key"), "{e}");
+        let swapped = TlsFiles {
+            key: dir.join("me.pem"),
+            ..files
+        };
+        let e = swapped.check().unwrap_err();
+        assert!(e.to_string().contains("not a PEM file with a PRIVATE KEY"), "{e}");
     }
 }
