@@ -126,8 +126,14 @@ fn reference(work: &Path, manifest: &Path) -> Vec<u8> {
 }
 
 fn worker(endpoint: &str, extra: &[&str]) -> Child {
+    let wait: &[&str] = if extra.contains(&"--wait") {
+        &[]
+    } else {
+        &["--wait", "60"]
+    };
     lintel()
-        .args(["worker", "--connect", endpoint, "--wait", "60"])
+        .args(["worker", "--connect", endpoint])
+        .args(wait)
         .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -182,6 +188,22 @@ fn a_remote_worker_gives_the_labels_the_local_workers_give() {
     );
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("takes slot"), "{err}");
+    // `lintel graph --run` draws it beside the map workers, with its count.
+    let g = common::output_within(
+        lintel()
+            .args(["graph", manifest.to_str().unwrap(), "--run"])
+            .arg(out.join("latest")),
+        Duration::from_secs(30),
+        Duration::from_secs(1),
+    );
+    assert!(g.status.success(), "{}", text(&g));
+    let drawn = String::from_utf8_lossy(&g.stdout);
+    let want = format!("done, {n} partitions\"]");
+    assert!(
+        drawn.contains("remote worker ") && drawn.contains(&want),
+        "{drawn}"
+    );
+    assert!(drawn.contains("-.->|\"partitions\"| x0"), "{drawn}");
 }
 
 #[test]
@@ -254,7 +276,7 @@ fn a_peer_that_answers_what_it_was_not_given_changes_nothing() {
     let manifest = slow_manifest(&work);
     let local = reference(&work, &manifest);
     let ep = free_endpoint();
-    let config = remote::session_config(remote::Role::Connect, &ep).unwrap();
+    let config = remote::session_config(remote::Role::Connect, &ep, None).unwrap();
     let session = zenoh::open(config).wait().unwrap();
     let id = 0x0bad_0bad_0bad_0bad;
     let partitions = session
@@ -371,4 +393,114 @@ fn listen_takes_an_endpoint_and_refuses_in_process_runs() {
         "{}",
         text(&o)
     );
+}
+
+/// A certificate authority made for one test.
+fn authority(name: &str) -> rcgen::CertifiedIssuer<'static, rcgen::KeyPair> {
+    let mut p = rcgen::CertificateParams::new(Vec::<String>::new()).unwrap();
+    p.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
+    p.distinguished_name
+        .push(rcgen::DnType::CommonName, name.to_string());
+    p.key_usages = vec![
+        rcgen::KeyUsagePurpose::KeyCertSign,
+        rcgen::KeyUsagePurpose::CrlSign,
+        rcgen::KeyUsagePurpose::DigitalSignature,
+    ];
+    rcgen::CertifiedIssuer::self_signed(p, rcgen::KeyPair::generate().unwrap()).unwrap()
+}
+
+/// `ca.pem`, `NAME.pem` and `NAME.key` in `dir`: a certificate for
+/// 127.0.0.1 signed by `ca`, as the `--tls-*` flags of `NAME` want them.
+fn tls_files(
+    dir: &Path,
+    ca: &rcgen::CertifiedIssuer<'static, rcgen::KeyPair>,
+    trusted: &rcgen::CertifiedIssuer<'static, rcgen::KeyPair>,
+    name: &str,
+) -> Vec<String> {
+    let key = rcgen::KeyPair::generate().unwrap();
+    let mut p =
+        rcgen::CertificateParams::new(vec!["127.0.0.1".to_string(), "localhost".into()]).unwrap();
+    p.distinguished_name
+        .push(rcgen::DnType::CommonName, name.to_string());
+    p.extended_key_usages = vec![
+        rcgen::ExtendedKeyUsagePurpose::ServerAuth,
+        rcgen::ExtendedKeyUsagePurpose::ClientAuth,
+    ];
+    let cert = p.signed_by(&key, ca).unwrap();
+    let (ca_path, cert_path, key_path) = (
+        dir.join(format!("{name}-trusts.pem")),
+        dir.join(format!("{name}.pem")),
+        dir.join(format!("{name}.key")),
+    );
+    std::fs::write(&ca_path, trusted.pem()).unwrap();
+    std::fs::write(&cert_path, cert.pem()).unwrap();
+    std::fs::write(&key_path, key.serialize_pem()).unwrap();
+    [
+        "--tls-ca",
+        ca_path.to_str().unwrap(),
+        "--tls-cert",
+        cert_path.to_str().unwrap(),
+        "--tls-key",
+        key_path.to_str().unwrap(),
+    ]
+    .map(String::from)
+    .to_vec()
+}
+
+#[test]
+fn over_mutual_tls_a_worker_the_run_trusts_gets_work_and_others_are_refused() {
+    let work = tmp("mtls");
+    let manifest = slow_manifest(&work);
+    let local = reference(&work, &manifest);
+    let ours = authority("lintel test authority");
+    let theirs = authority("someone else");
+    let port = free_endpoint().rsplit(':').next().unwrap().to_string();
+    let ep = format!("tls/127.0.0.1:{port}");
+    let run_tls = tls_files(&work, &ours, &ours, "run");
+    let good_tls = tls_files(&work, &ours, &ours, "good");
+    // Trusts the run, but its own certificate is signed by another authority.
+    let bad_tls = tls_files(&work, &theirs, &ours, "bad");
+    fn as_strs(v: &[String]) -> Vec<&str> {
+        v.iter().map(String::as_str).collect()
+    }
+    let impostor = worker(&ep, &[&["--wait", "4"][..], &as_strs(&bad_tls)].concat());
+    // No certificate at all: plain TCP to a TLS endpoint.
+    let plain = worker(&format!("tcp/127.0.0.1:{port}"), &["--wait", "4"]);
+    let good = worker(&ep, &as_strs(&good_tls));
+    let out = work.join("remote");
+    let mut args = run_args(&manifest, &out, Some(&ep));
+    args.extend(run_tls);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", text(&o));
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(
+        err.contains("mutual TLS: trusts"),
+        "the run says what it trusts: {err}"
+    );
+    let good = finish(good, Duration::from_secs(30));
+    assert!(good.status.success(), "{}", text(&good));
+    assert!(
+        classified(&good) >= 1,
+        "the trusted worker got no work: {err}"
+    );
+    assert!(
+        String::from_utf8_lossy(&good.stderr).contains("mutual TLS: trusts"),
+        "the worker says what it trusts: {}",
+        text(&good)
+    );
+    assert_eq!(
+        err.matches(" joined").count(),
+        1,
+        "only the trusted worker joined: {err}"
+    );
+    for w in [impostor, plain] {
+        let o = finish(w, Duration::from_secs(30));
+        assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains("no run answered"),
+            "{}",
+            text(&o)
+        );
+    }
+    assert!(labels(&out) == local, "labels differ over TLS: {err}");
 }

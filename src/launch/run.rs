@@ -51,9 +51,14 @@ pub fn remote_options(
     tls: Option<remote::TlsFiles>,
 ) -> Result<Option<RemoteOptions>> {
     let spec = manifest.remote.as_ref();
-    let Some(endpoint) = listen.map(str::to_string).or(spec.map(|r| r.listen.clone())) else {
+    let Some(endpoint) = listen
+        .map(str::to_string)
+        .or(spec.map(|r| r.listen.clone()))
+    else {
         if tls.is_some() {
-            bail!("the TLS flags are for a run that takes remote workers: add --listen tls/HOST:PORT");
+            bail!(
+                "the TLS flags are for a run that takes remote workers: add --listen tls/HOST:PORT"
+            );
         }
         return Ok(None);
     };

@@ -39,6 +39,24 @@ pub const SLOT_CONFIGS_ENV: &str = "LINTEL_SLOT_CONFIGS";
 /// The greeting's partition (as a map worker's).
 const READY: u64 = u64::MAX;
 
+/// The file in the run directory that lists the remote workers (for
+/// `lintel graph --run`), rewritten whole on every join and leave.
+pub const WORKERS_FILE: &str = "remote-workers.json";
+
+/// One remote worker as `remote-workers.json` lists it.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct RemoteWorker {
+    /// Its id, in hexadecimal.
+    pub id: String,
+    /// The map-worker instance whose slot it holds (or held).
+    pub slot: String,
+    /// `working`, `gone` or `done`.
+    pub state: String,
+    /// Seconds after the gateway started.
+    pub joined_s: f64,
+    pub partitions: u64,
+}
+
 #[derive(Parser, Debug, Clone)]
 #[command(
     name = "remote-gateway",
@@ -62,6 +80,8 @@ pub struct Args {
 /// The remote worker holding a slot.
 struct Holder {
     id: u64,
+    /// Its row in `remote-workers.json`.
+    row: usize,
     /// The slot's incarnation while this worker holds it: frames carry it,
     /// so labels meant for an earlier holder are recognised.
     binding: u32,
@@ -211,6 +231,22 @@ pub fn run(args: Args) -> Result<()> {
     let mut waiting: VecDeque<u64> = VecDeque::new();
     // Every worker seen, to tell each one the run is over.
     let mut seen: BTreeMap<u64, ()> = BTreeMap::new();
+    let started = std::time::Instant::now();
+    let status_file = slots[0]
+        .node
+        .config()
+        .out_dir
+        .as_ref()
+        .map(|d| d.join(WORKERS_FILE));
+    let mut rows: Vec<RemoteWorker> = Vec::new();
+    let write_rows = |rows: &[RemoteWorker]| {
+        if let Some(path) = &status_file {
+            let text = serde_json::to_vec_pretty(rows).expect("rows serialise");
+            if let Err(e) = whole_file::write(path, &text) {
+                eprintln!("remote-gateway: warning: {}: {e}", path.display());
+            }
+        }
+    };
     let put = |key: String, bytes: Vec<u8>| -> Result<()> {
         session
             .put(key, bytes)
@@ -282,7 +318,10 @@ pub fn run(args: Args) -> Result<()> {
                         .iter_mut()
                         .find(|s| s.holder.as_ref().is_some_and(|h| h.id == id))
                     {
-                        let held = slot.holder.take().map_or(0, |h| h.pending.len());
+                        let holder = slot.holder.take().expect("found by its holder");
+                        let held = holder.pending.len();
+                        rows[holder.row].state = "gone".into();
+                        write_rows(&rows);
                         eprintln!(
                             "remote-gateway: remote worker {id:016x} is gone (slot {}, {held} partition(s) unanswered): the partitioner re-sends them",
                             slot.replica
@@ -302,7 +341,16 @@ pub fn run(args: Args) -> Result<()> {
             };
             let id = waiting.pop_front().expect("not empty");
             let binding = births.next();
+            rows.push(RemoteWorker {
+                id: format!("{id:016x}"),
+                slot: slot.node.instance_id().to_string(),
+                state: "working".into(),
+                joined_s: started.elapsed().as_secs_f64(),
+                partitions: 0,
+            });
+            write_rows(&rows);
             slot.holder = Some(Holder {
+                row: rows.len() - 1,
                 id,
                 binding,
                 pending: VecDeque::new(),
@@ -327,7 +375,9 @@ pub fn run(args: Args) -> Result<()> {
                     None => break,
                 },
             };
-            take_labels(&mut slots, &s)?;
+            if let Some(row) = take_labels(&mut slots, &s)? {
+                rows[row].partitions += 1;
+            }
         }
         // Wait for labels (the usual next event), briefly: partitions and
         // greetings are read at the top of the loop.
@@ -344,6 +394,12 @@ pub fn run(args: Args) -> Result<()> {
             put(keys::end(*id), Vec::new())?;
         }
     }
+    for slot in &slots {
+        if let Some(h) = &slot.holder {
+            rows[h.row].state = "done".into();
+        }
+    }
+    write_rows(&rows);
     let mut lost = 0;
     for slot in &slots {
         let stats = slot.node.finish()?;
@@ -357,7 +413,8 @@ pub fn run(args: Args) -> Result<()> {
 
 /// Labels from a remote worker: accepted only from the worker holding the
 /// slot, for the partition it is due to answer, with a label per segment.
-fn take_labels(slots: &mut [Slot], s: &zenoh::sample::Sample) -> Result<()> {
+/// The accepted worker's row in `remote-workers.json`.
+fn take_labels(slots: &mut [Slot], s: &zenoh::sample::Sample) -> Result<Option<usize>> {
     let id = keys::id_of(s.key_expr().as_str());
     let bytes = s.payload().to_bytes();
     let slot = slots
@@ -369,14 +426,14 @@ fn take_labels(slots: &mut [Slot], s: &zenoh::sample::Sample) -> Result<()> {
             "remote-gateway: refused labels from {}: it holds no slot",
             s.key_expr()
         );
-        return Ok(());
+        return Ok(None);
     };
     let frame = match LabelFrame::decode(&bytes) {
         Ok(f) => f,
         Err(e) => {
             slot.node.count("refused_labels", 1);
             eprintln!("remote-gateway: refused labels from {}: {e}", s.key_expr());
-            return Ok(());
+            return Ok(None);
         }
     };
     let holder = slot.holder.as_mut().expect("found by its holder");
@@ -394,10 +451,10 @@ fn take_labels(slots: &mut [Slot], s: &zenoh::sample::Sample) -> Result<()> {
             frame.labels.len(),
             slot.replica
         );
-        return Ok(());
+        return Ok(None);
     }
     holder.pending.pop_front();
-    let binding = holder.binding;
+    let (binding, row) = (holder.binding, holder.row);
     slot.node.count("wire_bytes_in", bytes.len() as u64);
     slot.labels.send(frame.header, &frame.labels)?;
     slot.acks.send(
@@ -417,5 +474,5 @@ fn take_labels(slots: &mut [Slot], s: &zenoh::sample::Sample) -> Result<()> {
     );
     slot.node.count("solve_ns", frame.header.solve_ns);
     slot.node.count("ground_ns", frame.header.ground_ns);
-    Ok(())
+    Ok(Some(row))
 }

@@ -188,6 +188,13 @@ impl Manifest {
 
     /// A Mermaid flowchart of the graph (left to right).
     pub fn to_mermaid(&self) -> String {
+        self.to_mermaid_with(&[])
+    }
+
+    /// [`Manifest::to_mermaid`], with `extras` drawn beside the nodes they
+    /// stand in for, with the same edges, dashed (remote workers that have
+    /// joined a run).
+    pub fn to_mermaid_with(&self, extras: &[ExtraNode]) -> String {
         let mut s = String::from("flowchart LR\n");
         let key: HashMap<&str, String> = self
             .nodes
@@ -213,11 +220,29 @@ impl Manifest {
                 key[e.to.as_str()]
             );
         }
+        for (i, x) in extras.iter().enumerate() {
+            let label = mermaid_escape(&x.label).replace('\n', "<br/>");
+            let _ = writeln!(s, "    x{i}[\"{label}\"]");
+            for e in self.edges() {
+                let label = mermaid_escape(&edge_label(&e));
+                if e.to == x.like && key.contains_key(e.from.as_str()) {
+                    let _ = writeln!(s, "    {} -.->|\"{label}\"| x{i}", key[e.from.as_str()]);
+                }
+                if e.from == x.like && key.contains_key(e.to.as_str()) {
+                    let _ = writeln!(s, "    x{i} -.->|\"{label}\"| {}", key[e.to.as_str()]);
+                }
+            }
+        }
         s
     }
 
     /// A Graphviz DOT digraph of the graph (left to right).
     pub fn to_dot(&self) -> String {
+        self.to_dot_with(&[])
+    }
+
+    /// [`Manifest::to_dot`] with `extras` (see [`Manifest::to_mermaid_with`]).
+    pub fn to_dot_with(&self, extras: &[ExtraNode]) -> String {
         let mut s = format!(
             "digraph \"{}\" {{\n    rankdir=LR;\n    node [shape=box, style=rounded];\n",
             dot_escape(&self.graph.name)
@@ -239,9 +264,41 @@ impl Manifest {
                 dot_escape(&edge_label(&e))
             );
         }
+        for (i, x) in extras.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "    \"extra-{i}\" [label=\"{}\", style=\"rounded,dashed\"];",
+                dot_escape(&x.label)
+            );
+            for e in self.edges() {
+                let label = dot_escape(&edge_label(&e));
+                if e.to == x.like {
+                    let _ = writeln!(
+                        s,
+                        "    \"{}\" -> \"extra-{i}\" [label=\"{label}\", style=dashed];",
+                        dot_escape(&e.from)
+                    );
+                }
+                if e.from == x.like {
+                    let _ = writeln!(
+                        s,
+                        "    \"extra-{i}\" -> \"{}\" [label=\"{label}\", style=dashed];",
+                        dot_escape(&e.to)
+                    );
+                }
+            }
+        }
         s.push_str("}\n");
         s
     }
+}
+
+/// A node drawn beside the graph's own: `label`, with the edges of node
+/// `like` (a remote worker, drawn like the map workers it joins).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ExtraNode {
+    pub label: String,
+    pub like: String,
 }
 
 fn node_label(n: &NodeSpec, newline: &str) -> String {

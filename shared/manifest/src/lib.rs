@@ -17,7 +17,7 @@ pub use catalogue::{
     optional_port, port, Answered, Catalogue, Channels, PayloadType, Port, ServiceInfo,
 };
 pub use duration::{format_duration, parse_duration};
-pub use graph::{Edge, InstanceInput, NodeInstance, ResolveError};
+pub use graph::{Edge, ExtraNode, InstanceInput, NodeInstance, ResolveError};
 pub use model::{
     BinarySource, GraphSpec, InputRef, Locations, Manifest, NodeSpec, RemoteSpec, Replicas,
     RestartPolicy, DEFAULT_MAX_RESTARTS, DEFAULT_REMOTE_SLOTS, DEFAULT_RESTART_DELAY,

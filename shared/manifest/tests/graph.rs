@@ -268,3 +268,23 @@ fn edge_labels_name_ports_when_they_differ_from_the_type() {
         m.to_dot()
     );
 }
+
+#[test]
+fn extra_nodes_are_drawn_with_the_edges_of_the_node_they_stand_beside() {
+    let m = load_manifest(&launch("segments.toml"), common::LINTEL).unwrap();
+    let extra = ExtraNode {
+        label: "remote worker 1\nslot 2".into(),
+        like: "map-worker".into(),
+    };
+    let mermaid = m.to_mermaid_with(std::slice::from_ref(&extra));
+    assert!(
+        mermaid.contains("x0[\"remote worker 1<br/>slot 2\"]"),
+        "{mermaid}"
+    );
+    assert!(mermaid.contains("-.->|\"partitions\"| x0"), "{mermaid}");
+    assert!(mermaid.contains("x0 -.->|\"labels\"|"), "{mermaid}");
+    let dot = m.to_dot_with(&[extra]);
+    assert!(dot.contains("\"partitioner\" -> \"extra-0\""), "{dot}");
+    assert!(dot.contains("\"extra-0\" -> \"label-aggregator\""), "{dot}");
+    assert_eq!(m.to_mermaid(), m.to_mermaid_with(&[]));
+}

@@ -418,16 +418,23 @@ pub fn session_config(
     set("transport/link/tx/lease", LEASE_MS.to_string())?;
     let eps = serde_json::to_string(&[endpoint]).expect("strings serialise");
     if let Some(t) = tls {
-        let path = |p: &Path| serde_json::to_string(&p.to_string_lossy()).expect("strings serialise");
+        let path =
+            |p: &Path| serde_json::to_string(&p.to_string_lossy()).expect("strings serialise");
         set("transport/link/tls/root_ca_certificate", path(&t.ca))?;
         set("transport/link/tls/enable_mtls", "true".into())?;
         match role {
             Role::Listen => {
-                set("transport/link/tls/listen_certificate", path(&t.certificate))?;
+                set(
+                    "transport/link/tls/listen_certificate",
+                    path(&t.certificate),
+                )?;
                 set("transport/link/tls/listen_private_key", path(&t.key))?;
             }
             Role::Connect => {
-                set("transport/link/tls/connect_certificate", path(&t.certificate))?;
+                set(
+                    "transport/link/tls/connect_certificate",
+                    path(&t.certificate),
+                )?;
                 set("transport/link/tls/connect_private_key", path(&t.key))?;
                 set("transport/link/tls/verify_name_on_connect", "true".into())?;
             }
@@ -591,6 +598,9 @@ mod tests {
             ..files
         };
         let e = swapped.check().unwrap_err();
-        assert!(e.to_string().contains("not a PEM file with a PRIVATE KEY"), "{e}");
+        assert!(
+            e.to_string().contains("not a PEM file with a PRIVATE KEY"),
+            "{e}"
+        );
     }
 }
