@@ -9,6 +9,12 @@ use clap::{Parser, Subcommand};
 mod cmd;
 mod launch;
 
+// `lintel worker` is a map worker on another host, and `lintel run
+// --in-process` runs the map workers as threads: they allocate as the
+// map-worker service does (BENCHMARKS.md, "map workers' allocator").
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(
     name = "lintel",
