@@ -386,11 +386,13 @@ pub fn run_remote(a: RemoteArgs) -> Result<ExitCode> {
         bound,
         if extra <= bound { "met" } else { "**not met**" }
     ));
+    let join_ms = connect_ms.zip(first_ms).map(|(c, f)| c + f);
     t.push_str(&format!(
-        "| join latency: announced → first partition | {} (connect and model: {}) | < 100 ms | {} |\n",
-        fmt_ms(first_ms),
+        "| join latency: `lintel worker` starts connecting → its first partition arrives, joining a run under way | {} (connected and given the model: {}; announced → first partition: {}) | < 100 ms | {} |\n",
+        fmt_ms(join_ms),
         fmt_ms(connect_ms),
-        match first_ms {
+        fmt_ms(first_ms),
+        match join_ms {
             Some(x) if x < 100.0 => "met",
             Some(_) => "**not met**",
             None => "not measured",

@@ -87,10 +87,11 @@ pub struct Args {
     #[arg(long, default_value_t = 60.0)]
     pub backpressure_timeout: f64,
     /// Take map workers from other hosts: listen on this Zenoh endpoint for
-    /// `lintel worker --connect` (e.g. `tcp/127.0.0.1:7447`; plain TCP
-    /// trusts any peer that reaches it, so keep it on loopback or a private
-    /// network). Overrides the manifest's `[remote] listen`.
-    #[arg(long, value_name = "ENDPOINT")]
+    /// `lintel worker --connect` (alone: `tcp/127.0.0.1:7447`, loopback
+    /// only; plain TCP trusts any peer that reaches it, so use a `tls/`
+    /// endpoint with the TLS flags beyond a private network). Overrides the
+    /// manifest's `[remote] listen`.
+    #[arg(long, value_name = "ENDPOINT", num_args = 0..=1, default_missing_value = remote::DEFAULT_LISTEN)]
     pub listen: Option<String>,
     /// How many remote workers the run takes at once (default: the
     /// manifest's `[remote] slots`, else 2).

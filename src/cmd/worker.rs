@@ -140,14 +140,34 @@ pub fn run(a: Args) -> Result<ExitCode> {
     })
 }
 
-/// The run's model, asked of its gateway until it answers or `deadline`.
+/// The run's model, asked of its gateway once the gateway is there (its
+/// liveliness token, declared after its model queryable), until it answers
+/// or `deadline`.
 fn fetch_model(session: &zenoh::Session, deadline: Instant) -> Result<ModelOffer> {
+    let zerr = |e: zenoh::Error| anyhow!("zenoh: {e}");
+    let gateway = session
+        .liveliness()
+        .declare_subscriber(keys::GATEWAY)
+        .history(true)
+        .wait()
+        .map_err(zerr)?;
+    let no_run = || {
+        anyhow!("no run answered within the --wait time: is `lintel run --listen` running there, and (with TLS) do the run and this worker trust each other's certificates?")
+    };
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match gateway.recv_timeout(left).map_err(zerr)? {
+            Some(s) if s.kind() == SampleKind::Put => break,
+            Some(_) => continue,
+            None => return Err(no_run()),
+        }
+    }
     loop {
         let replies = session
             .get(keys::MODEL)
             .timeout(Duration::from_millis(500))
             .wait()
-            .map_err(|e| anyhow!("zenoh: {e}"))?;
+            .map_err(zerr)?;
         if let Ok(reply) = replies.recv() {
             return match reply.result() {
                 Ok(sample) => Ok(ModelOffer::from_bytes(&sample.payload().to_bytes())?),
@@ -155,9 +175,10 @@ fn fetch_model(session: &zenoh::Session, deadline: Instant) -> Result<ModelOffer
             };
         }
         if Instant::now() >= deadline {
-            bail!("no run answered within the --wait time: is `lintel run --listen` running there, and (with TLS) do the run and this worker trust each other's certificates?");
+            return Err(no_run());
         }
-        std::thread::sleep(Duration::from_millis(100));
+        // The query went out before the route to the queryable was known.
+        std::thread::sleep(Duration::from_millis(5));
     }
 }
 

@@ -407,9 +407,9 @@ pub fn run_graph(manifest: &Manifest, opts: &RunOptions) -> Result<RunResult> {
     let manifest_dir = super::plan::absolute(manifest.file.parent().unwrap_or(Path::new(".")));
     apply_overrides(&mut plan, opts, &manifest_dir);
     // The remote slots are served by one gateway process.
-    let slot_count = slots
-        .as_ref()
-        .map_or(0, |sp| plan.instances.iter().filter(|i| sp.is_slot(i)).count());
+    let slot_count = slots.as_ref().map_or(0, |sp| {
+        plan.instances.iter().filter(|i| sp.is_slot(i)).count()
+    });
     eprintln!(
         "lintel: run {run_id}: {} nodes ({} processes{}), logs in {}",
         manifest.nodes.len(),

@@ -178,13 +178,14 @@ pub fn run(args: Args) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("listening on {}", args.listen))?;
     let zerr = |e: zenoh::Error| anyhow::anyhow!("zenoh: {e}");
+    let model_queries = session
+        .declare_queryable(keys::MODEL)
+        .wait()
+        .map_err(zerr)?;
+    // After the queryable: a worker that sees the token may ask at once.
     let _gateway_token = session
         .liveliness()
         .declare_token(keys::GATEWAY)
-        .wait()
-        .map_err(zerr)?;
-    let model_queries = session
-        .declare_queryable(keys::MODEL)
         .wait()
         .map_err(zerr)?;
     let alive = session

@@ -29,6 +29,9 @@ use bytemuck::{AnyBitPattern, NoUninit};
 use serde::{Deserialize, Serialize};
 use wire::{FeatureRecord, LabelBatchHeader, PartitionHeader, WireLabel};
 
+/// Where a run listens when `--listen` names no endpoint: loopback only.
+pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
+
 /// Bumped when a frame or key changes meaning.
 pub const PROTOCOL: u32 = 1;
 
