@@ -335,8 +335,9 @@ pub fn run_remote(a: RemoteArgs) -> Result<ExitCode> {
         Some(&endpoint),
         |line, _| {
             if joiner.is_none() && line.contains("listening on") {
-                // The run is up; give it a moment to be dispatching.
-                std::thread::sleep(Duration::from_millis(500));
+                // The gateway is up and the map being planned: join once
+                // partitions are flowing (1.5 s in, about a third of the run).
+                std::thread::sleep(Duration::from_millis(1500));
                 joiner = spawn_worker(&link, &exe, &endpoint).ok();
             }
         },
@@ -388,7 +389,7 @@ pub fn run_remote(a: RemoteArgs) -> Result<ExitCode> {
     ));
     let join_ms = connect_ms.zip(first_ms).map(|(c, f)| c + f);
     t.push_str(&format!(
-        "| join latency: `lintel worker` starts connecting → its first partition arrives, joining a run under way | {} (connected and given the model: {}; announced → first partition: {}) | < 100 ms | {} |\n",
+        "| join latency: `lintel worker` starts connecting → its first partition arrives, joining 1.5 s after the gateway listens (partitions flowing) | {} (connected and given the model: {}; announced → first partition: {}) | < 100 ms | {} |\n",
         fmt_ms(join_ms),
         fmt_ms(connect_ms),
         fmt_ms(first_ms),

@@ -248,12 +248,22 @@ pub fn run(args: Args) -> Result<()> {
             }
         }
     };
+    // Partitions wait for room (a dropped one would cost a deadline).
     let put = |key: String, bytes: Vec<u8>| -> Result<()> {
         session
             .put(key, bytes)
             .congestion_control(CongestionControl::Block)
             .wait()
             .map_err(|e| anyhow::anyhow!("zenoh: {e}"))
+    };
+    // The end is a courtesy: a worker whose link is cut would hold the put
+    // until its lease runs out, and a worker that misses it stops when the
+    // gateway's token goes. It never waits.
+    let tell_end = |id: u64| {
+        let _ = session
+            .put(keys::end(id), Vec::new())
+            .congestion_control(CongestionControl::Drop)
+            .wait();
     };
     let mut pending_label: Option<zenoh::sample::Sample> = None;
     loop {
@@ -283,12 +293,14 @@ pub fn run(args: Args) -> Result<()> {
                         put(keys::partitions(holder.id), frame)?;
                     }
                     Event::InputClosed => {
-                        if let Some(h) = &slot.holder {
-                            put(keys::end(h.id), Vec::new())?;
-                        }
+                        // The graph first: the aggregator and the
+                        // partitioner wait for these ends, not the worker.
                         slot.labels.close()?;
                         slot.acks.close()?;
                         slot.closed = true;
+                        if let Some(h) = &slot.holder {
+                            tell_end(h.id);
+                        }
                         break;
                     }
                     Event::Stop => return Err(bus::BusError::Stopped.into()),
@@ -392,7 +404,7 @@ pub fn run(args: Args) -> Result<()> {
             .iter()
             .any(|s| s.holder.as_ref().is_some_and(|h| h.id == *id))
         {
-            put(keys::end(*id), Vec::new())?;
+            tell_end(*id);
         }
     }
     for slot in &slots {
@@ -409,6 +421,9 @@ pub fn run(args: Args) -> Result<()> {
     if lost > 0 {
         bail!("{lost} batches lost on the slots' streams");
     }
+    // Closing the session would wait out a cut link's lease; the process
+    // ends here, and its sockets close with it.
+    std::mem::forget(session);
     Ok(())
 }
 
