@@ -504,3 +504,55 @@ fn over_mutual_tls_a_worker_the_run_trusts_gets_work_and_others_are_refused() {
     }
     assert!(labels(&out) == local, "labels differ over TLS: {err}");
 }
+
+#[test]
+fn a_worker_that_joins_a_run_under_way_gets_work() {
+    let work = tmp("late");
+    let manifest = slow_manifest(&work);
+    let local = reference(&work, &manifest);
+    let ep = free_endpoint();
+    let out = work.join("remote");
+    let mut run = lintel()
+        .args(run_args(&manifest, &out, Some(&ep)))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    let err = run.stderr.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        let mut all = String::new();
+        for line in BufReader::new(err).lines().map_while(Result::ok) {
+            let _ = tx.send(line.clone());
+            all.push_str(&line);
+            all.push('\n');
+        }
+        all
+    });
+    // The local worker has started (the gateway listens once the graph is
+    // up); only then does the remote worker come.
+    loop {
+        let line = rx
+            .recv_timeout(Duration::from_secs(60))
+            .expect("the gateway never listened");
+        if line.contains("listening on") {
+            break;
+        }
+    }
+    let w = worker(&ep, &[]);
+    let start = Instant::now();
+    while run.try_wait().unwrap().is_none() {
+        assert!(start.elapsed() < Duration::from_secs(120), "the run hung");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let status = run.wait().unwrap();
+    let err = reader.join().unwrap();
+    assert!(status.success(), "{err}");
+    let wo = finish(w, Duration::from_secs(30));
+    assert!(wo.status.success(), "{}", text(&wo));
+    assert!(classified(&wo) >= 1, "the late worker got no work: {err}");
+    assert!(
+        labels(&out) == local,
+        "labels differ with a late worker: {err}"
+    );
+}

@@ -73,7 +73,9 @@ impl Link {
     fn describe(&self) -> String {
         match &self.ns {
             Some(ns) => format!("the remote worker in network namespace `{ns}`, over a veth pair"),
-            None => "the remote worker over loopback (`--loopback`, or not root: no namespaces)".into(),
+            None => {
+                "the remote worker over loopback (`--loopback`, or not root: no namespaces)".into()
+            }
         }
     }
 
