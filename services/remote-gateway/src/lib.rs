@@ -392,11 +392,24 @@ pub fn run(args: Args) -> Result<()> {
                 rows[row].partitions += 1;
             }
         }
-        // Wait for labels (the usual next event), briefly: partitions and
-        // greetings are read at the top of the loop.
-        pending_label = labels_in
-            .recv_timeout(Duration::from_millis(1))
-            .map_err(zerr)?;
+        // Wait for the next event. With labels due, for them (briefly: the
+        // partitions that follow an ack are read at the top of the loop).
+        // Otherwise on a slot's own wake-ups (a partition, a greeting, a
+        // stop): a held one's first, so its next partition goes out at
+        // once; with no remote worker, an empty gateway costs next to
+        // nothing, and a worker that joins is seen within the wait.
+        let due = slots
+            .iter()
+            .any(|s| s.holder.as_ref().is_some_and(|h| !h.pending.is_empty()));
+        if due {
+            pending_label = labels_in
+                .recv_timeout(Duration::from_millis(1))
+                .map_err(zerr)?;
+        } else if let Some(held) = slots.iter().find(|s| s.holder.is_some() && !s.closed) {
+            held.node.wait(Duration::from_millis(5))?;
+        } else if let Some(open) = slots.iter().find(|s| !s.closed) {
+            open.node.wait(Duration::from_millis(20))?;
+        }
     }
     // Workers still waiting for a slot: the run is over for them too.
     for (id, ()) in &seen {
