@@ -127,6 +127,9 @@ pub fn run(a: Args) -> Result<ExitCode> {
         "lintel worker: classified {} partition(s), {} core segment(s), with {} worker(s)",
         total.partitions, total.segments, a.workers
     );
+    // This side closes first (the gateway waits for it): see the gateway's
+    // note on zenoh's TLS link.
+    let _ = session.close().wait();
     if total.refused > 0 {
         eprintln!(
             "lintel worker: refused {} frame(s) that were not whole partitions",

@@ -232,6 +232,8 @@ pub fn run(args: Args) -> Result<()> {
     let mut waiting: VecDeque<u64> = VecDeque::new();
     // Every worker seen, to tell each one the run is over.
     let mut seen: BTreeMap<u64, ()> = BTreeMap::new();
+    // Workers whose liveliness token is there now.
+    let mut live: std::collections::BTreeSet<u64> = Default::default();
     let started = std::time::Instant::now();
     let status_file = slots[0]
         .node
@@ -320,12 +322,14 @@ pub fn run(args: Args) -> Result<()> {
             };
             match s.kind() {
                 SampleKind::Put => {
+                    live.insert(id);
                     if seen.insert(id, ()).is_none() {
                         eprintln!("remote-gateway: remote worker {id:016x} joined");
                         waiting.push_back(id);
                     }
                 }
                 SampleKind::Delete => {
+                    live.remove(&id);
                     waiting.retain(|w| *w != id);
                     if let Some(slot) = slots
                         .iter_mut()
@@ -434,9 +438,34 @@ pub fn run(args: Args) -> Result<()> {
     if lost > 0 {
         bail!("{lost} batches lost on the slots' streams");
     }
-    // Closing the session would wait out a cut link's lease; the process
-    // ends here, and its sockets close with it.
-    std::mem::forget(session);
+    // The workers that were told leave first (briefly waited for): a TLS
+    // link torn down under a worker that is still writing can crash it
+    // (zenoh's TLS link reads and writes one rustls stream from two tasks,
+    // eclipse-zenoh/zenoh#2557). Then the session is closed, never waiting
+    // long on a cut link.
+    let leave_by = std::time::Instant::now() + Duration::from_secs(1);
+    while !live.is_empty() {
+        let left = leave_by.saturating_duration_since(std::time::Instant::now());
+        if left.is_zero() {
+            break;
+        }
+        match alive.recv_timeout(left).map_err(zerr)? {
+            Some(s) if s.kind() == SampleKind::Delete => {
+                if let Some(id) = keys::id_of(s.key_expr().as_str()) {
+                    live.remove(&id);
+                }
+            }
+            Some(_) => {}
+            None => break,
+        }
+    }
+    let (closed, wait_closed) = std::sync::mpsc::channel();
+    let closing = session.clone();
+    std::thread::spawn(move || {
+        let _ = closing.close().wait();
+        let _ = closed.send(());
+    });
+    let _ = wait_closed.recv_timeout(Duration::from_millis(500));
     Ok(())
 }
 
