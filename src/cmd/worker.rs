@@ -48,7 +48,6 @@ pub fn run(a: Args) -> Result<ExitCode> {
     if a.workers == 0 {
         bail!("--workers must be at least 1");
     }
-    remote::check_endpoint(&a.connect)?;
     let connecting = Instant::now();
     let tls = a.tls.files()?;
     let config = remote::session_config(remote::Role::Connect, &a.connect, tls.as_ref())?;

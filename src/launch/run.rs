@@ -518,9 +518,8 @@ fn run_processes(
     let mut slot_configs = Vec::new();
     for inst in &plan.instances {
         let node = manifest.node(&inst.node_id).expect("planned node exists");
-        if let Some(sp) = slots.filter(|sp| sp.is_slot(inst)) {
+        if slots.is_some_and(|sp| sp.is_slot(inst)) {
             // Served by the gateway, not a process of its own.
-            let _ = sp;
             slot_configs.push(inst.config.clone());
             continue;
         }

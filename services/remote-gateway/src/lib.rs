@@ -19,7 +19,7 @@
 //!   incarnation: the partitioner re-sends what it held to the others;
 //! - at the end of the stream the slot tells its worker, and closes.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::{BTreeSet, VecDeque};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -28,16 +28,13 @@ use anyhow::{bail, Context, Result};
 use bus::{Event, Input, Node, NodeConfig, Output};
 use clap::Parser;
 use remote::{keys, LabelFrame, ModelOffer, PartitionFrame};
-use wire::{ack_flag, Acks, Labels, Partitions, WorkAck};
+use wire::{ack_flag, Acks, Labels, Partitions, WorkAck, READY};
 use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
 /// The slots' node configurations, as a JSON array (set by the launcher).
 pub const SLOT_CONFIGS_ENV: &str = "LINTEL_SLOT_CONFIGS";
-
-/// The greeting's partition (as a map worker's).
-const READY: u64 = u64::MAX;
 
 /// The file in the run directory that lists the remote workers (for
 /// `lintel graph --run`), rewritten whole on every join and leave.
@@ -100,18 +97,24 @@ struct Slot {
 }
 
 impl Slot {
-    fn greet(&mut self, incarnation: u32, flags: u32) -> Result<()> {
+    /// An ack of `partition` (or a greeting, `READY` with its flags), as a
+    /// map worker sends it.
+    fn ack(&mut self, partition: u64, revision: u32, incarnation: u32, flags: u32) -> Result<()> {
         self.acks.send(
             Default::default(),
             &[WorkAck {
                 worker: self.replica,
-                partition: READY,
+                revision,
+                partition,
                 incarnation,
                 flags,
-                ..Default::default()
             }],
         )?;
         Ok(())
+    }
+
+    fn greet(&mut self, incarnation: u32, flags: u32) -> Result<()> {
+        self.ack(READY, 0, incarnation, flags)
     }
 }
 
@@ -231,9 +234,9 @@ pub fn run(args: Args) -> Result<()> {
     // Remote workers alive and not holding a slot, in the order they came.
     let mut waiting: VecDeque<u64> = VecDeque::new();
     // Every worker seen, to tell each one the run is over.
-    let mut seen: BTreeMap<u64, ()> = BTreeMap::new();
+    let mut seen: BTreeSet<u64> = BTreeSet::new();
     // Workers whose liveliness token is there now.
-    let mut live: std::collections::BTreeSet<u64> = Default::default();
+    let mut live: BTreeSet<u64> = BTreeSet::new();
     let started = std::time::Instant::now();
     let status_file = slots[0]
         .node
@@ -323,7 +326,7 @@ pub fn run(args: Args) -> Result<()> {
             match s.kind() {
                 SampleKind::Put => {
                     live.insert(id);
-                    if seen.insert(id, ()).is_none() {
+                    if seen.insert(id) {
                         eprintln!("remote-gateway: remote worker {id:016x} joined");
                         waiting.push_back(id);
                     }
@@ -416,12 +419,12 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
     // Workers still waiting for a slot: the run is over for them too.
-    for (id, ()) in &seen {
+    for &id in &seen {
         if !slots
             .iter()
-            .any(|s| s.holder.as_ref().is_some_and(|h| h.id == *id))
+            .any(|s| s.holder.as_ref().is_some_and(|h| h.id == id))
         {
-            tell_end(*id);
+            tell_end(id);
         }
     }
     for slot in &slots {
@@ -515,16 +518,7 @@ fn take_labels(slots: &mut [Slot], s: &zenoh::sample::Sample) -> Result<Option<u
     let (binding, row) = (holder.binding, holder.row);
     slot.node.count("wire_bytes_in", bytes.len() as u64);
     slot.labels.send(frame.header, &frame.labels)?;
-    slot.acks.send(
-        Default::default(),
-        &[WorkAck {
-            worker: slot.replica,
-            revision: frame.header.revision,
-            partition: frame.header.partition,
-            incarnation: binding,
-            ..Default::default()
-        }],
-    )?;
+    slot.ack(frame.header.partition, frame.header.revision, binding, 0)?;
     slot.node.count("partitions", 1);
     slot.node.count(
         "segments",

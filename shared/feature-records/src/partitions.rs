@@ -8,10 +8,9 @@ use wire::{record_flag, record_tag, FeatureRecord};
 
 use crate::codec::SegmentIndex;
 
-/// An ack with this partition id says "worker (re)started": the partitioner
-/// re-sends what the previous incarnation left unanswered. No partition is
-/// ever named so ([`partition_name`]).
-pub const READY: u64 = u64::MAX;
+/// The greeting's partition id (no partition is ever named so, see
+/// [`partition_name`]); defined beside the ack in `wire`.
+pub use wire::READY;
 
 /// The records of one partition: its core (flagged) and halo segments, the
 /// relations among them, and the lines and corridors they refer to.

@@ -487,7 +487,11 @@ pub struct WorkAck {
     pub flags: u32,
 }
 
-/// What a greeting ([`WorkAck`] with the `READY` partition) says of its slot.
+/// An ack with this partition id is a greeting: "worker (re)started"; the
+/// partitioner re-sends what the previous incarnation left unanswered.
+pub const READY: u64 = u64::MAX;
+
+/// What a greeting ([`WorkAck`] with the [`READY`] partition) says of its slot.
 pub mod ack_flag {
     /// A slot with no worker behind it now (a remote slot no remote worker
     /// holds): healthy, and given nothing.
