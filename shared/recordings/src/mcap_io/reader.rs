@@ -53,13 +53,24 @@ pub(crate) enum FileBytes {
 /// mapped pages count as the process's resident memory (RssFile) until
 /// unmapped or dropped, so without it replaying a 2 GB file would end with
 /// 2 GB resident.
-const RELEASE_STEP: usize = 16 << 20;
+const RELEASE_STEP: usize = 4 << 20;
+
+/// How far before the last release point a release reaches back. The page
+/// cache holds files in large folios (up to a PMD, 2 MiB on x86-64, on
+/// recent kernels), and a fault maps its whole folio plus a fault-around
+/// window: the first read past a release point maps the pages of its folio
+/// *before* that point again. Released only once, those pages stayed mapped
+/// for the rest of the replay (about 100 KiB per release, so the peak grew
+/// with the file); released again with the next step, they do not.
+const RELEASE_REACH_BACK: usize = 4 << 20;
 
 impl FileBytes {
-    /// Drops the mapping's pages of bytes `from..to` from resident memory,
-    /// when `to` is at least [`RELEASE_STEP`] past `from`; returns where the
-    /// next release starts (`from` when nothing was released). The bytes
-    /// stay readable: a later access reads them from the page cache again.
+    /// Drops the mapping's pages of bytes up to `to` from resident memory,
+    /// when `to` is at least [`RELEASE_STEP`] past `from` (the previous
+    /// release point), reaching back [`RELEASE_REACH_BACK`] before `from`;
+    /// returns where the next release starts (`from` when nothing was
+    /// released). The bytes stay readable: a later access reads them from
+    /// the page cache again.
     pub(crate) fn release(&self, from: usize, to: usize) -> usize {
         let FileBytes::Mapped(map) = self else {
             return from;
@@ -68,12 +79,13 @@ impl FileBytes {
         if to < from.saturating_add(RELEASE_STEP) {
             return from;
         }
+        let start = from.saturating_sub(RELEASE_REACH_BACK);
         // SAFETY: the mapping is read-only and of a file that is not written
         // while read (see `open_bytes_named`): MADV_DONTNEED only unmaps its pages,
         // whose contents come back unchanged from the file on the next access.
         #[cfg(unix)]
         unsafe {
-            let _ = map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, from, to - from);
+            let _ = map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, start, to - start);
         }
         to
     }
@@ -1656,5 +1668,88 @@ mod in_place_tests {
             transforms: (0..IN_PLACE_TRANSFORMS as i32 + 3).map(good).collect(),
         };
         assert_eq!(decoded(&many), Err((IN_PLACE_TRANSFORMS + 3, None)));
+    }
+}
+
+#[cfg(all(test, target_os = "linux"))]
+mod release_tests {
+    use super::*;
+
+    /// Resident KiB of the mapping that starts at `addr`, from `/proc/self/smaps`.
+    fn mapping_rss_kib(addr: usize) -> u64 {
+        let smaps = std::fs::read_to_string("/proc/self/smaps").unwrap();
+        let mut in_it = false;
+        for line in smaps.lines() {
+            if let Some((range, _)) = line.split_once(' ') {
+                if let Some((lo, _)) = range.split_once('-') {
+                    if let Ok(lo) = usize::from_str_radix(lo, 16) {
+                        in_it = lo == addr;
+                        continue;
+                    }
+                }
+            }
+            if in_it {
+                if let Some(kib) = line.strip_prefix("Rss:") {
+                    return kib.trim().trim_end_matches("kB").trim().parse().unwrap();
+                }
+            }
+        }
+        panic!("no mapping at {addr:#x} in /proc/self/smaps");
+    }
+
+    /// Pages of `addr..addr + len` mapped into this process, from
+    /// `/proc/self/pagemap` (bit 63: present; readable without privileges).
+    fn mapped_pages(addr: usize, len: usize) -> usize {
+        use std::io::{Read, Seek, SeekFrom};
+        let mut f = std::fs::File::open("/proc/self/pagemap").unwrap();
+        f.seek(SeekFrom::Start((addr / 4096 * 8) as u64)).unwrap();
+        let mut entries = vec![0u8; len / 4096 * 8];
+        f.read_exact(&mut entries).unwrap();
+        entries
+            .chunks_exact(8)
+            .filter(|e| u64::from_le_bytes((*e).try_into().unwrap()) >> 63 == 1)
+            .count()
+    }
+
+    #[test]
+    fn pages_read_and_released_stay_released_to_the_end_of_the_file() {
+        // Written in large writes, as the decompressor writes its temporary
+        // file, so that the page cache may hold it in large folios.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("big.bin");
+        let len = 64usize << 20;
+        {
+            use std::io::Write;
+            let mut f = std::fs::File::create(&path).unwrap();
+            let block = vec![0x5au8; 1 << 20];
+            for _ in 0..len >> 20 {
+                f.write_all(&block).unwrap();
+            }
+        }
+        let bytes = open_bytes_named(&path, &path).unwrap();
+        assert!(matches!(bytes, FileBytes::Mapped(_)));
+        let addr = bytes.as_ptr() as usize;
+        // Read front to back in records of an odd size, releasing after
+        // each as the walker does (so release points fall inside folios).
+        let record = 3001;
+        let (mut released, mut sum, mut peak) = (0usize, 0u64, 0usize);
+        for at in (0..len - record).step_by(record) {
+            sum += bytes[at..at + record].iter().map(|&b| b as u64).sum::<u64>();
+            released = bytes.release(released, at + record);
+            if at / record % 300 == 0 {
+                peak = peak.max(mapped_pages(addr, len));
+            }
+        }
+        let records = (len - record).div_ceil(record);
+        assert_eq!(sum, 0x5a * (records * record) as u64);
+        // Everything before the last release's reach back was given back,
+        // however the kernel mapped its folios on the reads after each
+        // release (before the reach back, about 100 KiB a release stayed).
+        let behind = released.saturating_sub(RELEASE_REACH_BACK) / 4096 * 4096;
+        assert!(behind >= len / 2, "released only up to {released} of {len}");
+        let stale = mapped_pages(addr, behind);
+        assert_eq!(stale, 0, "{stale} page(s) before {behind} still mapped");
+        let bound = (2 * RELEASE_STEP + RELEASE_REACH_BACK) / 4096;
+        assert!(peak <= bound, "{peak} pages mapped at the peak (at most {bound})");
     }
 }
