@@ -548,9 +548,9 @@ impl Payload for Plans {
     const MAX_BATCH: usize = 1 << 14;
 }
 
-/// A cheap 64-bit hash of the bytes of a slice of plain-old-data items:
-/// enough to prove a batch arrived unchanged. Four independent multiply-xor
-/// lanes over 32-byte blocks, so it runs at memory speed on large batches.
+/// The 64-bit XXH3 hash of the bytes of a slice of plain-old-data items:
+/// enough to prove a batch arrived unchanged, at memory speed on large
+/// batches.
 ///
 /// `NoUninit` (checked when a type derives it) means the items have no
 /// padding: every byte read is initialised, so hashing them is sound, and
@@ -564,23 +564,20 @@ impl Payload for Plans {
 /// wire::checksum(&[Padded { a: 1, b: 2 }]);
 /// ```
 pub fn checksum<T: bytemuck::NoUninit>(items: &[T]) -> u64 {
-    let mut c = Checksum::new();
-    c.update(items);
-    c.finish()
+    xxhash_rust::xxh3::xxh3_64(bytemuck::cast_slice(items))
 }
-
-const CHECKSUM_K: u64 = 0x9e37_79b9_7f4a_7c15;
 
 /// The [`checksum`] of a batch computed while it is written, item by item:
 /// a producer that writes its batch in place (e.g. into a loaned
 /// shared-memory sample) folds each item in while it is still in cache, so
 /// publishing the batch costs nothing that grows with its size.
-#[derive(Debug, Clone)]
-pub struct Checksum {
-    lanes: [u64; 4],
-    pending: [u8; 32],
-    pending_len: usize,
-    total: u64,
+#[derive(Clone)]
+pub struct Checksum(xxhash_rust::xxh3::Xxh3);
+
+impl std::fmt::Debug for Checksum {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Checksum({:016x})", self.finish())
+    }
 }
 
 impl Default for Checksum {
@@ -591,60 +588,18 @@ impl Default for Checksum {
 
 impl Checksum {
     pub fn new() -> Checksum {
-        Checksum {
-            lanes: [
-                0xcbf2_9ce4_8422_2325u64,
-                0x8422_2325_cbf2_9ce4,
-                0x1000_0000_01b3,
-                0x01b3_1000_0000,
-            ],
-            pending: [0; 32],
-            pending_len: 0,
-            total: 0,
-        }
-    }
-
-    #[inline]
-    fn block(&mut self, b: &[u8]) {
-        for (i, lane) in self.lanes.iter_mut().enumerate() {
-            let w = u64::from_le_bytes(b[i * 8..i * 8 + 8].try_into().unwrap());
-            *lane = (*lane ^ w).wrapping_mul(CHECKSUM_K).rotate_left(29);
-        }
+        Checksum(xxhash_rust::xxh3::Xxh3::new())
     }
 
     /// Fold in more items (their bytes, in order).
+    #[inline]
     pub fn update<T: bytemuck::NoUninit>(&mut self, items: &[T]) {
-        let mut bytes: &[u8] = bytemuck::cast_slice(items);
-        self.total += bytes.len() as u64;
-        if self.pending_len > 0 {
-            let take = (32 - self.pending_len).min(bytes.len());
-            self.pending[self.pending_len..self.pending_len + take].copy_from_slice(&bytes[..take]);
-            self.pending_len += take;
-            bytes = &bytes[take..];
-            if self.pending_len < 32 {
-                return;
-            }
-            let p = self.pending;
-            self.block(&p);
-            self.pending_len = 0;
-        }
-        let mut blocks = bytes.chunks_exact(32);
-        for b in &mut blocks {
-            self.block(b);
-        }
-        let rest = blocks.remainder();
-        self.pending[..rest.len()].copy_from_slice(rest);
-        self.pending_len = rest.len();
+        self.0.update(bytemuck::cast_slice(items));
     }
 
     /// The checksum of everything folded in so far.
     pub fn finish(&self) -> u64 {
-        let l = &self.lanes;
-        let mut h = l[0] ^ l[1].rotate_left(16) ^ l[2].rotate_left(32) ^ l[3].rotate_left(48);
-        for &b in &self.pending[..self.pending_len] {
-            h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
-        }
-        (h ^ self.total).wrapping_mul(CHECKSUM_K)
+        self.0.digest()
     }
 }
 
@@ -689,6 +644,12 @@ mod tests {
         b[2] = 3.0001;
         assert_ne!(checksum(&a), checksum(&b));
         assert_ne!(checksum::<f32>(&[]), checksum(&[0.0f32]));
+    }
+
+    #[test]
+    fn checksum_is_xxh3_64() {
+        // The reference value of XXH3-64 (seed 0) for no bytes.
+        assert_eq!(checksum::<u8>(&[]), 0x2d06_8005_38d3_94c2);
     }
 
     #[test]
