@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use geometry::{
-    latest_revisions, point_coverage, MapSegment, Point2, Segment, Segmenter, SegmenterParams,
+    coverage_by_range, coverage_of, latest_revisions, point_hits, MapSegment, Point2, Segment, Segmenter, SegmenterParams,
 };
 
 #[derive(clap::Args)]
@@ -33,6 +33,11 @@ pub struct Args {
     /// Also report the share of valid points (0.05–30 m) near the map (slower on big logs).
     #[arg(long)]
     pub coverage: bool,
+    /// With `--coverage`, also a table of it per band of laser range
+    /// (0–5, 5–10, 10–20, 20–30 m): far points are smeared by the poses'
+    /// heading error, so a log that sees far (outdoors) covers less.
+    #[arg(long, requires = "coverage")]
+    pub coverage_by_range: bool,
     /// Frame of the scan poses when an MCAP's come from `/tf` (default
     /// `map`, or `odom` when the tree has no `map`).
     #[arg(long, value_name = "FRAME")]
@@ -182,19 +187,29 @@ fn median_length(segments: &[MapSegment]) -> f64 {
     l[l.len() / 2]
 }
 
-/// Valid points (0.05–30 m) of all scans in the map frame, as `point_coverage.py` takes them.
-fn valid_points(scans: &[recordings::LaserScan]) -> Vec<Point2<f64>> {
-    let mut pts = Vec::new();
+/// Valid points (0.05–30 m) of all scans in the map frame, as `point_coverage.py` takes them,
+/// and the range each was seen at.
+fn valid_points(scans: &[recordings::LaserScan]) -> (Vec<Point2<f64>>, Vec<f64>) {
+    let (mut pts, mut ranges) = (Vec::new(), Vec::new());
     for s in scans {
         let iso = s.pose.isometry();
         for (i, &r) in s.ranges.iter().enumerate() {
             if r.is_finite() && r > 0.05 && r < 30.0 {
                 let a = s.beam_angle(i) as f64;
                 pts.push(iso * Point2::new(r as f64 * a.cos(), r as f64 * a.sin()));
+                ranges.push(r as f64);
             }
         }
     }
-    pts
+    (pts, ranges)
+}
+
+/// Upper bounds (m) of the range bands of `--coverage-by-range`.
+const RANGE_BANDS: [f64; 4] = [5.0, 10.0, 20.0, 30.0];
+
+/// The share of all banded points that `points` are.
+fn share(points: usize, bands: &[geometry::Coverage]) -> f64 {
+    points as f64 / bands.iter().map(|c| c.points).sum::<usize>().max(1) as f64
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -221,6 +236,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     let several = args.inputs.len() > 1;
     let mut data_loss = false;
+    let mut by_range = Vec::new();
     println!(
         "{:<20} {:>7} {:>8} {:>9} {:>8} {:>8} {:>8}",
         "recording", "scans", "segments", "median_m", "time_s", "near", "near_long"
@@ -250,7 +266,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         write_pictures(&dir, &name, &run.segments)?;
         let (near, near_long) = if args.coverage {
             let segs: Vec<Segment> = run.segments.iter().map(|m| m.segment).collect();
-            let c = point_coverage(&valid_points(&scans.scans), &segs, 0.05, 0.5);
+            let (points, ranges) = valid_points(&scans.scans);
+            let hits = point_hits(&points, &segs, 0.05, 0.5);
+            let c = coverage_of(&hits);
+            if args.coverage_by_range {
+                by_range.push((name.clone(), coverage_by_range(&hits, &ranges, &RANGE_BANDS)));
+            }
             (format!("{:.3}", c.near_any), format!("{:.3}", c.near_long))
         } else {
             ("-".into(), "-".into())
@@ -281,6 +302,29 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         if st.non_finite_poses > 0 || scans.unreadable > 0 {
             data_loss = true;
         }
+    }
+    if !by_range.is_empty() {
+        println!(
+            "\ncoverage by laser range (share of the points in each band, near / near_long):"
+        );
+        let mut head = format!("{:<20}", "recording");
+        let mut lo = 0.0;
+        for hi in RANGE_BANDS {
+            head.push_str(&format!(" {:>19}", format!("{lo:.0}-{hi:.0} m")));
+            lo = hi;
+        }
+        println!("{head}");
+        for (name, bands) in &by_range {
+            let mut line = format!("{name:<20}");
+            for c in bands {
+                line.push_str(&format!(
+                    " {:>19}",
+                    format!("{:.2} {:.3}/{:.3}", share(c.points, bands), c.near_any, c.near_long)
+                ));
+            }
+            println!("{line}");
+        }
+        println!("(each band: its share of the points, then near / near_long within it)");
     }
     Ok(if data_loss {
         ExitCode::from(3)

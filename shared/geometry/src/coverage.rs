@@ -19,6 +19,17 @@ pub struct Coverage {
     pub near_long: f64,
 }
 
+/// How near one point is to a segment map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PointHit {
+    /// Farther than the tolerance from every segment.
+    Far,
+    /// Within the tolerance of a segment, but of none at least the long length.
+    Near,
+    /// Within the tolerance of a segment at least the long length.
+    NearLong,
+}
+
 /// Share of `points` within `tolerance` of any of `segments`, and of any of
 /// those at least `long_length` long.
 pub fn point_coverage(
@@ -27,6 +38,28 @@ pub fn point_coverage(
     tolerance: f64,
     long_length: f64,
 ) -> Coverage {
+    coverage_of(&point_hits(points, segments, tolerance, long_length))
+}
+
+/// The [`Coverage`] of a set of point hits.
+pub fn coverage_of(hits: &[PointHit]) -> Coverage {
+    let any = hits.iter().filter(|h| **h != PointHit::Far).count();
+    let long = hits.iter().filter(|h| **h == PointHit::NearLong).count();
+    let n = hits.len().max(1) as f64;
+    Coverage {
+        points: hits.len(),
+        near_any: any as f64 / n,
+        near_long: long as f64 / n,
+    }
+}
+
+/// For each of `points`, how near it is to `segments` (see [`PointHit`]).
+pub fn point_hits(
+    points: &[Point2<f64>],
+    segments: &[Segment],
+    tolerance: f64,
+    long_length: f64,
+) -> Vec<PointHit> {
     let cell = (4.0 * tolerance).max(0.5);
     let key = |x: f64, y: f64| ((x / cell).floor() as i64, (y / cell).floor() as i64);
     let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
@@ -49,9 +82,10 @@ pub fn point_coverage(
             }
         }
     }
-    let (mut any, mut long) = (0usize, 0usize);
+    let mut hits = Vec::with_capacity(points.len());
     for p in points {
         let Some(list) = grid.get(&key(p.x, p.y)) else {
+            hits.push(PointHit::Far);
             continue;
         };
         let mut hit = false;
@@ -66,15 +100,29 @@ pub fn point_coverage(
                 }
             }
         }
-        any += hit as usize;
-        long += hit_long as usize;
+        hits.push(match (hit, hit_long) {
+            (_, true) => PointHit::NearLong,
+            (true, false) => PointHit::Near,
+            (false, false) => PointHit::Far,
+        });
     }
-    let n = points.len().max(1) as f64;
-    Coverage {
-        points: points.len(),
-        near_any: any as f64 / n,
-        near_long: long as f64 / n,
+    hits
+}
+
+/// [`Coverage`] of the points in each band of laser range: `bands` are the
+/// bands' upper bounds in metres, ascending (a point of range `r` falls in
+/// the first band whose bound is above `r`; ranges at or beyond the last
+/// bound are left out). Far points are smeared by the poses' heading error
+/// (0.5° is 17 cm at 20 m), so a map's coverage depends on how far its
+/// scans see.
+pub fn coverage_by_range(hits: &[PointHit], ranges: &[f64], bands: &[f64]) -> Vec<Coverage> {
+    let mut per_band: Vec<Vec<PointHit>> = vec![Vec::new(); bands.len()];
+    for (h, r) in hits.iter().zip(ranges) {
+        if let Some(k) = bands.iter().position(|b| r < b) {
+            per_band[k].push(*h);
+        }
     }
+    per_band.iter().map(|h| coverage_of(h)).collect()
 }
 
 #[cfg(test)]
@@ -97,5 +145,16 @@ mod tests {
         assert_eq!(c.points, 4);
         assert!((c.near_any - 0.5).abs() < 1e-12);
         assert!((c.near_long - 0.25).abs() < 1e-12);
+        // By range: the two near points seen from 3 m, the others from 12 m.
+        let hits = point_hits(&pts, &segs, 0.05, 0.5);
+        assert_eq!(
+            hits,
+            [PointHit::NearLong, PointHit::Far, PointHit::Near, PointHit::Far]
+        );
+        let bands = coverage_by_range(&hits, &[3.0, 12.0, 3.0, 12.0], &[5.0, 10.0, 30.0]);
+        assert_eq!(bands.iter().map(|c| c.points).collect::<Vec<_>>(), [2, 0, 2]);
+        assert!((bands[0].near_any - 1.0).abs() < 1e-12);
+        assert!((bands[0].near_long - 0.5).abs() < 1e-12);
+        assert_eq!(bands[2].near_any, 0.0);
     }
 }

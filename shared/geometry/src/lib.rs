@@ -29,4 +29,4 @@ pub use segmenter::{
 };
 
 pub mod coverage;
-pub use coverage::{point_coverage, Coverage};
+pub use coverage::{coverage_by_range, coverage_of, point_coverage, point_hits, Coverage, PointHit};
