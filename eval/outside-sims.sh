@@ -13,18 +13,13 @@
 # row can say what the change alone costs.
 #   bash eval/outside-sims.sh [LINTEL] [DIR]    # prints the recordings' paths
 set -euo pipefail
-cd "$(dirname "$0")/.."
-LINTEL="${1:-target/release/lintel}"
-DIR="${2:-target/outside-sims}"
-mkdir -p "$DIR"
+. "$(dirname "$0")/sim-building.sh"
+sims_init target/outside-sims "$@"
 make() { # name seed flags...
-  local out="$DIR/$1.mcap"; shift
+  local out="$DIR/$1.mcap" base="$DIR/base-$1.mcap"; shift
   local seed="$1"; shift
-  local base="$DIR/base-$(basename "$out")"
-  [ -f "$out" ] || "$LINTEL" simulate --out "$out" --layout office --seed "$seed" \
-    --speed 0.8 --scan-rate 4 "$@" >/dev/null
-  [ -f "$base" ] || "$LINTEL" simulate --out "$base" --layout office --seed "$seed" \
-    --speed 0.8 --scan-rate 4 >/dev/null
+  sim_building "$out" "$seed" "$@"
+  sim_building "$base" "$seed"
   echo "$base"
   echo "$out"
 }

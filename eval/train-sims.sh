@@ -7,15 +7,11 @@
 # the corridor; eval/simulated.sh: 2-5 and 7).
 #   bash eval/train-sims.sh [LINTEL] [DIR]      # prints the recordings' paths
 set -euo pipefail
-cd "$(dirname "$0")/.."
-LINTEL="${1:-target/release/lintel}"
-DIR="${2:-target/train-sims}"
-mkdir -p "$DIR"
+. "$(dirname "$0")/sim-building.sh"
+sims_init target/train-sims "$@"
 make() { # name seed flags...
   local out="$DIR/$1.mcap"; shift
-  local seed="$1"; shift
-  [ -f "$out" ] || "$LINTEL" simulate --out "$out" --layout office --seed "$seed" \
-    --speed 0.8 --scan-rate 4 "$@" >/dev/null
+  sim_building "$out" "$@"
   echo "$out"
 }
 make wide101 101 --door-width 0.6:1.8
