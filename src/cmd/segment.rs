@@ -7,7 +7,8 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use geometry::{
-    coverage_by_range, coverage_of, latest_revisions, point_hits, MapSegment, Point2, Segment, Segmenter, SegmenterParams,
+    coverage_by_range, coverage_of, latest_revisions, point_hits, MapSegment, Point2, Segment,
+    Segmenter, SegmenterParams,
 };
 
 #[derive(clap::Args)]
@@ -270,7 +271,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             let hits = point_hits(&points, &segs, 0.05, 0.5);
             let c = coverage_of(&hits);
             if args.coverage_by_range {
-                by_range.push((name.clone(), coverage_by_range(&hits, &ranges, &RANGE_BANDS)));
+                by_range.push((
+                    name.clone(),
+                    coverage_by_range(&hits, &ranges, &RANGE_BANDS),
+                ));
             }
             (format!("{:.3}", c.near_any), format!("{:.3}", c.near_long))
         } else {
@@ -304,9 +308,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
     }
     if !by_range.is_empty() {
-        println!(
-            "\ncoverage by laser range (share of the points in each band, near / near_long):"
-        );
+        println!("\ncoverage by laser range (share of the points in each band, near / near_long):");
         let mut head = format!("{:<20}", "recording");
         let mut lo = 0.0;
         for hi in RANGE_BANDS {
@@ -319,7 +321,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             for c in bands {
                 line.push_str(&format!(
                     " {:>19}",
-                    format!("{:.2} {:.3}/{:.3}", share(c.points, bands), c.near_any, c.near_long)
+                    format!(
+                        "{:.2} {:.3}/{:.3}",
+                        share(c.points, bands),
+                        c.near_any,
+                        c.near_long
+                    )
                 ));
             }
             println!("{line}");

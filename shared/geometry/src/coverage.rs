@@ -149,10 +149,18 @@ mod tests {
         let hits = point_hits(&pts, &segs, 0.05, 0.5);
         assert_eq!(
             hits,
-            [PointHit::NearLong, PointHit::Far, PointHit::Near, PointHit::Far]
+            [
+                PointHit::NearLong,
+                PointHit::Far,
+                PointHit::Near,
+                PointHit::Far
+            ]
         );
         let bands = coverage_by_range(&hits, &[3.0, 12.0, 3.0, 12.0], &[5.0, 10.0, 30.0]);
-        assert_eq!(bands.iter().map(|c| c.points).collect::<Vec<_>>(), [2, 0, 2]);
+        assert_eq!(
+            bands.iter().map(|c| c.points).collect::<Vec<_>>(),
+            [2, 0, 2]
+        );
         assert!((bands[0].near_any - 1.0).abs() < 1e-12);
         assert!((bands[0].near_long - 0.5).abs() < 1e-12);
         assert_eq!(bands[2].near_any, 0.0);

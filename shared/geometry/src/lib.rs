@@ -29,4 +29,6 @@ pub use segmenter::{
 };
 
 pub mod coverage;
-pub use coverage::{coverage_by_range, coverage_of, point_coverage, point_hits, Coverage, PointHit};
+pub use coverage::{
+    coverage_by_range, coverage_of, point_coverage, point_hits, Coverage, PointHit,
+};

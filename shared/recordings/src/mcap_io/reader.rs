@@ -85,7 +85,8 @@ impl FileBytes {
         // whose contents come back unchanged from the file on the next access.
         #[cfg(unix)]
         unsafe {
-            let _ = map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, start, to - start);
+            let _ =
+                map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, start, to - start);
         }
         to
     }
@@ -1734,7 +1735,10 @@ mod release_tests {
         let record = 3001;
         let (mut released, mut sum, mut peak) = (0usize, 0u64, 0usize);
         for at in (0..len - record).step_by(record) {
-            sum += bytes[at..at + record].iter().map(|&b| b as u64).sum::<u64>();
+            sum += bytes[at..at + record]
+                .iter()
+                .map(|&b| b as u64)
+                .sum::<u64>();
             released = bytes.release(released, at + record);
             if at / record % 300 == 0 {
                 peak = peak.max(mapped_pages(addr, len));
@@ -1750,6 +1754,9 @@ mod release_tests {
         let stale = mapped_pages(addr, behind);
         assert_eq!(stale, 0, "{stale} page(s) before {behind} still mapped");
         let bound = (2 * RELEASE_STEP + RELEASE_REACH_BACK) / 4096;
-        assert!(peak <= bound, "{peak} pages mapped at the peak (at most {bound})");
+        assert!(
+            peak <= bound,
+            "{peak} pages mapped at the peak (at most {bound})"
+        );
     }
 }
