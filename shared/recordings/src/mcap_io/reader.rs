@@ -1676,28 +1676,6 @@ mod in_place_tests {
 mod release_tests {
     use super::*;
 
-    /// Resident KiB of the mapping that starts at `addr`, from `/proc/self/smaps`.
-    fn mapping_rss_kib(addr: usize) -> u64 {
-        let smaps = std::fs::read_to_string("/proc/self/smaps").unwrap();
-        let mut in_it = false;
-        for line in smaps.lines() {
-            if let Some((range, _)) = line.split_once(' ') {
-                if let Some((lo, _)) = range.split_once('-') {
-                    if let Ok(lo) = usize::from_str_radix(lo, 16) {
-                        in_it = lo == addr;
-                        continue;
-                    }
-                }
-            }
-            if in_it {
-                if let Some(kib) = line.strip_prefix("Rss:") {
-                    return kib.trim().trim_end_matches("kB").trim().parse().unwrap();
-                }
-            }
-        }
-        panic!("no mapping at {addr:#x} in /proc/self/smaps");
-    }
-
     /// Pages of `addr..addr + len` mapped into this process, from
     /// `/proc/self/pagemap` (bit 63: present; readable without privileges).
     fn mapped_pages(addr: usize, len: usize) -> usize {
