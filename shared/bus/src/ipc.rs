@@ -8,7 +8,7 @@
 
 use std::time::Duration;
 
-use iceoryx2::node::NodeState;
+use iceoryx2::node::{NodeCreationFailure, NodeState};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
@@ -61,12 +61,45 @@ pub(crate) fn create_node(
     quiet_logs();
     let config = run_config(prefix)?;
     let node_name = NodeName::new(name).map_err(ipc_err)?;
-    NodeBuilder::new()
-        .config(&config)
-        .name(&node_name)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(ipc_err)
+    // The first nodes of a new prefix (every run has its own) create its
+    // directories and shared state, and when several processes do that at
+    // once iceoryx2 can fail one of them with `InternalError`
+    // (eclipse-iceoryx/iceoryx2#1650, seen once in CI as a segmenter that
+    // failed 7 ms after its start). The state is there on the next try.
+    retry_on(
+        |e| *e == NodeCreationFailure::InternalError,
+        NODE_CREATE_TRIES,
+        || {
+            NodeBuilder::new()
+                .config(&config)
+                .name(&node_name)
+                .signal_handling_mode(SignalHandlingMode::Disabled)
+                .create::<ipc::Service>()
+        },
+    )
+    .map_err(ipc_err)
+}
+
+/// Tries of a node's creation before its `InternalError` is reported.
+const NODE_CREATE_TRIES: u32 = 6;
+
+/// `op`, tried again while it fails with an error `transient` says will
+/// pass (at most `tries` times in all), after 1, 2, 4, … ms.
+fn retry_on<T, E>(
+    transient: impl Fn(&E) -> bool,
+    tries: u32,
+    mut op: impl FnMut() -> Result<T, E>,
+) -> Result<T, E> {
+    let mut tried = 1;
+    loop {
+        match op() {
+            Err(e) if tried < tries && transient(&e) => {
+                std::thread::sleep(Duration::from_millis(1 << (tried - 1)));
+                tried += 1;
+            }
+            other => return other,
+        }
+    }
 }
 
 /// The process-wide iceoryx2 node of a service, with the WaitSet that blocks
@@ -585,4 +618,50 @@ pub fn stale_run_prefixes() -> Vec<String> {
         .filter(|(_, alive)| *alive == Some(false))
         .map(|(p, _)| p)
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_transient_failure_is_tried_again_and_a_lasting_one_reported() {
+        // Fails twice, then works: the third try's value comes back.
+        let mut calls = 0;
+        let r = retry_on(
+            |e: &&str| *e == "busy",
+            6,
+            || {
+                calls += 1;
+                if calls < 3 {
+                    Err("busy")
+                } else {
+                    Ok(calls)
+                }
+            },
+        );
+        assert_eq!(r, Ok(3));
+        // Another error is reported at once.
+        let mut calls = 0;
+        let r: Result<(), &str> = retry_on(
+            |e: &&str| *e == "busy",
+            6,
+            || {
+                calls += 1;
+                Err("denied")
+            },
+        );
+        assert_eq!((r, calls), (Err("denied"), 1));
+        // A failure that lasts is reported after the last try.
+        let mut calls = 0;
+        let r: Result<(), &str> = retry_on(
+            |e: &&str| *e == "busy",
+            4,
+            || {
+                calls += 1;
+                Err("busy")
+            },
+        );
+        assert_eq!((r, calls), (Err("busy"), 4));
+    }
 }
