@@ -624,44 +624,32 @@ pub fn stale_run_prefixes() -> Vec<String> {
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_transient_failure_is_tried_again_and_a_lasting_one_reported() {
-        // Fails twice, then works: the third try's value comes back.
+    /// `retry_on` with "busy" transient, over an op whose `n`-th call
+    /// (from 1) returns `outcome(n)`: its result and the calls made.
+    fn tried(
+        tries: u32,
+        outcome: impl Fn(u32) -> Result<u32, &'static str>,
+    ) -> (Result<u32, &'static str>, u32) {
         let mut calls = 0;
         let r = retry_on(
             |e: &&str| *e == "busy",
-            6,
+            tries,
             || {
                 calls += 1;
-                if calls < 3 {
-                    Err("busy")
-                } else {
-                    Ok(calls)
-                }
+                outcome(calls)
             },
         );
+        (r, calls)
+    }
+
+    #[test]
+    fn a_transient_failure_is_tried_again_and_a_lasting_one_reported() {
+        // Fails twice, then works: the third try's value comes back.
+        let (r, _) = tried(6, |n| if n < 3 { Err("busy") } else { Ok(n) });
         assert_eq!(r, Ok(3));
         // Another error is reported at once.
-        let mut calls = 0;
-        let r: Result<(), &str> = retry_on(
-            |e: &&str| *e == "busy",
-            6,
-            || {
-                calls += 1;
-                Err("denied")
-            },
-        );
-        assert_eq!((r, calls), (Err("denied"), 1));
+        assert_eq!(tried(6, |_| Err("denied")), (Err("denied"), 1));
         // A failure that lasts is reported after the last try.
-        let mut calls = 0;
-        let r: Result<(), &str> = retry_on(
-            |e: &&str| *e == "busy",
-            4,
-            || {
-                calls += 1;
-                Err("busy")
-            },
-        );
-        assert_eq!((r, calls), (Err("busy"), 4));
+        assert_eq!(tried(4, |_| Err("busy")), (Err("busy"), 4));
     }
 }
