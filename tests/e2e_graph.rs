@@ -176,6 +176,16 @@ fn every_scan_reaches_the_segmenter_and_every_edge_balances() {
         labels["segments"].as_array().unwrap().len() > 20,
         "a labelled map came out"
     );
+    // Every segment the segmenter made from scans says which side its laser
+    // saw, through the feature builder, the workers and the aggregator.
+    assert!(
+        labels["segments"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|s| s["seen_from_left"] == true),
+        "every segment carries its seen side"
+    );
     for f in [
         "map.png",
         "map.svg",

@@ -11,14 +11,18 @@ use std::process::Command;
 use std::time::Duration;
 
 /// (run, FNV-1a 64 of its `labels.json`), recorded before the stages moved
-/// beside their services (commit 1182998).
+/// beside their services (commit 1182998); recorded again in session 17,
+/// when the segmenter began to say which side each segment was seen from
+/// (depth is measured away from it) and the default model was relearned
+/// with that. With the session-16 model the radish-rm runs still give
+/// their old bytes: a map file carries no view, so its features are the same.
 const GOLDEN: &[(&str, u64)] = &[
-    ("office", 0x740fb29c0060e290),
-    ("corridor", 0x513cb7935538f400),
-    ("radish-a", 0xca390eaa6dd15b28),
-    ("radish-l", 0xb6240b9345e1ad38),
-    ("radish-n", 0x92ce50e864edde9a),
-    ("radish-u", 0x9c6054ee6ac1e691),
+    ("office", 0xdf25a213461adbf5),
+    ("corridor", 0xa04b6050a3151fcf),
+    ("radish-a", 0xeccc6561a6f4b8a8),
+    ("radish-l", 0xbe19c802239a084f),
+    ("radish-n", 0xf6ed75bb3951f260),
+    ("radish-u", 0x2ff828b71f399b8e),
 ];
 
 fn root() -> PathBuf {

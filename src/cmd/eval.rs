@@ -1559,6 +1559,7 @@ struct RunLabels {
     truth: Vec<Option<Label>>,
     confidence: Vec<f64>,
     indeterminate: Vec<bool>,
+    seen_from_left: Vec<bool>,
 }
 
 impl Pipeline {
@@ -1598,6 +1599,7 @@ impl Pipeline {
             truth: Vec::new(),
             confidence: Vec::new(),
             indeterminate: Vec::new(),
+            seen_from_left: Vec::new(),
         };
         let label_of = |x: &Value| x.as_str().and_then(|s| s.parse::<Label>().ok());
         for s in v["segments"].as_array().into_iter().flatten() {
@@ -1616,6 +1618,8 @@ impl Pipeline {
             r.confidence.push(c("confidence"));
             r.indeterminate
                 .push(s["indeterminate"].as_bool().unwrap_or(false));
+            r.seen_from_left
+                .push(s["seen_from_left"].as_bool().unwrap_or(false));
         }
         anyhow::ensure!(
             r.truth.iter().any(Option::is_some),
@@ -1647,8 +1651,14 @@ impl Pipeline {
         for (i, r) in self.recordings.iter().enumerate() {
             let out = self.work.join(format!("segments-{i}"));
             let run = self.run(r, &seed, &out)?;
-            let features =
-                features::build_features(&run.segments, &features::FeatureParams::default());
+            // As the run's feature builder saw the map: with the side each
+            // segment was seen from.
+            let features = features::build_features_seen(
+                &run.segments,
+                None,
+                &run.seen_from_left,
+                &features::FeatureParams::default(),
+            );
             eprintln!(
                 "{}: {} segments, {} on a ground-truth primitive",
                 r.display(),
@@ -1660,6 +1670,7 @@ impl Pipeline {
                 segments: run.segments,
                 labels: run.truth,
                 groups: None,
+                seen_from_left: run.seen_from_left,
                 features,
                 join_runs: false,
                 joined: None,

@@ -160,6 +160,7 @@ fn labels_json(segments: &[MapSegment]) -> serde_json::Value {
                 "observations": m.observations,
                 "points": m.points,
                 "residual": m.residual,
+                "seen_from_left": m.seen_from_left,
             })
         })
         .collect();

@@ -71,6 +71,7 @@ impl SegmentTable {
                 truth: w.truth,
                 core: true,
                 segment: feature_records::convert::segment_of(w),
+                seen_from_left: w.flags & segment_flag::SEEN_FROM_LEFT != 0,
             })
             .collect()
     }
@@ -132,8 +133,9 @@ fn send_epoch(
 ) -> Result<features::FeatureMap> {
     let infos = table.infos();
     let geometry: Vec<_> = infos.iter().map(|s| s.segment).collect();
+    let seen: Vec<bool> = infos.iter().map(|s| s.seen_from_left).collect();
     let t0 = std::time::Instant::now();
-    let fm = features::build_features(&geometry, params);
+    let fm = features::build_features_seen(&geometry, None, &seen, params);
     node.count("features_ns", t0.elapsed().as_nanos() as u64);
     // Written record by record straight into the outgoing shared-memory
     // batches: the feature map is never staged in an intermediate buffer.

@@ -103,6 +103,10 @@ pub struct LabelledSegment {
     pub truth: Option<Label>,
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub indeterminate: bool,
+    /// The laser saw it from the left of (x1, y1) → (x2, y2): the side of
+    /// the free space the robot stood in (lintel's segmenter says so).
+    #[serde(skip_serializing_if = "std::ops::Not::not", default)]
+    pub seen_from_left: bool,
 }
 
 impl LabelledSegment {
@@ -306,6 +310,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
             partition: *pid,
             truth: label_from_wire(l.truth),
             indeterminate: l.indeterminate == 1,
+            seen_from_left: l.seen_from_left(),
         });
     }
     if let Some(p) = args

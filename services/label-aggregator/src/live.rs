@@ -218,7 +218,7 @@ impl LiveView {
 
     /// The labels of one partition as a worker sent them.
     pub fn labels(&mut self, partition: u64, labels: &[WireLabel]) {
-        let core: Vec<WireLabel> = labels.iter().filter(|l| l.core == 1).copied().collect();
+        let core: Vec<WireLabel> = labels.iter().filter(|l| l.is_core()).copied().collect();
         self.hand_over(Frame::Labels(partition, core));
     }
 
@@ -473,7 +473,7 @@ mod tests {
         WireLabel {
             segment,
             label: label as u8,
-            core: 1,
+            flags: wire::label_flag::CORE,
             geom,
             ..Default::default()
         }

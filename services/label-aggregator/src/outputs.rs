@@ -296,6 +296,7 @@ mod tests {
             partition: 3,
             truth: None,
             indeterminate: false,
+            seen_from_left: false,
         }];
         let value = serde_json::to_value(scene_update(&segments)).unwrap();
         let schema: serde_json::Value =

@@ -522,7 +522,7 @@ fn take_labels(slots: &mut [Slot], s: &zenoh::sample::Sample) -> Result<Option<u
     slot.node.count("partitions", 1);
     slot.node.count(
         "segments",
-        frame.labels.iter().filter(|l| l.core == 1).count() as u64,
+        frame.labels.iter().filter(|l| l.is_core()).count() as u64,
     );
     slot.node.count("solve_ns", frame.header.solve_ns);
     slot.node.count("ground_ns", frame.header.ground_ns);

@@ -41,6 +41,9 @@ fn to_wire(m: &MapSegment) -> WireSegment {
     w.observations = m.observations;
     w.points = m.points;
     w.residual = m.residual;
+    if m.seen_from_left {
+        w.flags |= segment_flag::SEEN_FROM_LEFT;
+    }
     w
 }
 

@@ -19,6 +19,9 @@ pub struct SegmentInfo {
     pub truth: u8,
     pub core: bool,
     pub segment: Segment,
+    /// Its laser saw it from the left of `segment.a → segment.b`
+    /// (`features::build_features_seen`).
+    pub seen_from_left: bool,
 }
 
 /// Encode a feature map over `segments` (same indices) into records.
@@ -51,6 +54,7 @@ pub fn records_of(segments: &[Segment], fm: &FeatureMap) -> Vec<FeatureRecord> {
             truth: wire::NO_LABEL,
             core: true,
             segment: *s,
+            seen_from_left: false,
         })
         .collect();
     let mut records = Vec::new();
@@ -76,6 +80,7 @@ pub fn encode_each<E>(
             revision: s.revision,
             truth: s.truth,
             core: s.core,
+            seen_from_left: s.seen_from_left,
             ends: crate::convert::geom_of(&s.segment),
             line: f.line.map(|l| l as u64),
             length: f.length,
@@ -194,6 +199,7 @@ pub fn decode(records: &[FeatureRecord]) -> Decoded {
                     truth: r.truth,
                     core: r.core,
                     segment: crate::convert::segment_from_geom(&r.ends),
+                    seen_from_left: r.seen_from_left,
                 });
                 feats.push((
                     r.line,
@@ -333,6 +339,7 @@ mod tests {
                 truth: 1,
                 core: true,
                 segment: *s,
+                seen_from_left: i % 2 == 0,
             })
             .collect();
         let mut recs = Vec::new();

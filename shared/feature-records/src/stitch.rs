@@ -84,7 +84,7 @@ impl Stitcher {
         let mut best: BTreeMap<u64, (bool, f32, u64, WireLabel)> = BTreeMap::new();
         for (&pid, (_, labels)) in &self.partitions {
             for l in labels {
-                let cand = (l.core == 1, l.depth_inside, pid, *l);
+                let cand = (l.is_core(), l.depth_inside, pid, *l);
                 match best.get(&l.segment) {
                     None => {
                         best.insert(l.segment, cand);
@@ -116,7 +116,7 @@ mod tests {
         WireLabel {
             segment,
             label: label.index() as u8,
-            core: core as u8,
+            flags: if core { wire::label_flag::CORE } else { 0 },
             depth_inside: depth,
             ..Default::default()
         }

@@ -2,7 +2,7 @@
 //! segments of a map (in metres).
 //!
 //! * per segment: length, depth (signed distance to the nearest wall line,
-//!   positive away from the corridor), angle to its line and to the corridor,
+//!   positive away from the side the wall was seen from, or the corridor), angle to its line and to the corridor,
 //!   `SingleAligned`, `SharpTurn`;
 //! * relations between *near* pairs only (the composite individuals `ab`):
 //!   `Neighbours`, `Aligned`, `Consecutive`, `NextAligned`/`PreviousAligned`;
@@ -111,8 +111,9 @@ pub struct SegmentFeatures {
     /// Position in its line's order (0 = `StartLine`).
     pub line_position: Option<usize>,
     /// Signed perpendicular distance of the midpoint to its line's local fit,
-    /// positive away from the corridor the line bounds (without a corridor:
-    /// positive on the right of the line's direction).
+    /// positive away from the line's open side: the side its segments were
+    /// seen from (see [`build_features_seen`]), else the corridor it bounds
+    /// (with neither: positive on the right of the line's direction).
     pub depth: Option<f64>,
     /// Angle to its line's local direction, in `[0, π/2]`.
     pub angle_to_line: Option<f64>,
@@ -294,6 +295,49 @@ pub fn build_features_grouped(
     groups: Option<&[u32]>,
     params: &FeatureParams,
 ) -> FeatureMap {
+    build_features_seen(segments, groups, &[], params)
+}
+
+/// As [`build_features_grouped`], knowing which side each segment was seen
+/// from: `seen_from_left[i]` says the laser that saw segment `i` stood on the
+/// left of `a → b` (lintel's segmenter orients every segment so). A wall
+/// line's open side is then the side its segments were seen from, and depth
+/// is measured away from it, also where no corridor is found (a corridor
+/// wider than `corridor_max_width`, a hall, a room). Without a view (an empty
+/// slice, or `false`) the open side is the corridor's, as before.
+pub fn build_features_seen(
+    segments: &[Segment],
+    groups: Option<&[u32]>,
+    seen_from_left: &[bool],
+    params: &FeatureParams,
+) -> FeatureMap {
+    // A seen segment is taken in the orientation a line fit gives it (as
+    // the segmenter emitted segments before it knew sides), with the side it
+    // was seen from kept apart: a line's direction, and so its order and the
+    // asymmetric relations, never depend on which side a wall was seen from.
+    let mut turned: Vec<Segment> = Vec::new();
+    let mut seen_side = vec![0i8; segments.len()];
+    if seen_from_left.iter().any(|&s| s) {
+        turned = segments.to_vec();
+        for (i, s) in turned.iter_mut().enumerate() {
+            if !seen_from_left.get(i).copied().unwrap_or(false) {
+                continue;
+            }
+            let d = s.b - s.a;
+            let canonical = if d.x.abs() >= d.y.abs() {
+                d.x >= 0.0
+            } else {
+                d.y >= 0.0
+            };
+            seen_side[i] = if canonical {
+                1
+            } else {
+                *s = Segment::new(s.b, s.a);
+                -1
+            };
+        }
+    }
+    let segments: &[Segment] = if turned.is_empty() { segments } else { &turned };
     let n = segments.len();
     let groups = groups.filter(|g| g.len() == n);
     let same_group = |i: usize, j: usize| groups.is_none_or(|g| g[i] == g[j]);
@@ -461,7 +505,29 @@ pub fn build_features_grouped(
         &p,
     );
 
-    // 6. Per-segment features against the local fit of the line.
+    // 6. Per-segment features against the local fit of the line. Its open
+    // side: where its segments were seen from (their projected lengths vote),
+    // else the corridor's.
+    let open_side: Vec<i8> = lines
+        .iter()
+        .map(|line| {
+            let vote: f64 = line
+                .members
+                .iter()
+                .filter(|&&i| usable[i] && seen_side[i] != 0)
+                .map(|&i| {
+                    f64::from(seen_side[i]) * (segments[i].b - segments[i].a).dot(&line.direction)
+                })
+                .sum();
+            if vote > 0.0 {
+                1
+            } else if vote < 0.0 {
+                -1
+            } else {
+                line.corridor_side
+            }
+        })
+        .collect();
     let fits: Vec<LocalFit> = lines
         .iter()
         .map(|line| LocalFit::new(line, segments, &is_core, p.wall_min_length))
@@ -492,14 +558,8 @@ pub fn build_features_grouped(
                 let (c, d) = fits[l].around(&s.midpoint(), line, p.depth_window);
                 let left = Vector2::new(-d.y, d.x);
                 let raw = (s.midpoint() - c).dot(&left);
-                // Away from the corridor; without one, positive on the right.
-                let depth = if line.corridor_side > 0 {
-                    -raw
-                } else if line.corridor_side < 0 {
-                    raw
-                } else {
-                    -raw
-                };
+                // Away from the open side; without one, positive on the right.
+                let depth = if open_side[l] < 0 { raw } else { -raw };
                 f.depth = Some(depth);
                 let ang = undirected_angle(&s.direction(), &d);
                 f.angle_to_line = Some(ang);

@@ -189,3 +189,104 @@ fn run_length_measures_a_cut_wall_whole() {
     // Pieces of different groups never join.
     assert_eq!(runs_of(&segs, Some(&[1, 1, 2, 2, 2])), vec![0, 0, 2, 3, 4]);
 }
+
+/// One wall of a hall (nothing faces it within `corridor_max_width`) with a
+/// door recessed 15 cm and clutter 30 cm in front, built at `y0` and seen
+/// from below (`flip`: mirrored, seen from above).
+fn hall_wall(flip: bool) -> Vec<Segment> {
+    let f = |x: f64, y: f64| if flip { (x, -y) } else { (x, y) };
+    let seg = |x1, y1, x2, y2| {
+        let (a, b) = (f(x1, y1), f(x2, y2));
+        Segment::from_coords(a.0, a.1, b.0, b.1)
+    };
+    vec![
+        seg(0.0, 0.0, 4.0, 0.0),
+        seg(4.0, 0.0, 4.0, 0.15),
+        seg(4.0, 0.15, 4.9, 0.15), // the door, behind the wall line
+        seg(4.9, 0.15, 4.9, 0.0),
+        seg(4.9, 0.0, 9.0, 0.0),
+        seg(9.0, 0.0, 13.0, 0.0),
+        seg(6.0, -0.3, 6.6, -0.3), // clutter in front
+    ]
+}
+
+/// Each segment turned so the viewpoint `v` lies on its left, as the segmenter emits it.
+fn seen_from(segs: &[Segment], v: Point2<f64>) -> Vec<Segment> {
+    segs.iter()
+        .map(|s| {
+            let d = s.b - s.a;
+            if Vector2::new(-d.y, d.x).dot(&(v - s.a)) >= 0.0 {
+                *s
+            } else {
+                Segment::new(s.b, s.a)
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn without_a_corridor_depth_is_measured_away_from_the_side_the_wall_was_seen_from() {
+    let p = FeatureParams::default();
+    for flip in [false, true] {
+        let view = Point2::new(6.0, if flip { 2.0 } else { -2.0 });
+        let segs = seen_from(&hall_wall(flip), view);
+        let seen = vec![true; segs.len()];
+        let fm = build_features_seen(&segs, None, &seen, &p);
+        assert!(fm.corridors.is_empty());
+        let door = fm.segments[2].depth.unwrap();
+        let clutter = fm.segments[6].depth.unwrap();
+        assert!((door - 0.15).abs() < 0.03, "flip {flip}: door depth {door}");
+        assert!(
+            (clutter + 0.3).abs() < 0.05,
+            "flip {flip}: clutter depth {clutter}"
+        );
+        // Drawn in one direction whatever the side (as a map file may be)
+        // and without the view, one of the two mirror images reads the door
+        // as a protrusion: that is what the view is for.
+        let blind = build_features(&hall_wall(flip), &p);
+        if !flip {
+            assert!(blind.segments[2].depth.unwrap() < 0.0);
+        }
+    }
+}
+
+#[test]
+fn the_seen_side_outweighs_a_corridor_found_behind_the_wall() {
+    // Two walls 2 m apart, back to back: each seen from outside, with solid
+    // building between them. Geometry alone pairs them into a corridor and
+    // would measure the recessed door's depth towards the wrong side.
+    let p = FeatureParams::default();
+    let mut segs = seen_from(&hall_wall(false), Point2::new(6.0, -2.0));
+    let other: Vec<Segment> = [(0.0, 4.0), (4.0, 9.0), (9.0, 13.0)]
+        .iter()
+        .map(|&(x1, x2)| Segment::from_coords(x1, 2.0, x2, 2.0))
+        .collect();
+    segs.extend(seen_from(&other, Point2::new(6.0, 4.0)));
+    let blind = build_features(&segs, &p);
+    assert_eq!(blind.corridors.len(), 1, "{:?}", blind.corridors);
+    assert!(blind.segments[2].depth.unwrap() < 0.0);
+    let seen = vec![true; segs.len()];
+    let fm = build_features_seen(&segs, None, &seen, &p);
+    let door = fm.segments[2].depth.unwrap();
+    assert!((door - 0.15).abs() < 0.03, "door depth {door}");
+}
+
+#[test]
+fn a_line_runs_the_same_way_whichever_side_it_was_seen_from() {
+    let p = FeatureParams::default();
+    let wall = hall_wall(false);
+    let seen = vec![true; wall.len()];
+    let below = build_features_seen(&seen_from(&wall, Point2::new(6.0, -2.0)), None, &seen, &p);
+    let above = build_features_seen(&seen_from(&wall, Point2::new(6.0, 2.0)), None, &seen, &p);
+    assert_eq!(below.lines.len(), above.lines.len());
+    for (a, b) in below.lines.iter().zip(&above.lines) {
+        assert!((a.direction - b.direction).norm() < 1e-12);
+        assert_eq!(a.members, b.members);
+    }
+    for (a, b) in below.segments.iter().zip(&above.segments) {
+        assert_eq!(a.line_position, b.line_position);
+        // The depth is measured away from the side seen: opposite signs.
+        assert!((a.depth.unwrap() + b.depth.unwrap()).abs() < 1e-9);
+    }
+    assert_eq!(below.relations, above.relations);
+}

@@ -84,6 +84,12 @@ pub struct MapSegment {
     pub points: u32,
     /// Weighted RMS perpendicular distance of those points to the line (m).
     pub residual: f64,
+    /// The laser saw it from the left of `segment.a → segment.b`: the
+    /// segment is oriented with the free space its sensor stood in on its
+    /// left. False when no observation came with a viewpoint (then the
+    /// orientation means nothing).
+    #[serde(default)]
+    pub seen_from_left: bool,
 }
 
 /// Counters of everything the map did, including what it dropped.
@@ -119,6 +125,10 @@ struct Entry {
     end_b: Point2<f64>,
     segment: Segment,
     direction: Vector2<f64>,
+    /// Sum over its observations of the unit normal towards the sensor,
+    /// weighted by points: which side of the wall the laser stood on
+    /// (zero when no observation had a viewpoint).
+    view: Vector2<f64>,
     rms: f64,
     observations: u32,
     points: u32,
@@ -221,7 +231,22 @@ impl SegmentMap {
     /// Fuse the observations of scan `scan_index` (already in the map frame).
     pub fn integrate(&mut self, scan_index: u64, observations: &[ScanSegment]) {
         for obs in observations {
-            self.integrate_one(scan_index, obs);
+            self.integrate_one(scan_index, obs, None);
+        }
+    }
+
+    /// As [`Self::integrate`], for observations made by a sensor standing at
+    /// `viewpoint` (map frame): each map segment then knows which side of it
+    /// the laser saw, and is emitted with that side on its left
+    /// ([`MapSegment::seen_from_left`]).
+    pub fn integrate_seen_from(
+        &mut self,
+        scan_index: u64,
+        viewpoint: Point2<f64>,
+        observations: &[ScanSegment],
+    ) {
+        for obs in observations {
+            self.integrate_one(scan_index, obs, Some(viewpoint));
         }
     }
 
@@ -230,11 +255,16 @@ impl SegmentMap {
     pub fn integrate_segments(&mut self, scan_index: u64, segments: &[Segment], points: u32) {
         for s in segments {
             let obs = scan_segment_from_segment(s, points.max(2));
-            self.integrate_one(scan_index, &obs);
+            self.integrate_one(scan_index, &obs, None);
         }
     }
 
-    fn integrate_one(&mut self, scan_index: u64, obs: &ScanSegment) {
+    fn integrate_one(
+        &mut self,
+        scan_index: u64,
+        obs: &ScanSegment,
+        viewpoint: Option<Point2<f64>>,
+    ) {
         self.stats.observations += 1;
         let m = &obs.moments;
         if !obs.segment.is_finite()
@@ -250,6 +280,9 @@ impl SegmentMap {
             return;
         }
         let fit = m.axis();
+        let view = viewpoint.map_or(Vector2::zeros(), |v| {
+            view_normal(&obs.segment, &v) * f64::from(obs.points.max(1))
+        });
         let shape = Shape::of_segment(&obs.segment, fit.centroid, fit.direction);
         let own_rms = fit.mean_square_residual.sqrt();
         let margin = self.params.max_gap + self.params.max_line_distance;
@@ -291,6 +324,7 @@ impl SegmentMap {
                     end_b: obs.segment.b,
                     segment: obs.segment,
                     direction: fit.direction,
+                    view,
                     rms: fit.mean_square_residual.sqrt(),
                     observations: 1,
                     points: obs.points,
@@ -316,6 +350,7 @@ impl SegmentMap {
                 {
                     let e = &mut self.entries[c as usize];
                     e.moments.add(m);
+                    e.view += view;
                     e.observations += 1;
                     e.points += obs.points;
                     // An absorbed observation refines the line but leaves the
@@ -409,6 +444,7 @@ impl SegmentMap {
             {
                 let e = &mut self.entries[keep as usize];
                 e.moments.add(&g.moments);
+                e.view += g.view;
                 e.observations += g.observations;
                 e.points += g.points;
                 let (lo, hi) = match outer_extent {
@@ -598,13 +634,15 @@ impl SegmentMap {
     }
 
     fn to_map_segment(&self, e: &Entry, revision: u32) -> MapSegment {
+        let (segment, seen_from_left) = oriented_by_view(e.segment, &e.view);
         MapSegment {
             id: e.id,
             revision,
-            segment: e.segment,
+            segment,
             observations: e.observations,
             points: e.points,
             residual: e.rms,
+            seen_from_left,
         }
     }
 
@@ -674,6 +712,39 @@ impl SegmentMap {
         self.dirty = keep;
         out.sort_by_key(|m| m.id);
         out
+    }
+}
+
+/// The unit normal of `s` pointing to the side `viewpoint` is on (zero when
+/// the viewpoint lies on its line).
+fn view_normal(s: &Segment, viewpoint: &Point2<f64>) -> Vector2<f64> {
+    let d = s.b - s.a;
+    let len = d.norm();
+    if len <= 0.0 || !len.is_finite() {
+        return Vector2::zeros();
+    }
+    let left = Vector2::new(-d.y, d.x) / len;
+    let side = left.dot(&(viewpoint - s.a));
+    if side > 0.0 {
+        left
+    } else if side < 0.0 {
+        -left
+    } else {
+        Vector2::zeros()
+    }
+}
+
+/// `s` turned so that the summed view normal lies on its left, and whether
+/// there was a view to turn it by.
+fn oriented_by_view(s: Segment, view: &Vector2<f64>) -> (Segment, bool) {
+    let d = s.b - s.a;
+    let side = Vector2::new(-d.y, d.x).dot(view);
+    if side > 0.0 {
+        (s, true)
+    } else if side < 0.0 {
+        (Segment::new(s.b, s.a), true)
+    } else {
+        (s, false)
     }
 }
 
@@ -796,6 +867,35 @@ mod tests {
             .iter()
             .any(|m| (m.segment.midpoint().y - 0.1).abs() < 0.01
                 && (m.segment.length() - 0.86).abs() < 0.02));
+    }
+
+    #[test]
+    fn a_segment_is_emitted_with_the_side_its_laser_saw_on_its_left() {
+        // One wall along y = 0 seen from below, observed in both directions;
+        // another along y = 2 seen from below too (a corridor's far side).
+        let mut map = SegmentMap::new(SegmentMapParams::default());
+        let below = Point2::new(1.0, -1.5);
+        map.integrate_seen_from(0, below, &[obs(0.0, 0.0, 2.0, 0.0)]);
+        map.integrate_seen_from(1, below, &[obs(2.5, 0.0, 0.5, 0.0)]);
+        map.integrate_seen_from(2, below, &[obs(4.0, 2.0, 6.0, 2.0)]);
+        let out = map.finish();
+        assert_eq!(out.len(), 2, "{out:#?}");
+        for m in &out {
+            assert!(m.seen_from_left, "{m:?}");
+            let d = m.segment.b - m.segment.a;
+            let left = Vector2::new(-d.y, d.x);
+            assert!(left.dot(&(below - m.segment.a)) > 0.0, "{m:?}");
+        }
+        // Seen from below, a wall along +x runs towards -x; from above, towards +x.
+        assert!(out[0].segment.a.x > out[0].segment.b.x, "{:?}", out[0]);
+        let mut map = SegmentMap::new(SegmentMapParams::default());
+        map.integrate_seen_from(0, Point2::new(1.0, 1.5), &[obs(2.0, 0.0, 0.0, 0.0)]);
+        let m = map.finish()[0];
+        assert!(m.seen_from_left && m.segment.a.x < m.segment.b.x, "{m:?}");
+        // Without a viewpoint the orientation means nothing, and says so.
+        let mut map = SegmentMap::new(SegmentMapParams::default());
+        map.integrate(0, &[obs(0.0, 0.0, 2.0, 0.0)]);
+        assert!(!map.finish()[0].seen_from_left);
     }
 
     #[test]

@@ -4,6 +4,7 @@
 use crate::extraction::{LineExtractor, ScanSegment, SplitAndMergeParams};
 use crate::segment_map::{MapSegment, SegmentMap, SegmentMapParams, SegmentMapStats};
 use crate::Pose2;
+use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 
 /// Parameters of [`Segmenter`].
@@ -212,7 +213,10 @@ impl Segmenter {
         let iso = scan.pose.isometry();
         self.map_out
             .extend(self.scan_out.iter().map(|s| s.transformed(&iso)));
-        self.map.integrate(scan_index, &self.map_out);
+        // The sensor's position tells each map segment which side of it was seen.
+        let viewpoint = Point2::new(scan.pose.x, scan.pose.y);
+        self.map
+            .integrate_seen_from(scan_index, viewpoint, &self.map_out);
         summary.segments
     }
 
@@ -324,6 +328,7 @@ mod tests {
             observations: 1,
             points: 2,
             residual: 0.0,
+            seen_from_left: false,
         };
         let out = latest_revisions(&[m(1, 0), m(2, 0), m(1, 1), m(3, 0)], &[2]);
         assert_eq!(

@@ -303,7 +303,12 @@ pub fn partition_labels(
             segment: s.id,
             label: c.labels[i].index() as u8,
             truth: s.truth,
-            core: s.core as u8,
+            flags: if s.core { wire::label_flag::CORE } else { 0 }
+                | if s.seen_from_left {
+                    wire::label_flag::SEEN_FROM_LEFT
+                } else {
+                    0
+                },
             indeterminate: c.indeterminate[i] as u8,
             confidence: c.confidence[i] as f32,
             depth_inside: if s.core { 1.0 } else { 0.0 },
@@ -357,6 +362,7 @@ mod tests {
             segments,
             labels,
             groups: None,
+            seen_from_left: Vec::new(),
             features,
             join_runs: false,
             joined: None,

@@ -204,6 +204,7 @@ mod tests {
             labels: lengths.iter().map(|(_, l)| Some(*l)).collect(),
             segments,
             groups: None,
+            seen_from_left: Vec::new(),
             features,
             join_runs: false,
             joined: None,

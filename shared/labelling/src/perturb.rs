@@ -86,19 +86,29 @@ pub struct PerturbedMap {
     pub segments: Vec<Segment>,
     pub labels: Vec<Option<Label>>,
     pub groups: Option<Vec<u32>>,
+    /// Per segment, seen from its left (empty when the input's view is unknown).
+    pub seen_from_left: Vec<bool>,
 }
 
 impl Perturbation {
-    /// The map after this change; `seed` drives the random ones.
+    /// The map after this change; `seed` drives the random ones. Each
+    /// segment keeps the side it was seen from (`seen_from_left`, per
+    /// segment, or empty when unknown).
     pub fn apply(
         &self,
         segments: &[Segment],
         labels: &[Option<Label>],
         groups: Option<&[u32]>,
+        seen_from_left: &[bool],
         seed: u64,
     ) -> PerturbedMap {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let group = |i: usize| groups.map(|g| g[i]);
+        let seen = if seen_from_left.len() == segments.len() {
+            seen_from_left
+        } else {
+            &[]
+        };
         match *self {
             Perturbation::Scale(f) => PerturbedMap {
                 segments: segments
@@ -107,6 +117,7 @@ impl Perturbation {
                     .collect(),
                 labels: labels.to_vec(),
                 groups: groups.map(<[u32]>::to_vec),
+                seen_from_left: seen.to_vec(),
             },
             Perturbation::Noise(sd) => {
                 let mut gauss = || {
@@ -129,6 +140,7 @@ impl Perturbation {
                         .collect(),
                     labels: labels.to_vec(),
                     groups: groups.map(<[u32]>::to_vec),
+                    seen_from_left: seen.to_vec(),
                 }
             }
             Perturbation::Split => {
@@ -136,6 +148,7 @@ impl Perturbation {
                     segments: Vec::with_capacity(2 * segments.len()),
                     labels: Vec::with_capacity(2 * segments.len()),
                     groups: groups.map(|_| Vec::with_capacity(2 * segments.len())),
+                    seen_from_left: Vec::with_capacity(2 * seen.len()),
                 };
                 for (i, s) in segments.iter().enumerate() {
                     let t: f64 = rng.random_range(0.1..0.9);
@@ -146,11 +159,14 @@ impl Perturbation {
                         if let (Some(g), Some(v)) = (out.groups.as_mut(), group(i)) {
                             g.push(v);
                         }
+                        if let Some(&v) = seen.get(i) {
+                            out.seen_from_left.push(v);
+                        }
                     }
                 }
                 out
             }
-            Perturbation::Merge => merge_collinear(segments, labels, groups),
+            Perturbation::Merge => merge_collinear(segments, labels, groups, seen),
         }
     }
 }
@@ -179,16 +195,18 @@ fn merge_collinear(
     segments: &[Segment],
     labels: &[Option<Label>],
     groups: Option<&[u32]>,
+    seen: &[bool],
 ) -> PerturbedMap {
-    // Each merged piece: its segment, the length per label it covers, its group.
-    let mut pieces: Vec<(Segment, [f64; 4], Option<u32>)> = segments
+    // Each merged piece: its segment, the length per label it covers, its
+    // group, and whether it was seen from its left.
+    let mut pieces: Vec<(Segment, [f64; 4], Option<u32>, bool)> = segments
         .iter()
         .enumerate()
         .map(|(i, s)| {
             let mut cover = [0.0; 4];
             let slot = labels.get(i).copied().flatten().map_or(3, Label::index);
             cover[slot] = s.length();
-            (*s, cover, groups.map(|g| g[i]))
+            (*s, cover, groups.map(|g| g[i]), seen.get(i) == Some(&true))
         })
         .collect();
     // Greedy: merge the first mergeable pair until none is left (maps are
@@ -204,9 +222,16 @@ fn merge_collinear(
             }
         }
         let Some((i, j)) = found else { break };
-        let (t, cover_t, _) = pieces.remove(j);
+        let (t, cover_t, _, t_seen) = pieces.remove(j);
         let p = &mut pieces[i];
-        p.0 = span(&p.0, &t);
+        let merged = span(&p.0, &t);
+        // A seen piece keeps the way it runs (its seen side stays on its left).
+        p.0 = if p.3 && (merged.b - merged.a).dot(&(p.0.b - p.0.a)) < 0.0 {
+            Segment::new(merged.b, merged.a)
+        } else {
+            merged
+        };
+        p.3 &= t_seen;
         for k in 0..4 {
             p.1[k] += cover_t[k];
         }
@@ -219,6 +244,11 @@ fn merge_collinear(
         segments: pieces.iter().map(|p| p.0).collect(),
         labels: pieces.iter().map(|p| label_of(&p.1)).collect(),
         groups: groups.map(|_| pieces.iter().map(|p| p.2.unwrap_or(0)).collect()),
+        seen_from_left: if seen.is_empty() {
+            Vec::new()
+        } else {
+            pieces.iter().map(|p| p.3).collect()
+        },
     }
 }
 
@@ -258,10 +288,10 @@ mod tests {
     #[test]
     fn scale_and_noise_keep_labels() {
         let (s, l) = wall_door_wall();
-        let m = Perturbation::Scale(1.25).apply(&s, &l, None, 0);
+        let m = Perturbation::Scale(1.25).apply(&s, &l, None, &[], 0);
         assert!((m.segments[1].length() - 0.9 * 1.25).abs() < 1e-9);
         assert_eq!(m.labels, l);
-        let n = Perturbation::Noise(0.03).apply(&s, &l, None, 5);
+        let n = Perturbation::Noise(0.03).apply(&s, &l, None, &[], 5);
         let moved: f64 = s
             .iter()
             .zip(&n.segments)
@@ -270,14 +300,14 @@ mod tests {
             / 8.0;
         // Mean distance of a 2-D Gaussian of sd 3 cm: 3.76 cm; loose bounds.
         assert!((0.01..0.08).contains(&moved), "{moved}");
-        assert_eq!(n, Perturbation::Noise(0.03).apply(&s, &l, None, 5));
+        assert_eq!(n, Perturbation::Noise(0.03).apply(&s, &l, None, &[], 5));
     }
 
     #[test]
     fn split_doubles_and_keeps_length() {
         let (s, l) = wall_door_wall();
         let g = vec![0, 0, 0, 1];
-        let m = Perturbation::Split.apply(&s, &l, Some(&g), 1);
+        let m = Perturbation::Split.apply(&s, &l, Some(&g), &[], 1);
         assert_eq!(m.segments.len(), 8);
         assert_eq!(m.groups.as_deref(), Some(&[0, 0, 0, 0, 0, 0, 1, 1][..]));
         for i in 0..4 {
@@ -291,18 +321,39 @@ mod tests {
     #[test]
     fn merge_joins_collinear_neighbours_by_the_longest_label() {
         let (s, l) = wall_door_wall();
-        let m = Perturbation::Merge.apply(&s, &l, None, 0);
+        let m = Perturbation::Merge.apply(&s, &l, None, &[], 0);
         // The three collinear pieces become one 8 m wall; the stub stays.
         assert_eq!(m.segments.len(), 2);
         assert!((m.segments[0].length() - 8.0).abs() < 1e-3);
         assert_eq!(m.labels, vec![Some(Label::Wall), Some(Label::Other)]);
         // Another group is never merged into it.
-        let m = Perturbation::Merge.apply(&s, &l, Some(&[0, 1, 0, 2]), 0);
+        let m = Perturbation::Merge.apply(&s, &l, Some(&[0, 1, 0, 2]), &[], 0);
         assert_eq!(m.segments.len(), 4, "the door's group keeps it apart");
         // A recessed door (10 cm behind the wall line) is not collinear.
         let mut r = s.clone();
         r[1] = Segment::from_coords(3.1, -0.1, 4.0, -0.1);
-        let m = Perturbation::Merge.apply(&r, &l, None, 0);
+        let m = Perturbation::Merge.apply(&r, &l, None, &[], 0);
         assert_eq!(m.segments.len(), 4);
+    }
+
+    #[test]
+    fn a_seen_segment_keeps_the_side_it_was_seen_from() {
+        // The walls run towards -x (seen from +y, as the segmenter orients them).
+        let (s, l) = wall_door_wall();
+        let s: Vec<Segment> = s.iter().map(|x| Segment::new(x.b, x.a)).collect();
+        let seen = vec![true; s.len()];
+        let m = Perturbation::Merge.apply(&s, &l, None, &seen, 0);
+        assert_eq!(m.seen_from_left, vec![true, true]);
+        assert!(m.segments[0].b.x < m.segments[0].a.x, "{:?}", m.segments[0]);
+        let m = Perturbation::Split.apply(&s, &l, None, &seen, 3);
+        assert_eq!(m.seen_from_left.len(), 8);
+        for (piece, parent) in m.segments.iter().zip(s.iter().flat_map(|x| [x, x])) {
+            assert!((piece.b - piece.a).dot(&(parent.b - parent.a)) > 0.0);
+        }
+        // Without a view, none is made up.
+        assert!(Perturbation::Scale(0.8)
+            .apply(&s, &l, None, &[], 0)
+            .seen_from_left
+            .is_empty());
     }
 }

@@ -23,6 +23,9 @@ pub struct RunJoin {
     pub labels: Vec<Option<Label>>,
     /// Per run, its pieces' group.
     pub groups: Option<Vec<u32>>,
+    /// Per run, whether all its pieces were seen from their left (a run
+    /// runs the way its longest piece does); empty when no view is known.
+    pub seen_from_left: Vec<bool>,
 }
 
 impl RunJoin {
@@ -32,6 +35,7 @@ impl RunJoin {
         segments: &[Segment],
         labels: &[Option<Label>],
         groups: Option<&[u32]>,
+        seen_from_left: &[bool],
     ) -> Option<RunJoin> {
         let root = features::runs_of(segments, groups);
         if root.iter().enumerate().all(|(i, &r)| r == i) {
@@ -68,11 +72,20 @@ impl RunJoin {
         let run_groups = groups
             .filter(|g| g.len() == segments.len())
             .map(|g| members.iter().map(|m| g[m[0]]).collect());
+        let run_seen = if seen_from_left.len() == segments.len() {
+            members
+                .iter()
+                .map(|m| m.iter().all(|&i| seen_from_left[i]))
+                .collect()
+        } else {
+            Vec::new()
+        };
         Some(RunJoin {
             run_of,
             segments: runs,
             labels: run_labels,
             groups: run_groups,
+            seen_from_left: run_seen,
         })
     }
 
@@ -143,7 +156,7 @@ mod tests {
             Some(Label::Wall),
             None,
         ];
-        let j = RunJoin::of(&segments, &labels, None).expect("two runs join");
+        let j = RunJoin::of(&segments, &labels, None, &[]).expect("two runs join");
         assert_eq!(j.run_of, vec![0, 0, 1, 2, 2]);
         assert_eq!(j.segments[0], Segment::from_coords(0.0, 0.0, 3.0, 0.0));
         assert_eq!(j.segments[1], segments[2]);
@@ -166,7 +179,7 @@ mod tests {
             Segment::from_coords(0.0, 0.0, 1.0, 0.0),
             Segment::from_coords(1.0, 0.0, 1.0, 1.0),
         ];
-        assert_eq!(RunJoin::of(&segments, &[None, None], None), None);
+        assert_eq!(RunJoin::of(&segments, &[None, None], None, &[]), None);
     }
 
     #[test]
@@ -177,8 +190,8 @@ mod tests {
             Segment::from_coords(0.0, 2.0, 0.0, 5.0),
         ];
         let labels = vec![Some(Label::Wall), Some(Label::Door), Some(Label::Other)];
-        let split = crate::Perturbation::Split.apply(&segments, &labels, Some(&[0, 0, 1]), 7);
-        let j = RunJoin::of(&split.segments, &split.labels, split.groups.as_deref()).unwrap();
+        let split = crate::Perturbation::Split.apply(&segments, &labels, Some(&[0, 0, 1]), &[], 7);
+        let j = RunJoin::of(&split.segments, &split.labels, split.groups.as_deref(), &[]).unwrap();
         assert_eq!(j.labels, labels);
         assert_eq!(j.groups.as_deref(), Some(&[0, 0, 1][..]));
         for (run, original) in j.segments.iter().zip(&segments) {

@@ -30,6 +30,10 @@ pub struct LabelledMap {
     /// Groups of segments that may be related (radish-rm's corridor sides
     /// `Lk` of `Lk_n`); `None`: any two may be.
     pub groups: Option<Vec<u32>>,
+    /// Per segment: its laser saw it from the left of `a → b` (see
+    /// `features::build_features_seen`); empty when no view is known (a
+    /// map file).
+    pub seen_from_left: Vec<bool>,
     pub features: FeatureMap,
     /// Whether touching collinear pieces are learned from and classified as
     /// one segment ([`crate::runs`]); a changed copy keeps the choice.
@@ -74,6 +78,7 @@ impl LabelledMap {
             segments,
             labels,
             groups: Some(groups),
+            seen_from_left: Vec::new(),
             features,
             join_runs: false,
             joined: None,
@@ -84,18 +89,22 @@ impl LabelledMap {
     /// classified as one segment each (its changed copies too).
     pub fn joining_runs(mut self) -> Self {
         self.join_runs = true;
-        self.joined =
-            crate::runs::RunJoin::of(&self.segments, &self.labels, self.groups.as_deref()).map(
-                |join| {
-                    let map = LabelledMap::new(
-                        format!("{} (runs)", self.name),
-                        join.segments.clone(),
-                        join.labels.clone(),
-                        join.groups.clone(),
-                    );
-                    Box::new(Joined { join, map })
-                },
+        self.joined = crate::runs::RunJoin::of(
+            &self.segments,
+            &self.labels,
+            self.groups.as_deref(),
+            &self.seen_from_left,
+        )
+        .map(|join| {
+            let map = LabelledMap::new_seen(
+                format!("{} (runs)", self.name),
+                join.segments.clone(),
+                join.labels.clone(),
+                join.groups.clone(),
+                join.seen_from_left.clone(),
             );
+            Box::new(Joined { join, map })
+        });
         self
     }
 
@@ -122,12 +131,19 @@ impl LabelledMap {
                 .name
                 .bytes()
                 .fold(0u64, |h, b| h.wrapping_mul(31).wrapping_add(u64::from(b)));
-        let p = change.apply(&self.segments, &self.labels, self.groups.as_deref(), seed);
-        let changed = LabelledMap::new(
+        let p = change.apply(
+            &self.segments,
+            &self.labels,
+            self.groups.as_deref(),
+            &self.seen_from_left,
+            seed,
+        );
+        let changed = LabelledMap::new_seen(
             format!("{}+{change}", self.name),
             p.segments,
             p.labels,
             p.groups,
+            p.seen_from_left,
         );
         if self.join_runs {
             changed.joining_runs()
@@ -143,9 +159,21 @@ impl LabelledMap {
         labels: Vec<Option<Label>>,
         groups: Option<Vec<u32>>,
     ) -> Self {
-        let features = features::build_features_grouped(
+        Self::new_seen(name, segments, labels, groups, Vec::new())
+    }
+
+    /// As [`Self::new`], knowing which side each segment was seen from.
+    pub fn new_seen(
+        name: String,
+        segments: Vec<Segment>,
+        labels: Vec<Option<Label>>,
+        groups: Option<Vec<u32>>,
+        seen_from_left: Vec<bool>,
+    ) -> Self {
+        let features = features::build_features_seen(
             &segments,
             groups.as_deref(),
+            &seen_from_left,
             &features::FeatureParams::default(),
         );
         LabelledMap {
@@ -153,6 +181,7 @@ impl LabelledMap {
             segments,
             labels,
             groups,
+            seen_from_left,
             features,
             join_runs: false,
             joined: None,

@@ -171,6 +171,9 @@ impl Default for WireSegment {
 pub mod segment_flag {
     /// The segment was merged into another one: forget it.
     pub const RETIRED: u8 = 1;
+    /// The laser saw the segment from the left of `(x1, y1) → (x2, y2)`:
+    /// the free space its sensor stood in lies on that side.
+    pub const SEEN_FROM_LEFT: u8 = 2;
 }
 
 #[repr(C)]
@@ -302,6 +305,9 @@ pub mod record_flag {
     /// In a partition: the segment belongs to the partition's core (the
     /// worker's answer for it counts); otherwise it is halo context.
     pub const CORE: u32 = 1;
+    /// A segment seen from the left of its end points' order (as
+    /// [`segment_flag::SEEN_FROM_LEFT`]).
+    pub const SEEN_FROM_LEFT: u32 = 2;
 }
 
 /// One record of the feature map: a segment, a relation, a wall line or a
@@ -414,8 +420,8 @@ pub struct WireLabel {
     pub label: u8,
     /// Ground truth or [`NO_LABEL`].
     pub truth: u8,
-    /// 1 if the segment is in the partition's core.
-    pub core: u8,
+    /// [`label_flag`]s: in the partition's core, seen from the left.
+    pub flags: u8,
     /// 1 if the segment is shown indeterminate: a credal model makes another
     /// label the MAP label under a distribution of its credal set that the
     /// inner search found. 0 does not certify the label.
@@ -427,6 +433,24 @@ pub struct WireLabel {
     pub depth_inside: f32,
     pub revision: u32,
     pub geom: [f64; 4],
+}
+
+/// Bits of [`WireLabel::flags`].
+pub mod label_flag {
+    /// The segment is in the partition's core (its answer counts).
+    pub const CORE: u8 = 1;
+    /// Its laser saw it from the left of `geom`'s end points in their order.
+    pub const SEEN_FROM_LEFT: u8 = 2;
+}
+
+impl WireLabel {
+    pub fn is_core(&self) -> bool {
+        self.flags & label_flag::CORE != 0
+    }
+
+    pub fn seen_from_left(&self) -> bool {
+        self.flags & label_flag::SEEN_FROM_LEFT != 0
+    }
 }
 
 #[repr(C)]

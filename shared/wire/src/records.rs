@@ -60,6 +60,8 @@ pub struct SegmentRecord {
     /// In a corridor partition: the segment is in its core (the worker's
     /// answer for it counts); otherwise it is halo context.
     pub core: bool,
+    /// Its laser saw it from the left of `ends` in their order.
+    pub seen_from_left: bool,
     /// End points: x1, y1, x2, y2.
     pub ends: [f64; 4],
     /// The id of its wall line.
@@ -134,6 +136,7 @@ impl FeatureRecord {
                     revision: self.revision,
                     truth: u8::try_from(self.kind).unwrap_or(NO_LABEL),
                     core: self.flags & record_flag::CORE != 0,
+                    seen_from_left: self.flags & record_flag::SEEN_FROM_LEFT != 0,
                     ends: self.geom,
                     line: (self.b != NONE).then_some(self.b),
                     length: v[s::LENGTH],
@@ -207,7 +210,12 @@ impl From<SegmentRecord> for FeatureRecord {
         FeatureRecord {
             tag: record_tag::SEGMENT,
             kind: r.truth as u32,
-            flags: if r.core { record_flag::CORE } else { 0 },
+            flags: if r.core { record_flag::CORE } else { 0 }
+                | if r.seen_from_left {
+                    record_flag::SEEN_FROM_LEFT
+                } else {
+                    0
+                },
             revision: r.revision,
             a: r.id,
             b: r.line.unwrap_or(NONE),
@@ -276,6 +284,7 @@ mod tests {
             revision: 3,
             truth: 1,
             core: true,
+            seen_from_left: true,
             ends: [0.0, 1.0, 2.0, 3.0],
             line: Some(4),
             length: 2.5,
@@ -291,6 +300,7 @@ mod tests {
         };
         let halo = SegmentRecord {
             core: false,
+            seen_from_left: false,
             line: None,
             truth: NO_LABEL,
             line_position: None,
