@@ -117,6 +117,15 @@ pub struct Stalled {
     pub silent_for: Duration,
 }
 
+/// How many unanswered partitions a worker may hold. A remote worker's
+/// answers come back through the gateway and the network: with a local
+/// worker's window it would wait out that round trip after every partition.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Windows {
+    pub local: usize,
+    pub remote: usize,
+}
+
 /// Unanswered partitions per worker, and the deadlines that watch them.
 pub struct Dispatcher {
     workers: Vec<Worker>,
@@ -266,8 +275,27 @@ impl Dispatcher {
     /// The available worker with the fewest unanswered partitions (lowest
     /// index on ties), if any.
     pub fn least_loaded(&self) -> Option<usize> {
+        self.next_worker(Windows {
+            local: usize::MAX,
+            remote: usize::MAX,
+        })
+    }
+
+    /// The worker the next partition goes to: of the available workers
+    /// below their window, the one with the fewest unanswered partitions
+    /// (lowest index on ties), if any.
+    pub fn next_worker(&self, windows: Windows) -> Option<usize> {
         (0..self.workers.len())
             .filter(|&w| self.available(w))
+            .filter(|&w| {
+                let wk = &self.workers[w];
+                let window = if wk.remote {
+                    windows.remote
+                } else {
+                    windows.local
+                };
+                wk.in_flight.len() < window
+            })
             .min_by_key(|&w| (self.workers[w].in_flight.len(), w))
     }
 
@@ -616,6 +644,36 @@ mod tests {
         assert_eq!(kind, Greeting::Restarted);
         assert!(lost.is_empty());
         assert_eq!(d.least_loaded(), Some(1), "a remote worker took the slot");
+    }
+
+    #[test]
+    fn a_remote_worker_gets_work_up_to_its_own_window() {
+        let t = Instant::now();
+        let mut d = Dispatcher::new(2, deadlines());
+        d.greet(0, 10, t);
+        d.greet_with(1, 901, wire::ack_flag::REMOTE, t);
+        let windows = Windows {
+            local: 2,
+            remote: 4,
+        };
+        for id in 1..=6 {
+            let w = d.next_worker(windows).expect("room for six");
+            d.sent(w, part(id, 10), t);
+        }
+        assert_eq!((d.load(0), d.load(1)), (2, 4));
+        assert_eq!(d.next_worker(windows), None, "both windows full");
+        let local_window = Windows {
+            local: 2,
+            remote: 2,
+        };
+        let mut e = Dispatcher::new(2, deadlines());
+        e.greet(0, 10, t);
+        e.greet_with(1, 901, wire::ack_flag::REMOTE, t);
+        for id in 1..=4 {
+            let w = e.next_worker(local_window).expect("room for four");
+            e.sent(w, part(id, 10), t);
+        }
+        assert_eq!(e.next_worker(local_window), None);
     }
 
     #[test]

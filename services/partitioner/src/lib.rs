@@ -31,6 +31,11 @@ pub struct Args {
     /// Partitions a worker may hold unanswered before it counts as busy.
     #[arg(long, default_value_t = 2)]
     pub max_in_flight: usize,
+    /// The same for a remote worker (behind the run's gateway): its
+    /// answers take the round trip through the gateway and the network
+    /// too, so it holds more to stay busy meanwhile.
+    #[arg(long, default_value_t = 4)]
+    pub max_in_flight_remote: usize,
     /// A partition unanswered for this many times the slowest time per
     /// segment measured so far goes to another worker.
     #[arg(long, default_value_t = Deadlines::default().factor)]
@@ -396,7 +401,11 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         {
             break;
         }
-        if let Some(w) = d.least_loaded().filter(|&w| d.load(w) < args.max_in_flight) {
+        let windows = dispatch::Windows {
+            local: args.max_in_flight,
+            remote: args.max_in_flight_remote,
+        };
+        if let Some(w) = d.next_worker(windows) {
             if let Some((id, recs, mut h)) = queue.pop_front() {
                 h.worker = w as u32;
                 out.send_to(w, h, &recs)?;

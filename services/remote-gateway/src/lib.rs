@@ -181,8 +181,15 @@ pub fn run(args: Args) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("listening on {}", args.listen))?;
     let zerr = |e: zenoh::Error| anyhow::anyhow!("zenoh: {e}");
-    let model_queries = session
+    // Zenoh delivers on its own threads: everything the peers send goes into
+    // one channel, in the order it came (see `bridge`).
+    let (from_zenoh, bridged) = crossbeam_channel::unbounded::<FromPeers>();
+    let to_bridge = from_zenoh.clone();
+    let _model_queries = session
         .declare_queryable(keys::MODEL)
+        .callback(move |q| {
+            let _ = to_bridge.send(FromPeers::ModelQuery(q));
+        })
         .wait()
         .map_err(zerr)?;
     // After the queryable: a worker that sees the token may ask at once.
@@ -191,14 +198,22 @@ pub fn run(args: Args) -> Result<()> {
         .declare_token(keys::GATEWAY)
         .wait()
         .map_err(zerr)?;
-    let alive = session
+    let to_bridge = from_zenoh.clone();
+    let _alive = session
         .liveliness()
         .declare_subscriber(keys::ALIVE_ANY)
         .history(true)
+        .callback(move |s| {
+            let _ = to_bridge.send(FromPeers::Alive(s));
+        })
         .wait()
         .map_err(zerr)?;
-    let labels_in = session
+    let to_bridge = from_zenoh;
+    let _labels_in = session
         .declare_subscriber(keys::LABELS_ANY)
+        .callback(move |s| {
+            let _ = to_bridge.send(FromPeers::Labels(s));
+        })
         .wait()
         .map_err(zerr)?;
     eprintln!(
@@ -231,6 +246,10 @@ pub fn run(args: Args) -> Result<()> {
         slot.greet(births.next(), ack_flag::AWAY)?;
         slots.push(slot);
     }
+    let peers = bridge(
+        slots.iter().map(|s| s.node.wake_handle()).collect(),
+        bridged,
+    )?;
     // Remote workers alive and not holding a slot, in the order they came.
     let mut waiting: VecDeque<u64> = VecDeque::new();
     // Every worker seen, to tell each one the run is over.
@@ -270,7 +289,6 @@ pub fn run(args: Args) -> Result<()> {
             .congestion_control(CongestionControl::Drop)
             .wait();
     };
-    let mut pending_label: Option<zenoh::sample::Sample> = None;
     loop {
         // The partitioner's side.
         for slot in slots.iter_mut().filter(|s| !s.closed) {
@@ -318,38 +336,51 @@ pub fn run(args: Args) -> Result<()> {
         if slots[0].node.stop_requested() {
             return Err(bus::BusError::Stopped.into());
         }
-        // Workers coming and going.
-        while let Some(s) = alive.try_recv().map_err(zerr)? {
-            let Some(id) = keys::id_of(s.key_expr().as_str()) else {
-                continue;
-            };
-            match s.kind() {
-                SampleKind::Put => {
-                    live.insert(id);
-                    if seen.insert(id) {
-                        eprintln!("remote-gateway: remote worker {id:016x} joined");
-                        waiting.push_back(id);
+        // What the peers sent: workers coming and going, the model asked
+        // for, labels back.
+        while let Ok(message) = peers.try_recv() {
+            match message {
+                FromPeers::Alive(s) => {
+                    let Some(id) = keys::id_of(s.key_expr().as_str()) else {
+                        continue;
+                    };
+                    match s.kind() {
+                        SampleKind::Put => {
+                            live.insert(id);
+                            if seen.insert(id) {
+                                eprintln!("remote-gateway: remote worker {id:016x} joined");
+                                waiting.push_back(id);
+                            }
+                        }
+                        SampleKind::Delete => {
+                            live.remove(&id);
+                            waiting.retain(|w| *w != id);
+                            if let Some(slot) = slots
+                                .iter_mut()
+                                .find(|s| s.holder.as_ref().is_some_and(|h| h.id == id))
+                            {
+                                let holder = slot.holder.take().expect("found by its holder");
+                                let held = holder.pending.len();
+                                rows[holder.row].state = "gone".into();
+                                write_rows(&rows);
+                                eprintln!(
+                                "remote-gateway: remote worker {id:016x} is gone (slot {}, {held} partition(s) unanswered): the partitioner re-sends them",
+                                slot.replica
+                            );
+                                slot.node.count("workers_lost", 1);
+                                if !slot.closed {
+                                    slot.greet(births.next(), ack_flag::AWAY)?;
+                                }
+                            }
+                        }
                     }
                 }
-                SampleKind::Delete => {
-                    live.remove(&id);
-                    waiting.retain(|w| *w != id);
-                    if let Some(slot) = slots
-                        .iter_mut()
-                        .find(|s| s.holder.as_ref().is_some_and(|h| h.id == id))
-                    {
-                        let holder = slot.holder.take().expect("found by its holder");
-                        let held = holder.pending.len();
-                        rows[holder.row].state = "gone".into();
-                        write_rows(&rows);
-                        eprintln!(
-                            "remote-gateway: remote worker {id:016x} is gone (slot {}, {held} partition(s) unanswered): the partitioner re-sends them",
-                            slot.replica
-                        );
-                        slot.node.count("workers_lost", 1);
-                        if !slot.closed {
-                            slot.greet(births.next(), ack_flag::AWAY)?;
-                        }
+                FromPeers::ModelQuery(q) => {
+                    q.reply(keys::MODEL, offer.clone()).wait().map_err(zerr)?;
+                }
+                FromPeers::Labels(s) => {
+                    if let Some(row) = take_labels(&mut slots, &s)? {
+                        rows[row].partitions += 1;
                     }
                 }
             }
@@ -382,37 +413,12 @@ pub fn run(args: Args) -> Result<()> {
             );
             slot.greet(binding, ack_flag::REMOTE)?;
         }
-        // The model, to whoever asks.
-        while let Some(q) = model_queries.try_recv().map_err(zerr)? {
-            q.reply(keys::MODEL, offer.clone()).wait().map_err(zerr)?;
-        }
-        // Labels back.
-        loop {
-            let s = match pending_label.take() {
-                Some(s) => s,
-                None => match labels_in.try_recv().map_err(zerr)? {
-                    Some(s) => s,
-                    None => break,
-                },
-            };
-            if let Some(row) = take_labels(&mut slots, &s)? {
-                rows[row].partitions += 1;
-            }
-        }
-        // Wait for the next event. With labels due, for them (briefly: the
-        // partitions that follow an ack are read at the top of the loop).
-        // Otherwise on a slot's own wake-ups (a partition, a greeting, a
-        // stop): a held one's first, so its next partition goes out at
-        // once; with no remote worker, an empty gateway costs next to
-        // nothing, and a worker that joins is seen within the wait.
-        let due = slots
-            .iter()
-            .any(|s| s.holder.as_ref().is_some_and(|h| !h.pending.is_empty()));
-        if due {
-            pending_label = labels_in
-                .recv_timeout(Duration::from_millis(1))
-                .map_err(zerr)?;
-        } else if let Some(held) = slots.iter().find(|s| s.holder.is_some() && !s.closed) {
+        // Wait for the next event, never polling: a slot's node wakes on
+        // its own input (a partition, the end, a stop), and the bridge
+        // wakes every slot's node on what the peers send (labels, a join).
+        // A held slot's node first, so its next partition goes out at
+        // once; the others' partitions are read within the timeout.
+        if let Some(held) = slots.iter().find(|s| s.holder.is_some() && !s.closed) {
             held.node.wait(Duration::from_millis(5))?;
         } else if let Some(open) = slots.iter().find(|s| !s.closed) {
             open.node.wait(Duration::from_millis(20))?;
@@ -452,14 +458,14 @@ pub fn run(args: Args) -> Result<()> {
         if left.is_zero() {
             break;
         }
-        match alive.recv_timeout(left).map_err(zerr)? {
-            Some(s) if s.kind() == SampleKind::Delete => {
+        match peers.recv_timeout(left) {
+            Ok(FromPeers::Alive(s)) if s.kind() == SampleKind::Delete => {
                 if let Some(id) = keys::id_of(s.key_expr().as_str()) {
                     live.remove(&id);
                 }
             }
-            Some(_) => {}
-            None => break,
+            Ok(_) => {}
+            Err(_) => break,
         }
     }
     let (closed, wait_closed) = std::sync::mpsc::channel();
@@ -470,6 +476,63 @@ pub fn run(args: Args) -> Result<()> {
     });
     let _ = wait_closed.recv_timeout(Duration::from_millis(500));
     Ok(())
+}
+
+/// What the peers send, as Zenoh delivers it.
+enum FromPeers {
+    /// A remote worker's liveliness token, put or deleted.
+    Alive(zenoh::sample::Sample),
+    /// A worker asks for the model.
+    ModelQuery(zenoh::query::Query),
+    /// A remote worker's labels.
+    Labels(zenoh::sample::Sample),
+}
+
+/// Passes on what Zenoh delivers, on its own threads, to the gateway's
+/// loop, and wakes every slot's node for it. So the loop blocks on the
+/// slots' nodes alone, and wakes as soon as labels or a worker arrive. The
+/// thread ends when Zenoh's senders are gone (the subscribers undeclared)
+/// or the loop's receiver is.
+fn bridge(
+    wakes: Vec<bus::WakeHandle>,
+    from_zenoh: crossbeam_channel::Receiver<FromPeers>,
+) -> Result<crossbeam_channel::Receiver<FromPeers>> {
+    let (to_loop, peers) = crossbeam_channel::unbounded();
+    let (opened, is_open) = std::sync::mpsc::channel();
+    std::thread::Builder::new()
+        .name("zenoh-bridge".into())
+        .spawn(move || {
+            let wakers = match wakes
+                .iter()
+                .map(bus::WakeHandle::open)
+                .collect::<Result<Vec<_>, _>>()
+            {
+                Ok(w) => {
+                    let _ = opened.send(Ok(()));
+                    w
+                }
+                Err(e) => {
+                    let _ = opened.send(Err(e));
+                    return;
+                }
+            };
+            for message in from_zenoh {
+                if to_loop.send(message).is_err() {
+                    return;
+                }
+                for w in &wakers {
+                    if let Err(e) = w.wake() {
+                        eprintln!("remote-gateway: warning: waking a slot: {e}");
+                    }
+                }
+            }
+        })
+        .context("starting the Zenoh bridge thread")?;
+    is_open
+        .recv()
+        .context("the Zenoh bridge thread ended before it opened its wakers")?
+        .context("opening the slots' wakers")?;
+    Ok(peers)
 }
 
 /// Labels from a remote worker: accepted only from the worker holding the

@@ -112,6 +112,8 @@ pub(crate) struct IpcNode {
     wake: Box<Listener<ipc::Service>>,
     pub(crate) node: iceoryx2::node::Node<ipc::Service>,
     stop_seen: std::cell::Cell<bool>,
+    /// The run's prefix, for wakers opened in other threads.
+    pub(crate) prefix: String,
 }
 
 impl IpcNode {
@@ -151,6 +153,7 @@ impl IpcNode {
             wake,
             node,
             stop_seen: std::cell::Cell::new(false),
+            prefix: prefix.to_string(),
         })
     }
 
@@ -192,6 +195,31 @@ impl IpcNode {
             .create()
             .map_err(ipc_err)
     }
+}
+
+/// A notifier on the wake service of node `instance`, with an iceoryx2
+/// node of its own: for a thread other than the node's (iceoryx2 ports
+/// belong to the thread that made them).
+pub(crate) fn open_waker(
+    prefix: &str,
+    instance: &str,
+) -> Result<(iceoryx2::node::Node<ipc::Service>, Notifier<ipc::Service>), BusError> {
+    let node = create_node(prefix, &format!("{instance}-waker"))?;
+    let f = node
+        .service_builder(&service_name(&wake_service(instance))?)
+        .event()
+        .open()
+        .map_err(|e| {
+            BusError::Ipc(format!(
+                "opening wake service of '{instance}' (was it created by the launcher?): {e:?}"
+            ))
+        })?;
+    let notifier = f
+        .notifier_builder()
+        .default_event_id(EventId::new(DATA_EVENT))
+        .create()
+        .map_err(ipc_err)?;
+    Ok((node, notifier))
 }
 
 /// Everything the launcher owns for one run: it creates every service before

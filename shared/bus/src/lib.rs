@@ -236,6 +236,78 @@ impl Node {
     }
 }
 
+/// What another thread of a node's process needs to end the node's
+/// [`Node::wait`]: a thread that blocks on something outside the bus (a
+/// socket, another library's queue) wakes the node when it has something
+/// for it, so the node's loop blocks instead of polling. It is `Send`; the
+/// thread that wakes opens it ([`WakeHandle::open`]), since iceoryx2 ports
+/// belong to the thread that made them.
+#[derive(Debug, Clone)]
+pub struct WakeHandle(WakeTarget);
+
+#[derive(Debug, Clone)]
+enum WakeTarget {
+    Ipc { prefix: String, instance: String },
+    Local(crossbeam_channel::Sender<()>),
+}
+
+/// The waking end of a [`WakeHandle`], opened in the thread that uses it.
+pub struct Waker(WakerPort);
+
+enum WakerPort {
+    // The node outlives its notifier (fields drop in order).
+    Ipc {
+        notifier: iceoryx2::port::notifier::Notifier<iceoryx2::prelude::ipc::Service>,
+        _node: iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
+    },
+    Local(crossbeam_channel::Sender<()>),
+}
+
+impl WakeHandle {
+    /// The waker, for the calling thread.
+    pub fn open(&self) -> Result<Waker, BusError> {
+        Ok(Waker(match &self.0 {
+            WakeTarget::Ipc { prefix, instance } => {
+                let (node, notifier) = ipc::open_waker(prefix, instance)?;
+                WakerPort::Ipc {
+                    notifier,
+                    _node: node,
+                }
+            }
+            WakeTarget::Local(tx) => WakerPort::Local(tx.clone()),
+        }))
+    }
+}
+
+impl Waker {
+    /// Ends the node's current or next [`Node::wait`].
+    pub fn wake(&self) -> Result<(), BusError> {
+        match &self.0 {
+            WakerPort::Ipc { notifier, .. } => {
+                notifier.notify().map_err(ipc_err)?;
+            }
+            // A full channel already holds a wake-up.
+            WakerPort::Local(tx) => {
+                let _ = tx.try_send(());
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Node {
+    /// A handle another thread of this process wakes this node with.
+    pub fn wake_handle(&self) -> WakeHandle {
+        WakeHandle(match &self.transport {
+            NodeTransport::Local(n) => WakeTarget::Local(n.waker(&self.config.instance_id)),
+            NodeTransport::Ipc(n) => WakeTarget::Ipc {
+                prefix: n.prefix.clone(),
+                instance: self.config.instance_id.clone(),
+            },
+        })
+    }
+}
+
 /// The line a node writes on stderr to tell the launcher that another node
 /// of the run (`instance`, process `pid` if known) has stalled: the launcher
 /// owns the processes, so it kills that one and its restart policy applies.

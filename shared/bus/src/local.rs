@@ -81,6 +81,11 @@ impl LocalNode {
     pub(crate) fn hub(&self) -> &Arc<Hub> {
         &self.hub
     }
+
+    /// The sending end of node `instance`'s wake channel.
+    pub(crate) fn waker(&self, instance: &str) -> Sender<()> {
+        self.hub.wake_channel(instance).0
+    }
 }
 
 impl NodeLink for LocalNode {

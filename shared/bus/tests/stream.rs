@@ -237,3 +237,43 @@ fn nodes_that_feed_each_other_greet_without_deadlock() {
     drop(services);
     bus::ipc::remove_run_files(&prefix);
 }
+
+/// A thread that waits on something outside the bus wakes the node through
+/// its handle: the node's wait ends then, not at its timeout.
+fn woken_from_another_thread(node: Node) {
+    let handle = node.wake_handle();
+    let (opened, is_open) = std::sync::mpsc::channel();
+    let (go, wake_now) = std::sync::mpsc::channel::<()>();
+    let waker = std::thread::spawn(move || {
+        let waker = handle.open().unwrap();
+        opened.send(()).unwrap();
+        wake_now.recv().unwrap();
+        waker.wake().unwrap();
+    });
+    is_open.recv().unwrap();
+    go.send(()).unwrap();
+    let t = std::time::Instant::now();
+    // A timeout no test run reaches: only the wake-up ends this wait.
+    node.wait(std::time::Duration::from_secs(120)).unwrap();
+    assert!(
+        t.elapsed() < std::time::Duration::from_secs(60),
+        "the wait ran to its timeout"
+    );
+    waker.join().unwrap();
+}
+
+#[test]
+fn another_thread_wakes_an_in_process_node() {
+    let hub = Arc::new(bus::local::Hub::new());
+    let c = NodeConfig::new("dst", 0, 1, Transport::InProcess);
+    woken_from_another_thread(Node::in_process(c, hub).unwrap());
+}
+
+#[test]
+fn another_thread_wakes_a_shared_memory_node() {
+    let prefix = bus::ipc::run_prefix(std::process::id(), "waketest");
+    let mut services = bus::ipc::RunServices::new(&prefix).unwrap();
+    services.create_wake("dst").unwrap();
+    let c = NodeConfig::new("dst", 0, 1, Transport::Ipc { prefix });
+    woken_from_another_thread(Node::from_config(c).unwrap());
+}
