@@ -648,32 +648,23 @@ mod tests {
 
     #[test]
     fn a_remote_worker_gets_work_up_to_its_own_window() {
-        let t = Instant::now();
-        let mut d = Dispatcher::new(2, deadlines());
-        d.greet(0, 10, t);
-        d.greet_with(1, 901, wire::ack_flag::REMOTE, t);
-        let windows = Windows {
-            local: 2,
-            remote: 4,
+        // Partitions dispatched until no worker has room: (local, remote) loads.
+        let fill = |local: usize, remote: usize| {
+            let t = Instant::now();
+            let mut d = Dispatcher::new(2, deadlines());
+            d.greet(0, 10, t);
+            d.greet_with(1, 901, wire::ack_flag::REMOTE, t);
+            let windows = Windows { local, remote };
+            let mut id = 0;
+            // Bounded, so a window that never fills fails instead of hanging.
+            while let Some(w) = d.next_worker(windows).filter(|_| id < 100) {
+                id += 1;
+                d.sent(w, part(id, 10), t);
+            }
+            (d.load(0), d.load(1))
         };
-        for id in 1..=6 {
-            let w = d.next_worker(windows).expect("room for six");
-            d.sent(w, part(id, 10), t);
-        }
-        assert_eq!((d.load(0), d.load(1)), (2, 4));
-        assert_eq!(d.next_worker(windows), None, "both windows full");
-        let local_window = Windows {
-            local: 2,
-            remote: 2,
-        };
-        let mut e = Dispatcher::new(2, deadlines());
-        e.greet(0, 10, t);
-        e.greet_with(1, 901, wire::ack_flag::REMOTE, t);
-        for id in 1..=4 {
-            let w = e.next_worker(local_window).expect("room for four");
-            e.sent(w, part(id, 10), t);
-        }
-        assert_eq!(e.next_worker(local_window), None);
+        assert_eq!(fill(2, 4), (2, 4), "the remote worker's own window");
+        assert_eq!(fill(2, 2), (2, 2));
     }
 
     #[test]

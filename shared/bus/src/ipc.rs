@@ -119,15 +119,7 @@ pub(crate) struct IpcNode {
 impl IpcNode {
     pub(crate) fn open(prefix: &str, instance: &str) -> Result<IpcNode, BusError> {
         let node = create_node(prefix, instance)?;
-        let wake_factory = node
-            .service_builder(&service_name(&wake_service(instance))?)
-            .event()
-            .open()
-            .map_err(|e| {
-                BusError::Ipc(format!(
-                    "opening wake service of '{instance}' (was it created by the launcher?): {e:?}"
-                ))
-            })?;
+        let wake_factory = open_wake(&node, instance)?;
         let wake = Box::new(wake_factory.listener_builder().create().map_err(ipc_err)?);
         let waitset = Box::new(
             WaitSetBuilder::new()
@@ -184,17 +176,35 @@ impl IpcNode {
 
     /// A notifier that wakes the node `instance`.
     pub(crate) fn waker(&self, instance: &str) -> Result<Notifier<ipc::Service>, BusError> {
-        let f = self
-            .node
-            .service_builder(&service_name(&wake_service(instance))?)
-            .event()
-            .open()
-            .map_err(ipc_err)?;
-        f.notifier_builder()
-            .default_event_id(EventId::new(DATA_EVENT))
-            .create()
-            .map_err(ipc_err)
+        data_notifier(&self.node, instance)
     }
+}
+
+/// The wake service of node `instance`, which the launcher created.
+fn open_wake(
+    node: &iceoryx2::node::Node<ipc::Service>,
+    instance: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, BusError> {
+    node.service_builder(&service_name(&wake_service(instance))?)
+        .event()
+        .open()
+        .map_err(|e| {
+            BusError::Ipc(format!(
+                "opening wake service of '{instance}' (was it created by the launcher?): {e:?}"
+            ))
+        })
+}
+
+/// A notifier that tells node `instance` data is there.
+fn data_notifier(
+    node: &iceoryx2::node::Node<ipc::Service>,
+    instance: &str,
+) -> Result<Notifier<ipc::Service>, BusError> {
+    open_wake(node, instance)?
+        .notifier_builder()
+        .default_event_id(EventId::new(DATA_EVENT))
+        .create()
+        .map_err(ipc_err)
 }
 
 /// A notifier on the wake service of node `instance`, with an iceoryx2
@@ -205,20 +215,7 @@ pub(crate) fn open_waker(
     instance: &str,
 ) -> Result<(iceoryx2::node::Node<ipc::Service>, Notifier<ipc::Service>), BusError> {
     let node = create_node(prefix, &format!("{instance}-waker"))?;
-    let f = node
-        .service_builder(&service_name(&wake_service(instance))?)
-        .event()
-        .open()
-        .map_err(|e| {
-            BusError::Ipc(format!(
-                "opening wake service of '{instance}' (was it created by the launcher?): {e:?}"
-            ))
-        })?;
-    let notifier = f
-        .notifier_builder()
-        .default_event_id(EventId::new(DATA_EVENT))
-        .create()
-        .map_err(ipc_err)?;
+    let notifier = data_notifier(&node, instance)?;
     Ok((node, notifier))
 }
 
