@@ -15,7 +15,7 @@ use wire::{
 };
 
 use crate::dispatch::{Answer, Deadlines, Dispatcher, Greeting, Queued};
-use feature_records::codec::decode;
+use feature_records::codec::outline;
 use feature_records::READY;
 use feature_records::{partition_name, partition_records, RecordIndex};
 
@@ -82,14 +82,12 @@ struct EpochPlan {
 impl EpochPlan {
     fn new(epoch: u32, records: Vec<FeatureRecord>, params: &partition::PartitionParams) -> Self {
         // The index is built beside the plan, on the other core: the workers
-        // wait for both. The decoded map is only needed for the plan: dropped
-        // right after it.
+        // wait for both. The plan reads the map's outline alone (where each
+        // segment is, what is related, the wall lines and corridors): the
+        // features are decoded in the workers, a partition at a time.
         let (plan, index) = std::thread::scope(|scope| {
             let index = scope.spawn(|| RecordIndex::new(&records));
-            let plan = {
-                let decoded = decode(&records);
-                partition::plan_partitions(&decoded.features, &decoded.geometry(), params)
-            };
+            let plan = partition::plan_outline(&outline(&records), params);
             let index = index
                 .join()
                 .unwrap_or_else(|e| std::panic::resume_unwind(e));

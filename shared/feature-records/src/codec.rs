@@ -315,6 +315,68 @@ pub fn decode(records: &[FeatureRecord]) -> Decoded {
     }
 }
 
+/// The outline of a whole map's records: what a partition plan needs
+/// ([`partition::MapOutline`]), read without decoding every feature. Its
+/// plan is the plan of [`decode`]'s map: the same segments, relations,
+/// wall lines and corridors, in the same order where the plan depends on
+/// it (the corridors).
+pub fn outline(records: &[FeatureRecord]) -> partition::MapOutline {
+    let mut ids = Vec::new();
+    let mut midpoints = Vec::new();
+    let mut on_line: Vec<Option<u64>> = Vec::new();
+    let mut relation_ends = Vec::new();
+    let mut line_ids: rustc_hash::FxHashSet<u64> = Default::default();
+    let mut corridor_records = Vec::new();
+    for r in records {
+        match r.typed() {
+            Record::Segment(r) => {
+                ids.push(r.id);
+                midpoints.push(crate::convert::segment_from_geom(&r.ends).midpoint());
+                on_line.push(r.line);
+            }
+            Record::Relation(r) if (r.kind as usize) < RelationKind::ALL.len() => {
+                relation_ends.push((r.a, r.b));
+            }
+            Record::Line(r) => {
+                line_ids.insert(r.id);
+            }
+            Record::Corridor(r) => corridor_records.push(r),
+            _ => {}
+        }
+    }
+    let seg_index = SegmentIndex::new(ids.iter().copied());
+    let relations = relation_ends
+        .iter()
+        .filter_map(|&(a, b)| Some((seg_index.get(a)?, seg_index.get(b)?)))
+        .collect();
+    let mut line_local: HashMap<u64, usize> = HashMap::default();
+    let mut line_members: Vec<Vec<usize>> = Vec::new();
+    for (i, line) in on_line.iter().enumerate() {
+        if let Some(id) = line.filter(|id| line_ids.contains(id)) {
+            let li = *line_local.entry(id).or_insert_with(|| {
+                line_members.push(Vec::new());
+                line_members.len() - 1
+            });
+            line_members[li].push(i);
+        }
+    }
+    corridor_records.sort_by_key(|c| c.id);
+    let corridors = corridor_records
+        .iter()
+        .filter_map(|c| {
+            let [l0, l1] = c.lines;
+            let lines = [*line_local.get(&l0)?, *line_local.get(&l1)?];
+            Some((lines, Vector2::new(c.direction[0], c.direction[1])))
+        })
+        .collect();
+    partition::MapOutline {
+        midpoints,
+        relations,
+        line_members,
+        corridors,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -353,6 +415,44 @@ mod tests {
         }
         assert_eq!(d.features.segments, fm.segments);
         assert_eq!(d.features.corridors.len(), fm.corridors.len());
+    }
+
+    /// The outline plans what the decoded map plans, on a map of several
+    /// corridors, with rooms between them and cores cut small.
+    #[test]
+    fn the_outline_of_the_records_plans_what_the_decoded_map_plans() {
+        let mut map = Vec::new();
+        for c in 0..5 {
+            let y = 8.0 * c as f64;
+            for k in 0..12 {
+                let x = k as f64 * 2.0;
+                map.push(Segment::from_coords(x, y, x + 1.8, y));
+                map.push(Segment::from_coords(x, y + 2.0, x + 1.8, y + 2.0));
+            }
+            // A room beyond the corridor: a few walls at angles.
+            for k in 0..4 {
+                let x = 3.0 + 5.0 * k as f64;
+                map.push(Segment::from_coords(x, y + 3.0, x + 0.7, y + 4.5));
+                map.push(Segment::from_coords(x + 0.7, y + 4.5, x + 1.9, y + 4.6));
+            }
+        }
+        let (fm, recs) = segment_map_records(&map);
+        assert!(fm.corridors.len() >= 5, "{} corridors", fm.corridors.len());
+        let d = decode(&recs);
+        for max_segments in [6, 300] {
+            let params = partition::PartitionParams {
+                max_segments,
+                ..Default::default()
+            };
+            let from_records = partition::plan_outline(&outline(&recs), &params);
+            let decoded = partition::plan_partitions(&d.features, &d.geometry(), &params);
+            assert!(
+                from_records.partitions.len() > 2,
+                "a map of several partitions"
+            );
+            assert_eq!(from_records, decoded);
+            assert_eq!(decoded, partition::plan_partitions(&fm, &map, &params));
+        }
     }
 
     /// Dense and sparse ids answer the same: the last place of a repeated

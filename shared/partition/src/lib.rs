@@ -82,24 +82,62 @@ impl PartitionPlan {
     }
 }
 
+/// What a plan needs of a map, and no more: where each segment is, which
+/// segments are related, which wall line each lies on, and the corridors
+/// between lines. The partitioner builds it from the feature records
+/// without decoding the whole feature map.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MapOutline {
+    /// Each segment's midpoint.
+    pub midpoints: Vec<Point2<f64>>,
+    /// Related segments, by index (either order, repeats allowed).
+    pub relations: Vec<(usize, usize)>,
+    /// The members of each wall line, by segment index.
+    pub line_members: Vec<Vec<usize>>,
+    /// Each corridor: its two wall lines (indices into `line_members`)
+    /// and its direction, in the feature map's corridor order.
+    pub corridors: Vec<([usize; 2], Vector2<f64>)>,
+}
+
+impl MapOutline {
+    /// The outline of a decoded feature map.
+    pub fn of(features: &FeatureMap, segments: &[Segment]) -> MapOutline {
+        MapOutline {
+            midpoints: segments.iter().map(Segment::midpoint).collect(),
+            relations: features.relations.iter().map(|r| (r.a, r.b)).collect(),
+            line_members: features.lines.iter().map(|l| l.members.clone()).collect(),
+            corridors: features
+                .corridors
+                .iter()
+                .map(|c| (c.lines, c.direction))
+                .collect(),
+        }
+    }
+}
+
 /// Plan the partitions of a map.
 pub fn plan_partitions(
     features: &FeatureMap,
     segments: &[Segment],
     params: &PartitionParams,
 ) -> PartitionPlan {
-    let n = segments.len();
+    plan_outline(&MapOutline::of(features, segments), params)
+}
+
+/// Plan the partitions of a map's outline.
+pub fn plan_outline(outline: &MapOutline, params: &PartitionParams) -> PartitionPlan {
+    let midpoints = &outline.midpoints;
+    let n = midpoints.len();
     let max = params.max_segments.max(1);
-    let adjacency = adjacency(features, n);
+    let adjacency = adjacency(&outline.relations, n);
     // 1. Corridor groups: segments on a line that bounds a corridor.
     let mut group: Vec<Option<usize>> = vec![None; n];
     let mut groups: Vec<(PartitionKind, Vec<usize>, Vector2<f64>)> = Vec::new();
-    for (ci, c) in features.corridors.iter().enumerate() {
-        let _ = ci;
+    for (lines, direction) in &outline.corridors {
         let mut members = Vec::new();
-        for &l in &c.lines {
-            if let Some(line) = features.lines.get(l) {
-                for &m in &line.members {
+        for &l in lines {
+            if let Some(line) = outline.line_members.get(l) {
+                for &m in line {
                     if m < n && group[m].is_none() {
                         group[m] = Some(groups.len());
                         members.push(m);
@@ -108,7 +146,7 @@ pub fn plan_partitions(
             }
         }
         if !members.is_empty() {
-            groups.push((PartitionKind::Corridor, members, c.direction));
+            groups.push((PartitionKind::Corridor, members, *direction));
         }
     }
     // 2. The rest: connected components of the relation graph among unassigned segments.
@@ -130,16 +168,13 @@ pub fn plan_partitions(
                 }
             }
         }
-        let dir = principal_direction(segments, &members);
+        let dir = principal_direction(midpoints, &members);
         groups.push((PartitionKind::Region, members, dir));
     }
     // 3. Cut long groups along their direction where the graph is thinnest.
     let mut partitions = Vec::new();
     for (kind, mut members, dir) in groups {
-        let key = |i: usize| -> f64 {
-            let m = segments[i].midpoint();
-            m.coords.dot(&dir)
-        };
+        let key = |i: usize| -> f64 { midpoints[i].coords.dot(&dir) };
         members.sort_by(|&a, &b| key(a).total_cmp(&key(b)).then(a.cmp(&b)));
         for chunk in cut(&members, &adjacency, max, params.cut_window) {
             let mut core = chunk.to_vec();
@@ -175,12 +210,12 @@ pub fn plan_partitions(
     PartitionPlan { partitions }
 }
 
-fn adjacency(features: &FeatureMap, n: usize) -> Vec<Vec<usize>> {
+fn adjacency(relations: &[(usize, usize)], n: usize) -> Vec<Vec<usize>> {
     let mut adj = vec![Vec::new(); n];
-    for r in &features.relations {
-        if r.a < n && r.b < n && r.a != r.b {
-            adj[r.a].push(r.b);
-            adj[r.b].push(r.a);
+    for &(a, b) in relations {
+        if a < n && b < n && a != b {
+            adj[a].push(b);
+            adj[b].push(a);
         }
     }
     for a in &mut adj {
@@ -190,8 +225,8 @@ fn adjacency(features: &FeatureMap, n: usize) -> Vec<Vec<usize>> {
     adj
 }
 
-fn principal_direction(segments: &[Segment], members: &[usize]) -> Vector2<f64> {
-    let pts: Vec<Point2<f64>> = members.iter().map(|&i| segments[i].midpoint()).collect();
+fn principal_direction(midpoints: &[Point2<f64>], members: &[usize]) -> Vector2<f64> {
+    let pts: Vec<Point2<f64>> = members.iter().map(|&i| midpoints[i]).collect();
     if pts.len() < 2 {
         return Vector2::new(1.0, 0.0);
     }
