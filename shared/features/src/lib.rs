@@ -311,33 +311,8 @@ pub fn build_features_seen(
     seen_from_left: &[bool],
     params: &FeatureParams,
 ) -> FeatureMap {
-    // A seen segment is taken in the orientation a line fit gives it (as
-    // the segmenter emitted segments before it knew sides), with the side it
-    // was seen from kept apart: a line's direction, and so its order and the
-    // asymmetric relations, never depend on which side a wall was seen from.
-    let mut turned: Vec<Segment> = Vec::new();
-    let mut seen_side = vec![0i8; segments.len()];
-    if seen_from_left.iter().any(|&s| s) {
-        turned = segments.to_vec();
-        for (i, s) in turned.iter_mut().enumerate() {
-            if !seen_from_left.get(i).copied().unwrap_or(false) {
-                continue;
-            }
-            let d = s.b - s.a;
-            let canonical = if d.x.abs() >= d.y.abs() {
-                d.x >= 0.0
-            } else {
-                d.y >= 0.0
-            };
-            seen_side[i] = if canonical {
-                1
-            } else {
-                *s = Segment::new(s.b, s.a);
-                -1
-            };
-        }
-    }
-    let segments: &[Segment] = if turned.is_empty() { segments } else { &turned };
+    let (turned, seen_side) = fit_orientation(segments, seen_from_left);
+    let segments: &[Segment] = turned.as_deref().unwrap_or(segments);
     let n = segments.len();
     let groups = groups.filter(|g| g.len() == n);
     let same_group = |i: usize, j: usize| groups.is_none_or(|g| g[i] == g[j]);
@@ -356,41 +331,184 @@ pub fn build_features_seen(
     let usable_segs: Vec<Segment> = usable_idx.iter().map(|&i| segments[i]).collect();
     let grid = SegmentGrid::build(&usable_segs, radius);
     let (near, mut uf) = near_pairs(segments, &usable_idx, &usable_segs, &grid, &same_group, &p);
-    let mut buf = Vec::new();
+    let run_length = run_lengths(segments, &usable_idx, &near);
 
-    // Runs of touching collinear pieces (neighbours by construction).
+    // 2. Lines: groups of aligned segments, joined across gaps (open doors,
+    // clutter) to the collinear group that continues them, and kept as lines
+    // when long enough to be a wall side.
+    let (mut seg_line, is_core, n_lines) =
+        wall_lines_of_groups(segments, &usable_idx, &grid, &mut uf, &same_group, &p);
+
+    // 3. Segments outside every line join the line of the nearest line segment.
+    join_nearest_lines(
+        segments,
+        &usable_idx,
+        &grid,
+        &is_core,
+        &mut seg_line,
+        &same_group,
+        &p,
+    );
+
+    // 4. Line geometry and order.
+    let (mut lines, line_position) =
+        order_lines(segments, &usable_idx, &seg_line, &is_core, n_lines);
+
+    // 5. Corridors: mutual best pairs of facing lines.
+    let corridors = find_corridors(
+        segments,
+        &usable_idx,
+        &seg_line,
+        &is_core,
+        &mut lines,
+        &same_group,
+        &p,
+    );
+
+    // 6. Per-segment features against the local fit of the line. Its open
+    // side: where its segments were seen from (their projected lengths vote),
+    // else the corridor's.
+    let open_side = open_sides(segments, &usable, &seen_side, &lines);
+    let fits: Vec<LocalFit> = lines
+        .iter()
+        .map(|line| LocalFit::new(line, segments, &is_core, p.wall_min_length))
+        .collect();
+    let mut feats: Vec<SegmentFeatures> = segments
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let mut f = SegmentFeatures {
+                length: if usable[i] { s.length() } else { 0.0 },
+                orientation: if usable[i] { s.orientation() } else { 0.0 },
+                line: seg_line[i],
+                line_position: line_position[i],
+                depth: None,
+                angle_to_line: None,
+                angle_to_corridor: None,
+                single_aligned: false,
+                sharp_turn: false,
+                neighbours: 0,
+                run_length: run_length[i],
+            };
+            if let Some(l) = seg_line[i] {
+                let line = &lines[l];
+                let (c, d) = fits[l].around(&s.midpoint(), line, p.depth_window);
+                let left = Vector2::new(-d.y, d.x);
+                let raw = (s.midpoint() - c).dot(&left);
+                // Away from the open side; without one, positive on the right.
+                let depth = if open_side[l] < 0 { raw } else { -raw };
+                f.depth = Some(depth);
+                let ang = undirected_angle(&s.direction(), &d);
+                f.angle_to_line = Some(ang);
+                f.single_aligned = ang <= p.single_aligned_max_angle;
+                if let Some(c) = line.corridor {
+                    f.angle_to_corridor =
+                        Some(undirected_angle(&s.direction(), &corridors[c].direction));
+                }
+            }
+            f
+        })
+        .collect();
+
+    // 7. Relations.
+    let relations = relations_of(
+        &near,
+        &mut feats,
+        &usable,
+        &lines,
+        &seg_line,
+        &line_position,
+        &p,
+    );
+
+    FeatureMap {
+        segments: feats,
+        relations,
+        lines,
+        corridors,
+    }
+}
+
+/// Each seen segment in the orientation a line fit gives it (as the
+/// segmenter emitted segments before it knew sides), and the side it was
+/// seen from kept apart (`1`: its left as turned, `-1`: its right, `0`:
+/// unknown). So a line's direction, and its order and the asymmetric
+/// relations, never depend on which side a wall was seen from. `None`
+/// when no segment is seen: the input is used as it is.
+fn fit_orientation(
+    segments: &[Segment],
+    seen_from_left: &[bool],
+) -> (Option<Vec<Segment>>, Vec<i8>) {
+    let mut seen_side = vec![0i8; segments.len()];
+    if !seen_from_left.iter().any(|&s| s) {
+        return (None, seen_side);
+    }
+    let mut turned = segments.to_vec();
+    for (i, s) in turned.iter_mut().enumerate() {
+        if !seen_from_left.get(i).copied().unwrap_or(false) {
+            continue;
+        }
+        let d = s.b - s.a;
+        let canonical = if d.x.abs() >= d.y.abs() {
+            d.x >= 0.0
+        } else {
+            d.y >= 0.0
+        };
+        seen_side[i] = if canonical {
+            1
+        } else {
+            *s = Segment::new(s.b, s.a);
+            -1
+        };
+    }
+    (Some(turned), seen_side)
+}
+
+/// Each segment's `run_length`: the total length of the run of touching
+/// collinear pieces it belongs to (neighbours by construction); 0 for an
+/// unusable one.
+fn run_lengths(segments: &[Segment], usable_idx: &[usize], near: &[NearPair]) -> Vec<f64> {
+    let n = segments.len();
     let mut runs = UnionFind::new(n);
-    for np in &near {
+    for np in near {
         let (i, j) = (np.a as usize, np.b as usize);
         if np.neighbour && continues(&segments[i], &segments[j]) {
             runs.union(i, j);
         }
     }
     let mut run_total = vec![0.0f64; n];
-    for &i in &usable_idx {
+    for &i in usable_idx {
         run_total[runs.find(i)] += segments[i].length();
     }
+    let mut run_length = vec![0.0f64; n];
+    for &i in usable_idx {
+        run_length[i] = run_total[runs.find(i)];
+    }
+    run_length
+}
 
-    // 2. Lines: groups of aligned segments, joined across gaps (open doors,
-    // clutter) to the collinear group that continues them, and kept as lines
-    // when long enough to be a wall side.
+/// The wall lines made of the aligned groups of `uf`, after joining each
+/// group across gaps to the collinear group that continues it: each
+/// segment's line (`None` outside every line), whether it is one of its
+/// line's own segments (`is_core`), and the number of lines.
+fn wall_lines_of_groups(
+    segments: &[Segment],
+    usable_idx: &[usize],
+    grid: &SegmentGrid,
+    uf: &mut UnionFind,
+    same_group: &impl Fn(usize, usize) -> bool,
+    p: &FeatureParams,
+) -> (Vec<Option<usize>>, Vec<bool>, usize) {
+    let n = segments.len();
     let mut comp_len = vec![0.0f64; n];
     let mut comp_size = vec![0u32; n];
-    for &i in &usable_idx {
+    for &i in usable_idx {
         let r = uf.find(i);
         comp_len[r] += segments[i].length();
     }
-    join_collinear_groups(
-        segments,
-        &usable_idx,
-        &grid,
-        &mut uf,
-        &comp_len,
-        &same_group,
-        &p,
-    );
+    join_collinear_groups(segments, usable_idx, grid, uf, &comp_len, same_group, p);
     comp_len.iter_mut().for_each(|v| *v = 0.0);
-    for &i in &usable_idx {
+    for &i in usable_idx {
         let r = uf.find(i);
         comp_len[r] += segments[i].length();
         comp_size[r] += 1;
@@ -398,7 +516,7 @@ pub fn build_features_seen(
     let mut line_of_root: HashMap<usize, usize> = HashMap::new();
     let mut seg_line: Vec<Option<usize>> = vec![None; n];
     let mut is_core = vec![false; n];
-    for &i in &usable_idx {
+    for &i in usable_idx {
         let r = uf.find(i);
         let single_ok = comp_size[r] > 1 || comp_len[r] >= p.line_single_min_length;
         if comp_len[r] >= p.line_min_length && single_ok {
@@ -409,15 +527,28 @@ pub fn build_features_seen(
         }
     }
     let n_lines = line_of_root.len();
+    (seg_line, is_core, n_lines)
+}
 
-    // 3. Segments outside every line join the line of the nearest line segment.
+/// A usable segment outside every line joins the line of the nearest
+/// line segment of its group, within `line_assign_radius` (most find one
+/// there), else within `line_assign_far_radius`.
+fn join_nearest_lines(
+    segments: &[Segment],
+    usable_idx: &[usize],
+    grid: &SegmentGrid,
+    is_core: &[bool],
+    seg_line: &mut [Option<usize>],
+    same_group: &impl Fn(usize, usize) -> bool,
+    p: &FeatureParams,
+) {
+    let mut buf = Vec::new();
     for (ui, &i) in usable_idx.iter().enumerate() {
         if seg_line[i].is_some() {
             continue;
         }
         let s = &segments[i];
         let mut best: Option<(f64, usize)> = None;
-        // Most segments find a line close by; the rest look further.
         for radius in [p.line_assign_radius, p.line_assign_far_radius] {
             if best.is_some() || radius <= 0.0 {
                 break;
@@ -438,22 +569,31 @@ pub fn build_features_seen(
             seg_line[i] = seg_line[j];
         }
     }
+}
 
-    // 4. Line geometry and order.
+/// Each line's geometry (direction, centroid, length) and its members in
+/// order along it, and each segment's position on its line.
+fn order_lines(
+    segments: &[Segment],
+    usable_idx: &[usize],
+    seg_line: &[Option<usize>],
+    is_core: &[bool],
+    n_lines: usize,
+) -> (Vec<WallLine>, Vec<Option<usize>>) {
     let mut acc = vec![LineAcc::default(); n_lines];
-    for &i in &usable_idx {
+    for &i in usable_idx {
         if is_core[i] {
             acc[seg_line[i].unwrap_or(0)].add_direction(&segments[i]);
         }
     }
     let mut members: Vec<Vec<usize>> = vec![Vec::new(); n_lines];
-    for &i in &usable_idx {
+    for &i in usable_idx {
         if let Some(l) = seg_line[i] {
             members[l].push(i);
         }
     }
     let mut lines: Vec<WallLine> = Vec::with_capacity(n_lines);
-    let mut line_position: Vec<Option<usize>> = vec![None; n];
+    let mut line_position: Vec<Option<usize>> = vec![None; segments.len()];
     for (l, mut mem) in members.into_iter().enumerate() {
         let (direction, centroid, aligned_length) = acc[l].finish();
         let axis = endpoint_axis(segments, &mem, centroid, direction);
@@ -493,22 +633,19 @@ pub fn build_features_seen(
             corridor_side: 0,
         });
     }
+    (lines, line_position)
+}
 
-    // 5. Corridors: mutual best pairs of facing lines.
-    let corridors = find_corridors(
-        segments,
-        &usable_idx,
-        &seg_line,
-        &is_core,
-        &mut lines,
-        &same_group,
-        &p,
-    );
-
-    // 6. Per-segment features against the local fit of the line. Its open
-    // side: where its segments were seen from (their projected lengths vote),
-    // else the corridor's.
-    let open_side: Vec<i8> = lines
+/// Each line's open side: the side its segments were seen from, by a vote
+/// of their lengths projected on the line (`1`: its left), else its
+/// corridor's side (`0` without one).
+fn open_sides(
+    segments: &[Segment],
+    usable: &[bool],
+    seen_side: &[i8],
+    lines: &[WallLine],
+) -> Vec<i8> {
+    lines
         .iter()
         .map(|line| {
             let vote: f64 = line
@@ -527,69 +664,7 @@ pub fn build_features_seen(
                 line.corridor_side
             }
         })
-        .collect();
-    let fits: Vec<LocalFit> = lines
-        .iter()
-        .map(|line| LocalFit::new(line, segments, &is_core, p.wall_min_length))
-        .collect();
-    let mut feats: Vec<SegmentFeatures> = segments
-        .iter()
-        .enumerate()
-        .map(|(i, s)| {
-            let mut f = SegmentFeatures {
-                length: if usable[i] { s.length() } else { 0.0 },
-                orientation: if usable[i] { s.orientation() } else { 0.0 },
-                line: seg_line[i],
-                line_position: line_position[i],
-                depth: None,
-                angle_to_line: None,
-                angle_to_corridor: None,
-                single_aligned: false,
-                sharp_turn: false,
-                neighbours: 0,
-                run_length: if usable[i] {
-                    run_total[runs.find(i)]
-                } else {
-                    0.0
-                },
-            };
-            if let Some(l) = seg_line[i] {
-                let line = &lines[l];
-                let (c, d) = fits[l].around(&s.midpoint(), line, p.depth_window);
-                let left = Vector2::new(-d.y, d.x);
-                let raw = (s.midpoint() - c).dot(&left);
-                // Away from the open side; without one, positive on the right.
-                let depth = if open_side[l] < 0 { raw } else { -raw };
-                f.depth = Some(depth);
-                let ang = undirected_angle(&s.direction(), &d);
-                f.angle_to_line = Some(ang);
-                f.single_aligned = ang <= p.single_aligned_max_angle;
-                if let Some(c) = line.corridor {
-                    f.angle_to_corridor =
-                        Some(undirected_angle(&s.direction(), &corridors[c].direction));
-                }
-            }
-            f
-        })
-        .collect();
-
-    // 7. Relations.
-    let relations = relations_of(
-        &near,
-        &mut feats,
-        &usable,
-        &lines,
-        &seg_line,
-        &line_position,
-        &p,
-    );
-
-    FeatureMap {
-        segments: feats,
-        relations,
-        lines,
-        corridors,
-    }
+        .collect()
 }
 
 /// Phase 1 of [`build_features_grouped`]: every pair of usable segments of
