@@ -718,20 +718,13 @@ impl SegmentMap {
 /// The unit normal of `s` pointing to the side `viewpoint` is on (zero when
 /// the viewpoint lies on its line).
 fn view_normal(s: &Segment, viewpoint: &Point2<f64>) -> Vector2<f64> {
-    let d = s.b - s.a;
-    let len = d.norm();
-    if len <= 0.0 || !len.is_finite() {
+    let len = s.length();
+    let side = s.signed_line_distance(viewpoint);
+    if len <= 0.0 || !len.is_finite() || side == 0.0 || !side.is_finite() {
         return Vector2::zeros();
     }
-    let left = Vector2::new(-d.y, d.x) / len;
-    let side = left.dot(&(viewpoint - s.a));
-    if side > 0.0 {
-        left
-    } else if side < 0.0 {
-        -left
-    } else {
-        Vector2::zeros()
-    }
+    let d = s.direction();
+    Vector2::new(-d.y, d.x) * side.signum()
 }
 
 /// `s` turned so that the summed view normal lies on its left, and whether
