@@ -16,13 +16,17 @@ use std::time::Duration;
 /// (depth is measured away from it) and the default model was relearned
 /// with that. With the session-16 model the radish-rm runs still give
 /// their old bytes: a map file carries no view, so its features are the same.
+/// Recorded again in session 18, when the default model was relearned
+/// with every training map also learned from at 0.8 and 1.25 times its
+/// size (`--augment`); the code's labels were unchanged by that session's
+/// structure steps, checked against the session-17 hashes before it.
 const GOLDEN: &[(&str, u64)] = &[
-    ("office", 0xdf25a213461adbf5),
-    ("corridor", 0xa04b6050a3151fcf),
-    ("radish-a", 0xeccc6561a6f4b8a8),
-    ("radish-l", 0xbe19c802239a084f),
-    ("radish-n", 0xf6ed75bb3951f260),
-    ("radish-u", 0x2ff828b71f399b8e),
+    ("office", 0x69c1fa5ee521c8ac),
+    ("corridor", 0xc53eff31fc8a3bbc),
+    ("radish-a", 0x74a32405a7de61e2),
+    ("radish-l", 0x931a86509a48c5a9),
+    ("radish-n", 0xe9bfe9c95df31d78),
+    ("radish-u", 0xeddb7e8d83892ec9),
 ];
 
 fn root() -> PathBuf {

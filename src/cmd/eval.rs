@@ -71,6 +71,12 @@ pub struct Args {
     /// a model that keeps its accuracy when units or noise change.
     #[arg(long, num_args = 1..)]
     select_under: Vec<labelling::Perturbation>,
+    /// Learn every model (of every fold, and of every inner fold of
+    /// `--select`) from each training map together with its copies after
+    /// these changes (data augmentation; as `--transfer`), e.g. `scale:0.8
+    /// scale:1.25`. Held-out maps are never changed by it.
+    #[arg(long, num_args = 1..)]
+    augment: Vec<labelling::Perturbation>,
     /// Simulated recordings (`lintel simulate`) whose segment maps, labelled
     /// by their ground truth, join the training data of every fold (and of
     /// every inner fold of `--select`); they are never scored.
@@ -382,7 +388,8 @@ fn learn_without(
     if select && train.len() >= 2 {
         for &with_extra in extra_choices {
             let always: &[&EvalMap] = if with_extra { &always } else { &[] };
-            let folds = labelling::selection::InnerFolds::new(&train, always, &args.select_under);
+            let folds = labelling::selection::InnerFolds::new(&train, always, &args.select_under)
+                .augmented(&args.augment);
             for (name, template) in templates {
                 let opts = labelling::selection::learn_options(
                     template,
@@ -431,7 +438,17 @@ fn learn_without(
     };
     let always: Vec<&EvalMap> = if with_extra { always } else { Vec::new() };
     let opts = labelling::selection::learn_options(&template, args.imprecise_s, args.alpha, true);
-    let all: Vec<&EvalMap> = train.iter().chain(&always).copied().collect();
+    let copies: Vec<EvalMap> = train
+        .iter()
+        .chain(&always)
+        .flat_map(|m| labelling::selection::augment(m, &args.augment))
+        .collect();
+    let all: Vec<&EvalMap> = train
+        .iter()
+        .chain(&always)
+        .copied()
+        .chain(&copies)
+        .collect();
     let learned = labelling::selection::learn_on(&template, &all, &opts)
         .with_context(|| format!("learning the model {}", without()))?;
     Ok((learned, dropped, name))

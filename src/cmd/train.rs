@@ -51,6 +51,11 @@ pub struct Args {
     /// choice favours a model that transfers.
     #[arg(long, num_args = 1..)]
     select_under: Vec<labelling::Perturbation>,
+    /// Learn from each map together with its copies after these changes
+    /// (data augmentation; e.g. `scale:0.8 scale:1.25`), in the selection's
+    /// inner folds too (the held-out maps are never changed by it).
+    #[arg(long, num_args = 1..)]
+    augment: Vec<labelling::Perturbation>,
     /// With `--select`: which maps are held out in turn by the selection's
     /// cross-validation (the others are always trained on): `all`, `maps`
     /// (those of `--maps`) or `recordings` (those of `--recordings`, e.g.
@@ -124,7 +129,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "--select-on {:?}: the inner cross-validation needs at least two of those maps",
             args.select_on
         );
-        let folds = labelling::selection::InnerFolds::new(&held, &always, &args.select_under);
+        let folds = labelling::selection::InnerFolds::new(&held, &always, &args.select_under)
+            .augmented(&args.augment);
         let mut best: Option<(f64, cralc::Ontology, Vec<String>, PathBuf)> = None;
         for (path, t) in &candidates {
             let opts = labelling::selection::learn_options(
@@ -170,8 +176,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.alpha,
         !args.quantile_bins,
     );
+    let copies: Vec<labelling::selection::LabelledMap> = refs
+        .iter()
+        .flat_map(|m| labelling::selection::augment(m, &args.augment))
+        .collect();
+    let all: Vec<&labelling::selection::LabelledMap> =
+        refs.iter().copied().chain(&copies).collect();
     let (learned, report) =
-        labelling::selection::learn_on_with_report(&template, &refs, &opts).context("learning")?;
+        labelling::selection::learn_on_with_report(&template, &all, &opts).context("learning")?;
     let mut text = format!(
         "# Learned by `lintel train` from {} map(s): {}\n# template: {}; {}\n",
         args.maps.len() + args.recordings.len(),

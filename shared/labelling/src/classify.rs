@@ -369,6 +369,32 @@ mod tests {
         }
     }
 
+    /// The copies a map is also learned from: the map at each size, with
+    /// its labels; a noisy copy learned from is never the noisy copy that
+    /// the inner criterion scores (their seeds differ).
+    #[test]
+    fn augmented_copies_are_the_map_at_each_size_with_its_labels() {
+        let map = corridor_map("a", 1);
+        let changes: Vec<crate::Perturbation> = ["scale:0.8", "scale:1.25", "noise:0.03"]
+            .iter()
+            .map(|c| c.parse().unwrap())
+            .collect();
+        let copies = crate::selection::augment(&map, &changes);
+        assert_eq!(copies.len(), 3);
+        for (copy, factor) in copies.iter().zip([0.8, 1.25]) {
+            assert_eq!(copy.labels, map.labels);
+            for (c, m) in copy.segments.iter().zip(&map.segments) {
+                assert!((c.length() - factor * m.length()).abs() < 1e-9);
+            }
+        }
+        let scored = map.perturbed(&changes[2], 2);
+        assert_eq!(copies[2].labels, map.labels);
+        assert_ne!(
+            copies[2].segments, scored.segments,
+            "one noise draw for both"
+        );
+    }
+
     fn template() -> Ontology {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("../../launch/models/length-neighbours-template.cralc");

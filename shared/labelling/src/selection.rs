@@ -424,6 +424,22 @@ pub fn without_blocks(template: &Ontology, blocks: &[String]) -> Ontology {
     o
 }
 
+/// A training map's copies after each of `changes`, to learn from beside
+/// it. Their seeds differ from those of the scored copies (see
+/// [`LabelledMap::perturbed`]), so a noisy copy learned from is never the
+/// noisy copy scored.
+pub fn augment(map: &LabelledMap, changes: &[crate::Perturbation]) -> Vec<LabelledMap> {
+    changes
+        .iter()
+        .enumerate()
+        .map(|(k, c)| map.perturbed(c, AUGMENT_SEEDS + k))
+        .collect()
+}
+
+/// Where the seeds of [`augment`]'s copies start (the scored copies take
+/// 0, 1, …).
+const AUGMENT_SEEDS: usize = 1 << 16;
+
 /// The inner folds of a model choice: leave-one-map-out over `maps`, with
 /// the maps of `always` (e.g. simulated buildings) in every training set and
 /// never scored, and each held-out map scored as it is and after each of
@@ -435,6 +451,10 @@ pub struct InnerFolds<'a> {
     pub always: Vec<&'a LabelledMap>,
     /// Per map of `maps`, its changed copies.
     pub variants: Vec<Vec<LabelledMap>>,
+    /// Per map of `maps`, the copies learned from beside it whenever it is
+    /// trained on ([`InnerFolds::augmented`]); then those of `always`.
+    pub augments: Vec<Vec<LabelledMap>>,
+    pub always_augments: Vec<LabelledMap>,
 }
 
 impl<'a> InnerFolds<'a> {
@@ -457,7 +477,23 @@ impl<'a> InnerFolds<'a> {
                         .collect()
                 })
                 .collect(),
+            augments: maps.iter().map(|_| Vec::new()).collect(),
+            always_augments: Vec::new(),
         }
+    }
+
+    /// The same folds, every training map learned from together with its
+    /// copies after `changes` (data augmentation: a model that has seen a
+    /// building at 0.8 and 1.25 times its size expects doors of other
+    /// widths). The held-out maps and their scored copies are unchanged.
+    pub fn augmented(mut self, changes: &[crate::Perturbation]) -> Self {
+        self.augments = self.maps.iter().map(|m| augment(m, changes)).collect();
+        self.always_augments = self
+            .always
+            .iter()
+            .flat_map(|m| augment(m, changes))
+            .collect();
+        self
     }
 
     /// Mean accuracy over the folds (each held-out map: the mean over it
@@ -509,8 +545,9 @@ impl<'a> InnerFolds<'a> {
     ) -> anyhow::Result<f64> {
         let train: Vec<&LabelledMap> = (0..self.maps.len())
             .filter(|&i| i != t)
-            .map(|i| self.maps[i])
+            .flat_map(|i| std::iter::once(self.maps[i]).chain(&self.augments[i]))
             .chain(self.always.iter().copied())
+            .chain(&self.always_augments)
             .collect();
         let model = learn_on(template, &train, opts)?;
         let mut fold = accuracy_of(self.maps[t], &classify_partitioned(&model, self.maps[t])?);
