@@ -438,19 +438,10 @@ fn learn_without(
     };
     let always: Vec<&EvalMap> = if with_extra { always } else { Vec::new() };
     let opts = labelling::selection::learn_options(&template, args.imprecise_s, args.alpha, true);
-    let copies: Vec<EvalMap> = train
-        .iter()
-        .chain(&always)
-        .flat_map(|m| labelling::selection::augment(m, &args.augment))
-        .collect();
-    let all: Vec<&EvalMap> = train
-        .iter()
-        .chain(&always)
-        .copied()
-        .chain(&copies)
-        .collect();
-    let learned = labelling::selection::learn_on(&template, &all, &opts)
-        .with_context(|| format!("learning the model {}", without()))?;
+    let all: Vec<&EvalMap> = train.iter().chain(&always).copied().collect();
+    let (learned, _) =
+        labelling::selection::learn_on_augmented(&template, &all, &args.augment, &opts)
+            .with_context(|| format!("learning the model {}", without()))?;
     Ok((learned, dropped, name))
 }
 

@@ -176,14 +176,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.alpha,
         !args.quantile_bins,
     );
-    let copies: Vec<labelling::selection::LabelledMap> = refs
-        .iter()
-        .flat_map(|m| labelling::selection::augment(m, &args.augment))
-        .collect();
-    let all: Vec<&labelling::selection::LabelledMap> =
-        refs.iter().copied().chain(&copies).collect();
     let (learned, report) =
-        labelling::selection::learn_on_with_report(&template, &all, &opts).context("learning")?;
+        labelling::selection::learn_on_augmented(&template, &refs, &args.augment, &opts)
+            .context("learning")?;
     let mut text = format!(
         "# Learned by `lintel train` from {} map(s): {}\n# template: {}; {}\n",
         args.maps.len() + args.recordings.len(),

@@ -236,6 +236,10 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
     let mut queue: VecDeque<Queued> = VecDeque::new();
     let (mut redispatched, mut dispatched, mut reused, mut epochs) = (0u64, 0u64, 0u64, 0u64);
     let mut plan_ns = 0u64;
+    let windows = dispatch::Windows {
+        local: args.max_in_flight,
+        remote: args.max_in_flight_remote,
+    };
     loop {
         // The feature map: a newer complete epoch replaces the plan being
         // dispatched; what it had not sent yet is not sent.
@@ -399,10 +403,6 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         {
             break;
         }
-        let windows = dispatch::Windows {
-            local: args.max_in_flight,
-            remote: args.max_in_flight_remote,
-        };
         if let Some(w) = d.next_worker(windows) {
             if let Some((id, recs, mut h)) = queue.pop_front() {
                 h.worker = w as u32;

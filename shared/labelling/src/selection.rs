@@ -436,6 +436,19 @@ pub fn augment(map: &LabelledMap, changes: &[crate::Perturbation]) -> Vec<Labell
         .collect()
 }
 
+/// [`learn_on_with_report`] on `maps` and on their copies after `changes`
+/// ([`augment`]).
+pub fn learn_on_augmented(
+    template: &Ontology,
+    maps: &[&LabelledMap],
+    changes: &[crate::Perturbation],
+    opts: &LearnOptions,
+) -> anyhow::Result<(Ontology, cralc::LearnReport)> {
+    let copies: Vec<LabelledMap> = maps.iter().flat_map(|m| augment(m, changes)).collect();
+    let all: Vec<&LabelledMap> = maps.iter().copied().chain(&copies).collect();
+    learn_on_with_report(template, &all, opts)
+}
+
 /// Where the seeds of [`augment`]'s copies start (the scored copies take
 /// 0, 1, …).
 const AUGMENT_SEEDS: usize = 1 << 16;
