@@ -20,13 +20,18 @@ use std::time::Duration;
 /// with every training map also learned from at 0.8 and 1.25 times its
 /// size (`--augment`); the code's labels were unchanged by that session's
 /// structure steps, checked against the session-17 hashes before it.
+/// Recorded again in session 19, when depth and the angle to the line began
+/// to be measured against the wall's surface (`wall_surface_band`: clutter
+/// in front of a wall no longer moves it) and the default model was
+/// relearned with that; every feature of a line with clutter or doors on it
+/// moves, so the radish-rm runs change too.
 const GOLDEN: &[(&str, u64)] = &[
-    ("office", 0x69c1fa5ee521c8ac),
-    ("corridor", 0xc53eff31fc8a3bbc),
-    ("radish-a", 0x74a32405a7de61e2),
-    ("radish-l", 0x931a86509a48c5a9),
-    ("radish-n", 0xe9bfe9c95df31d78),
-    ("radish-u", 0xeddb7e8d83892ec9),
+    ("office", 0x10af76d9350fd97b),
+    ("corridor", 0x881050f8f03c8871),
+    ("radish-a", 0x231f733bf39ff1e2),
+    ("radish-l", 0x49f7849b2b82c616),
+    ("radish-n", 0xd84839036aa3cb12),
+    ("radish-u", 0x628e66c9b191c094),
 ];
 
 fn root() -> PathBuf {

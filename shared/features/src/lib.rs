@@ -61,6 +61,14 @@ pub struct FeatureParams {
     pub depth_window: f64,
     /// Segments shorter than this do not shape a line's local fit.
     pub wall_min_length: f64,
+    /// The local fit is the wall's surface: of the wall segments near a
+    /// point, those within this distance across the line of the offset that
+    /// most of their length shares. Clutter standing in front of a wall
+    /// (radiators, cabinets) and doors recessed behind it are aligned with
+    /// it too, and a fit through all of them would move the wall off its
+    /// surface, so that the wall itself reads as recessed. 0: every wall
+    /// segment near the point shapes the fit.
+    pub wall_surface_band: f64,
     /// `SingleAligned`: angle to its line at most this.
     pub single_aligned_max_angle: f64,
     /// `SharpTurn`: has a neighbour and its angle to its line is at least this.
@@ -90,6 +98,7 @@ impl Default for FeatureParams {
             line_assign_far_radius: 3.0,
             depth_window: 5.0,
             wall_min_length: 0.3,
+            wall_surface_band: 0.05,
             single_aligned_max_angle: 0.15,
             sharp_turn_min_angle: 1.2,
             corridor_min_width: 0.8,
@@ -371,7 +380,7 @@ pub fn build_features_seen(
     let open_side = open_sides(segments, &usable, &seen_side, &lines);
     let fits: Vec<LocalFit> = lines
         .iter()
-        .map(|line| LocalFit::new(line, segments, &is_core, p.wall_min_length))
+        .map(|line| LocalFit::new(line, segments, &is_core, &p))
         .collect();
     let mut feats: Vec<SegmentFeatures> = segments
         .iter()
@@ -970,6 +979,7 @@ fn sanitize(p: &FeatureParams) -> FeatureParams {
         &mut q.line_assign_radius,
         &mut q.depth_window,
         &mut q.wall_min_length,
+        &mut q.wall_surface_band,
         &mut q.single_aligned_max_angle,
         &mut q.sharp_turn_min_angle,
         &mut q.corridor_min_width,
@@ -1105,17 +1115,30 @@ impl LineAcc {
 struct LocalFit {
     /// Positions (midpoint projections) in ascending order.
     pos: Vec<f64>,
-    /// Prefix sums of [w, wx, wy, wxx, wxy, wyy] (relative to the centroid).
-    prefix: Vec<[f64; 6]>,
+    /// Prefix sums of [w, wx, wy, wxx, wxy, wyy] (relative to the centroid)
+    /// and of the doubled direction [w cos 2θ, w sin 2θ].
+    prefix: Vec<[f64; 8]>,
+    /// [`FeatureParams::wall_surface_band`].
+    band: f64,
+}
+
+/// A fit's centroid (relative to the line's) and its unit direction, from
+/// summed rod moments [w, wx, wy, wxx, wxy, wyy, ..]; `None` without weight.
+fn fit_of_moments(m: &[f64; 8]) -> Option<(Vector2<f64>, Vector2<f64>)> {
+    let w = m[0];
+    if w <= 0.0 {
+        return None;
+    }
+    let (cx, cy) = (m[1] / w, m[2] / w);
+    let sxx = m[3] / w - cx * cx;
+    let sxy = m[4] / w - cx * cy;
+    let syy = m[5] / w - cy * cy;
+    let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    Some((Vector2::new(cx, cy), Vector2::new(theta.cos(), theta.sin())))
 }
 
 impl LocalFit {
-    fn new(
-        line: &WallLine,
-        segments: &[Segment],
-        is_core: &[bool],
-        wall_min_length: f64,
-    ) -> LocalFit {
+    fn new(line: &WallLine, segments: &[Segment], is_core: &[bool], p: &FeatureParams) -> LocalFit {
         let mut walls: Vec<(f64, usize)> = line
             .members
             .iter()
@@ -1130,13 +1153,13 @@ impl LocalFit {
         // Short aligned pieces shape the fit only when nothing longer exists.
         if walls
             .iter()
-            .any(|&(_, i)| segments[i].length() >= wall_min_length)
+            .any(|&(_, i)| segments[i].length() >= p.wall_min_length)
         {
-            walls.retain(|&(_, i)| segments[i].length() >= wall_min_length);
+            walls.retain(|&(_, i)| segments[i].length() >= p.wall_min_length);
         }
         walls.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let mut prefix = Vec::with_capacity(walls.len() + 1);
-        let mut acc = [0.0; 6];
+        let mut acc = [0.0; 8];
         prefix.push(acc);
         for &(_, i) in &walls {
             let s = &segments[i];
@@ -1152,8 +1175,10 @@ impl LocalFit {
                 l * m.x * m.x + r * d.x * d.x,
                 l * m.x * m.y + r * d.x * d.y,
                 l * m.y * m.y + r * d.y * d.y,
+                l * (d.x * d.x - d.y * d.y),
+                l * 2.0 * d.x * d.y,
             ];
-            for k in 0..6 {
+            for k in 0..8 {
                 acc[k] += m_[k];
             }
             prefix.push(acc);
@@ -1161,11 +1186,20 @@ impl LocalFit {
         LocalFit {
             pos: walls.iter().map(|w| w.0).collect(),
             prefix,
+            band: p.wall_surface_band,
         }
     }
 
-    /// Centroid and direction (oriented like the line) of the wall segments
-    /// within `window` of `p` along the line; the whole line if none are.
+    /// The moments of the `k`-th wall segment (in position order).
+    fn rod(&self, k: usize) -> [f64; 8] {
+        std::array::from_fn(|j| self.prefix[k + 1][j] - self.prefix[k][j])
+    }
+
+    /// Centroid and direction (oriented like the line) of the wall's surface
+    /// within `window` of `p` along the line (the whole line if no wall
+    /// segment is that near): the straight fit of the wall segments there,
+    /// then, with a band, refitted to those within the band across it of
+    /// the offset that most of their length shares.
     fn around(&self, p: &Point2<f64>, line: &WallLine, window: f64) -> (Point2<f64>, Vector2<f64>) {
         if self.pos.is_empty() {
             return (line.centroid, line.direction);
@@ -1178,24 +1212,79 @@ impl LocalFit {
         } else {
             (0, self.pos.len())
         };
-        let mut m = [0.0; 6];
+        let mut m = [0.0; 8];
         for (k, v) in m.iter_mut().enumerate() {
             *v = self.prefix[hi][k] - self.prefix[lo][k];
         }
-        let w = m[0];
-        if w <= 0.0 {
+        let Some((mut c, mut d)) = fit_of_moments(&m) else {
             return (line.centroid, line.direction);
+        };
+        if self.band > 0.0 && hi - lo > 1 {
+            // Offsets across the segments' own mean direction: a fit through
+            // parallel pieces at several offsets is tilted, and would spread
+            // one surface's pieces over several offsets.
+            let t2 = m[7].atan2(m[6]) * 0.5;
+            let mean = Vector2::new(t2.cos(), t2.sin());
+            if let Some((cs, ds)) = self.surface(lo..hi, c, mean) {
+                (c, d) = (cs, ds);
+            }
         }
-        let (cx, cy) = (m[1] / w, m[2] / w);
-        let sxx = m[3] / w - cx * cx;
-        let sxy = m[4] / w - cx * cy;
-        let syy = m[5] / w - cy * cy;
-        let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
-        let mut d = Vector2::new(theta.cos(), theta.sin());
         if d.dot(&line.direction) < 0.0 {
             d = -d;
         }
-        (Point2::new(line.centroid.x + cx, line.centroid.y + cy), d)
+        (line.centroid + c, d)
+    }
+
+    /// The fit of the wall segments `range` that lie within the band of the
+    /// offset across direction `d` through `c` that carries the most length
+    /// (ties: the offset nearest `c`, then the lower one).
+    fn surface(
+        &self,
+        range: std::ops::Range<usize>,
+        c: Vector2<f64>,
+        d: Vector2<f64>,
+    ) -> Option<(Vector2<f64>, Vector2<f64>)> {
+        let left = Vector2::new(-d.y, d.x);
+        let mut offsets: Vec<(f64, usize)> = range
+            .map(|k| {
+                let r = self.rod(k);
+                let mid = Vector2::new(r[1] / r[0], r[2] / r[0]);
+                ((mid - c).dot(&left), k)
+            })
+            .filter(|(o, _)| o.is_finite())
+            .collect();
+        offsets.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        // Length within ±band of each offset, by a sliding window.
+        let (mut from, mut to, mut inside) = (0, 0, 0.0);
+        let mut best: Option<(f64, f64, usize, usize)> = None; // (length, |offset|, from, to)
+        for &(o, _) in &offsets {
+            while to < offsets.len() && offsets[to].0 <= o + self.band {
+                inside += self.rod(offsets[to].1)[0];
+                to += 1;
+            }
+            while offsets[from].0 < o - self.band {
+                inside -= self.rod(offsets[from].1)[0];
+                from += 1;
+            }
+            let better = match best {
+                None => true,
+                Some((l, a, _, _)) => {
+                    inside > l * (1.0 + 1e-12) || (inside >= l * (1.0 - 1e-12) && o.abs() < a)
+                }
+            };
+            if better {
+                best = Some((inside, o.abs(), from, to));
+            }
+        }
+        let (_, _, from, to) = best?;
+        let mut m = [0.0; 8];
+        for &(_, k) in &offsets[from..to] {
+            let r = self.rod(k);
+            for j in 0..8 {
+                m[j] += r[j];
+            }
+        }
+        fit_of_moments(&m)
     }
 }
 

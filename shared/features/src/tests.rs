@@ -290,3 +290,71 @@ fn a_line_runs_the_same_way_whichever_side_it_was_seen_from() {
     }
     assert_eq!(below.relations, above.relations);
 }
+
+/// One wall seen from below, cut by three cabinets standing in front of it
+/// (0.35, 0.45 and 0.6 m deep: each object has its own depth), their fronts
+/// aligned with it, each longer than the wall pieces between them and in
+/// places longer together; with a door recessed 0.15 m. This is how a
+/// cluttered corridor side looks to the segmenter.
+fn cluttered_wall() -> Vec<Segment> {
+    let seg = Segment::from_coords;
+    let mut segs = vec![
+        seg(0.0, 0.0, 1.0, 0.0),
+        seg(1.0, 0.0, 1.0, 0.15),
+        seg(1.0, 0.15, 1.9, 0.15), // the door, index 2
+        seg(1.9, 0.15, 1.9, 0.0),
+    ];
+    // wall pieces of 0.8 m between cabinets of 1.2 m
+    let mut x = 1.9;
+    for depth in [0.35, 0.45, 0.6] {
+        segs.push(seg(x, 0.0, x + 0.8, 0.0));
+        segs.push(seg(x + 0.8, -depth, x + 2.0, -depth));
+        x += 2.0;
+    }
+    segs.push(seg(x, 0.0, x + 1.0, 0.0));
+    segs
+}
+
+#[test]
+fn a_wall_cut_by_clutter_in_front_reads_on_its_surface() {
+    let view = Point2::new(4.0, -1.5);
+    let segs = seen_from(&cluttered_wall(), view);
+    let seen = vec![true; segs.len()];
+    let walls: Vec<usize> = (0..segs.len())
+        .filter(|&i| segs[i].a.y.abs() < 1e-9 && segs[i].b.y.abs() < 1e-9)
+        .collect();
+    let cabinets: Vec<usize> = (0..segs.len()).filter(|&i| segs[i].a.y < -0.3).collect();
+    assert_eq!((walls.len(), cabinets.len()), (5, 3));
+    let p = FeatureParams::default();
+    let fm = build_features_seen(&segs, None, &seen, &p);
+    let line = fm.segments[walls[0]].line;
+    assert!(
+        line.is_some()
+            && walls
+                .iter()
+                .chain(&cabinets)
+                .all(|&i| fm.segments[i].line == line)
+    );
+    for &i in &walls {
+        let d = fm.segments[i].depth.unwrap();
+        assert!(d.abs() < 0.01, "wall piece {i} depth {d}");
+    }
+    for &i in &cabinets {
+        let d = fm.segments[i].depth.unwrap();
+        assert!(
+            (d - segs[i].a.y).abs() < 0.01,
+            "cabinet front {i} depth {d}"
+        );
+    }
+    let door = fm.segments[2].depth.unwrap();
+    assert!((door - 0.15).abs() < 0.01, "door depth {door}");
+    // A fit through every aligned segment puts the wall behind its surface,
+    // where the door is: that is what the band is for.
+    let all = FeatureParams {
+        wall_surface_band: 0.0,
+        ..FeatureParams::default()
+    };
+    let fm = build_features_seen(&segs, None, &seen, &all);
+    let d = fm.segments[walls[2]].depth.unwrap();
+    assert!(d > 0.1, "without the band, wall piece depth {d}");
+}
