@@ -24,14 +24,16 @@ use std::time::Duration;
 /// to be measured against the wall's surface (`wall_surface_band`: clutter
 /// in front of a wall no longer moves it) and the default model was
 /// relearned with that; every feature of a line with clutter or doors on it
-/// moves, so the radish-rm runs change too.
+/// moves, so the radish-rm runs change too. Then again in session 19, when
+/// the default model was relearned with 3 cm of end-point noise added to
+/// its augmentation (`--augment scale:0.8 scale:1.25 noise:0.03`).
 const GOLDEN: &[(&str, u64)] = &[
-    ("office", 0x10af76d9350fd97b),
-    ("corridor", 0x881050f8f03c8871),
-    ("radish-a", 0x231f733bf39ff1e2),
-    ("radish-l", 0x49f7849b2b82c616),
-    ("radish-n", 0xd84839036aa3cb12),
-    ("radish-u", 0x628e66c9b191c094),
+    ("office", 0x67fc7632ed13f215),
+    ("corridor", 0x57c4aafe7c0d23c1),
+    ("radish-a", 0x81b1b206c79f72b1),
+    ("radish-l", 0xba151ec0727b8fb0),
+    ("radish-n", 0xc6a1a22fa98e8941),
+    ("radish-u", 0xa971176817406f4b),
 ];
 
 fn root() -> PathBuf {
