@@ -85,7 +85,8 @@ pub struct Args {
     /// Also score each fold's model on its held-out map after each of these
     /// changes (transfer tests): `scale:F` (coordinates times F), `split`
     /// (every segment in two), `merge` (neighbouring collinear segments
-    /// joined), `noise:SD` (end points moved by a Gaussian of SD metres).
+    /// joined), `noise:SD` (end points moved by a Gaussian of SD metres),
+    /// `recess:D` (every door on a wall line moved across it to depth D m).
     #[arg(long, num_args = 1..)]
     transfer: Vec<labelling::Perturbation>,
     /// Learn from and classify every segment as it is. By default, touching

@@ -47,8 +47,8 @@ pub struct Args {
     #[arg(long)]
     select: bool,
     /// With `--select`: each held-out map of the selection is also scored
-    /// after these changes (`scale:F`, `split`, `merge`, `noise:SD`), so the
-    /// choice favours a model that transfers.
+    /// after these changes (`scale:F`, `split`, `merge`, `noise:SD`,
+    /// `recess:D`), so the choice favours a model that transfers.
     #[arg(long, num_args = 1..)]
     select_under: Vec<labelling::Perturbation>,
     /// Learn from each map together with its copies after these changes

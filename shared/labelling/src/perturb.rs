@@ -1,18 +1,20 @@
 //! The changes a new building or another segmenter brings, applied to a
 //! labelled map: other units (coordinates scaled), segments split in two,
-//! neighbouring collinear segments merged, and noise on the end points.
-//! Every change keeps each segment's label (a merged segment takes the
-//! label that covers most of its length) and its group.
+//! neighbouring collinear segments merged, noise on the end points, and
+//! doors recessed by another depth (walls of another thickness). Every
+//! change keeps each segment's label (a merged segment takes the label that
+//! covers most of its length) and its group.
 
 use std::fmt;
 use std::str::FromStr;
 
-use geometry::{Label, Point2, Segment};
+use features::FeatureParams;
+use geometry::{Label, Point2, Segment, Vector2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 /// One change, as written on the command line (`scale:0.8`, `split`,
-/// `merge`, `noise:0.03`).
+/// `merge`, `noise:0.03`, `recess:0.25`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Perturbation {
     /// Every coordinate multiplied by this.
@@ -28,6 +30,12 @@ pub enum Perturbation {
     /// Every end point moved by a Gaussian of this standard deviation (m)
     /// in x and in y.
     Noise(f64),
+    /// Every door that lies on a wall line moved across it, so that its
+    /// depth (`features::SegmentFeatures::depth`, default thresholds) is
+    /// this many metres: the same doors in walls of another thickness, or
+    /// behind frames of another depth. Doors on no wall line, and every
+    /// other segment, stay where they are.
+    Recess(f64),
 }
 
 /// Merge limits, fixed in advance (a line extractor with a 5 cm tolerance).
@@ -42,6 +50,7 @@ impl fmt::Display for Perturbation {
             Perturbation::Split => write!(f, "split"),
             Perturbation::Merge => write!(f, "merge"),
             Perturbation::Noise(s) => write!(f, "noise:{s}"),
+            Perturbation::Recess(d) => write!(f, "recess:{d}"),
         }
     }
 }
@@ -71,10 +80,11 @@ impl FromStr for Perturbation {
         match name {
             "scale" => Ok(Perturbation::Scale(number("FACTOR")?)),
             "noise" => Ok(Perturbation::Noise(number("METRES")?)),
+            "recess" => Ok(Perturbation::Recess(number("METRES")?)),
             "split" => bare(Perturbation::Split),
             "merge" => bare(Perturbation::Merge),
             _ => Err(format!(
-                "`{s}` is not a change: use scale:FACTOR, split, merge or noise:METRES"
+                "`{s}` is not a change: use scale:FACTOR, split, merge, noise:METRES or recess:METRES"
             )),
         }
     }
@@ -167,8 +177,109 @@ impl Perturbation {
                 out
             }
             Perturbation::Merge => merge_collinear(segments, labels, groups, seen),
+            Perturbation::Recess(depth) => PerturbedMap {
+                segments: recess_doors(segments, labels, groups, seen, depth),
+                labels: labels.to_vec(),
+                groups: groups.map(<[u32]>::to_vec),
+                seen_from_left: seen.to_vec(),
+            },
         }
     }
+}
+
+/// How far a door is moved to learn which way its depth grows (m).
+const RECESS_PROBE: f64 = 0.01;
+/// Corrections after the first move: a door that comes within the wall
+/// surface's band shapes the fit it is measured against, so one move along
+/// the probe's slope falls short, and a few more close the gap.
+const RECESS_STEPS: usize = 6;
+
+/// The segments with every door on a wall line moved across that line to
+/// `depth`. Depth is measured against the wall's surface and away from its
+/// open side, both of which the features decide; rather than repeat that
+/// here, each door is moved by a small probe along its own normal, and the
+/// change of its depth gives the direction (and the cosine of its angle to
+/// the line). A door whose depth does not follow the probe (it left its
+/// line) stays where it is. Near the band's edge (`wall_surface_band`),
+/// depth jumps, and a door comes as close to `depth` as the jump allows.
+fn recess_doors(
+    segments: &[Segment],
+    labels: &[Option<Label>],
+    groups: Option<&[u32]>,
+    seen: &[bool],
+    depth: f64,
+) -> Vec<Segment> {
+    let params = FeatureParams::default();
+    let depths = |segs: &[Segment]| -> Vec<Option<f64>> {
+        features::build_features_seen(segs, groups, seen, &params)
+            .segments
+            .iter()
+            .map(|f| f.depth)
+            .collect()
+    };
+    let is_door = |i: usize| labels.get(i).copied().flatten() == Some(Label::Door);
+    let shift = |s: &Segment, by: f64| {
+        let d = s.direction();
+        let v = Vector2::new(-d.y, d.x) * by;
+        Segment::new(s.a + v, s.b + v)
+    };
+    let before = depths(segments);
+    let probed: Vec<Segment> = segments
+        .iter()
+        .enumerate()
+        .map(|(i, s)| match before[i] {
+            Some(_) if is_door(i) => shift(s, RECESS_PROBE),
+            _ => *s,
+        })
+        .collect();
+    let after = depths(&probed);
+    // Per door that follows the probe: the depth's change per metre moved.
+    let slope: Vec<Option<f64>> = (0..segments.len())
+        .map(|i| match (before[i], after[i]) {
+            (Some(d0), Some(d1)) if is_door(i) => {
+                let k = (d1 - d0) / RECESS_PROBE;
+                (0.5..=1.5).contains(&k.abs()).then_some(k)
+            }
+            _ => None,
+        })
+        .collect();
+    // Depth jumps where a door enters the band of the wall's surface (and
+    // then shapes the fit); there the steps swing about the jump, so each
+    // door keeps the place that came closest.
+    let mut out = segments.to_vec();
+    let mut best: Vec<(f64, Segment)> = (0..out.len())
+        .map(|i| {
+            (
+                before[i].map_or(f64::INFINITY, |d| (depth - d).abs()),
+                out[i],
+            )
+        })
+        .collect();
+    let mut now = before;
+    for _ in 0..RECESS_STEPS {
+        let mut moved = false;
+        for i in 0..out.len() {
+            if let (Some(k), Some(d)) = (slope[i], now[i]) {
+                if (depth - d).abs() > 1e-9 {
+                    out[i] = shift(&out[i], (depth - d) / k);
+                    moved = true;
+                }
+            }
+        }
+        if !moved {
+            break;
+        }
+        now = depths(&out);
+        for i in 0..out.len() {
+            if let (Some(_), Some(d)) = (slope[i], now[i]) {
+                if (depth - d).abs() < best[i].0 {
+                    best[i] = ((depth - d).abs(), out[i]);
+                }
+            }
+        }
+    }
+    out = best.into_iter().map(|(_, s)| s).collect();
+    out
 }
 
 /// Whether `s` and `t` are neighbouring and collinear within the merge limits.
@@ -275,14 +386,74 @@ mod tests {
 
     #[test]
     fn changes_parse_and_print() {
-        for s in ["scale:0.8", "split", "merge", "noise:0.03"] {
+        for s in ["scale:0.8", "split", "merge", "noise:0.03", "recess:0.25"] {
             assert_eq!(s.parse::<Perturbation>().unwrap().to_string(), s);
         }
         for bad in [
-            "scale", "scale:0", "scale:x", "split:2", "rotate:1", "noise:-1",
+            "scale", "scale:0", "scale:x", "split:2", "rotate:1", "noise:-1", "recess",
         ] {
             assert!(bad.parse::<Perturbation>().is_err(), "{bad}");
         }
+    }
+
+    /// A corridor 2 m wide whose lower wall has two doors recessed 9 cm
+    /// away from it (as every radish-rm door is drawn), one of them drawn
+    /// with its ends the other way round.
+    fn corridor_with_recessed_doors() -> (Vec<Segment>, Vec<Option<Label>>) {
+        (
+            vec![
+                Segment::from_coords(0.0, 0.0, 3.0, 0.0),
+                Segment::from_coords(3.05, -0.09, 3.95, -0.09),
+                Segment::from_coords(4.0, 0.0, 7.0, 0.0),
+                Segment::from_coords(7.95, -0.09, 7.05, -0.09),
+                Segment::from_coords(8.0, 0.0, 11.0, 0.0),
+                Segment::from_coords(0.0, 2.0, 11.0, 2.0),
+                Segment::from_coords(5.0, 1.0, 5.4, 1.2),
+            ],
+            vec![
+                Some(Label::Wall),
+                Some(Label::Door),
+                Some(Label::Wall),
+                Some(Label::Door),
+                Some(Label::Wall),
+                Some(Label::Wall),
+                Some(Label::Other),
+            ],
+        )
+    }
+
+    #[test]
+    fn recess_moves_each_door_to_the_depth_and_nothing_else() {
+        let (s, l) = corridor_with_recessed_doors();
+        let params = FeatureParams::default();
+        let depth = |segs: &[Segment], i: usize| {
+            features::build_features(segs, &params).segments[i]
+                .depth
+                .unwrap()
+        };
+        assert!((depth(&s, 1) - 0.09).abs() < 1e-9, "{}", depth(&s, 1));
+        for (r, y, within) in [
+            (0.25, -0.25, 1e-6),
+            (0.15, -0.15, 1e-6),
+            (0.05, -0.05, 0.015),
+        ] {
+            let m = Perturbation::Recess(r).apply(&s, &l, None, &[], 0);
+            assert_eq!(m.labels, l);
+            for door in [1, 3] {
+                assert!((depth(&m.segments, door) - r).abs() <= within, "{r}");
+                // Away from the corridor, the way it was recessed, and as long.
+                assert!((m.segments[door].a.y - y).abs() <= within);
+                assert!((m.segments[door].a.y - m.segments[door].b.y).abs() < 1e-9);
+                assert!((m.segments[door].length() - 0.9).abs() < 1e-9);
+            }
+            for other in [0, 2, 4, 5, 6] {
+                assert_eq!(m.segments[other], s[other]);
+            }
+        }
+        assert_eq!(
+            "recess:0.25".parse::<Perturbation>().unwrap(),
+            Perturbation::Recess(0.25)
+        );
     }
 
     #[test]
