@@ -400,26 +400,19 @@ mod tests {
     /// away from it (as every radish-rm door is drawn), one of them drawn
     /// with its ends the other way round.
     fn corridor_with_recessed_doors() -> (Vec<Segment>, Vec<Option<Label>>) {
-        (
-            vec![
-                Segment::from_coords(0.0, 0.0, 3.0, 0.0),
-                Segment::from_coords(3.05, -0.09, 3.95, -0.09),
-                Segment::from_coords(4.0, 0.0, 7.0, 0.0),
-                Segment::from_coords(7.95, -0.09, 7.05, -0.09),
-                Segment::from_coords(8.0, 0.0, 11.0, 0.0),
-                Segment::from_coords(0.0, 2.0, 11.0, 2.0),
-                Segment::from_coords(5.0, 1.0, 5.4, 1.2),
-            ],
-            vec![
-                Some(Label::Wall),
-                Some(Label::Door),
-                Some(Label::Wall),
-                Some(Label::Door),
-                Some(Label::Wall),
-                Some(Label::Wall),
-                Some(Label::Other),
-            ],
-        )
+        use Label::{Door, Other, Wall};
+        [
+            (0.0, 0.0, 3.0, 0.0, Wall),
+            (3.05, -0.09, 3.95, -0.09, Door),
+            (4.0, 0.0, 7.0, 0.0, Wall),
+            (7.95, -0.09, 7.05, -0.09, Door),
+            (8.0, 0.0, 11.0, 0.0, Wall),
+            (0.0, 2.0, 11.0, 2.0, Wall),
+            (5.0, 1.0, 5.4, 1.2, Other),
+        ]
+        .into_iter()
+        .map(|(x1, y1, x2, y2, l)| (Segment::from_coords(x1, y1, x2, y2), Some(l)))
+        .unzip()
     }
 
     #[test]
