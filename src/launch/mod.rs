@@ -5,3 +5,6 @@ pub mod run;
 pub mod services;
 pub mod summary;
 pub mod supervisor;
+
+#[cfg(test)]
+mod manifest_tests;

@@ -39,22 +39,9 @@ services! {
     LABEL_AGGREGATOR: label_aggregator::LabelAggregator,
 }
 
-/// The manifest crate's tests read manifests against a copy of the
-/// declarations (it cannot depend on the services).
-#[cfg(test)]
-#[path = "../../shared/manifest/tests/common/mod.rs"]
-mod manifest_fixture;
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    use super::manifest_fixture;
-
-    #[test]
-    fn the_manifest_tests_use_the_services_as_declared() {
-        assert_eq!(manifest_fixture::LINTEL, CATALOGUE);
-    }
 
     #[test]
     fn every_service_is_declared_once_and_its_binary_is_named_after_it() {

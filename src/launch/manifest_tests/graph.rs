@@ -1,14 +1,14 @@
 //! The manifest as a process graph: the shipped manifests, edges, order,
 //! replica expansion, binary resolution and the pictures.
 
-mod common;
+use super::common;
 
 use manifest::*;
 use std::path::{Path, PathBuf};
 
 fn launch(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../launch")
+        .join("launch")
         .join(name)
 }
 

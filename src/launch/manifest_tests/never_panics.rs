@@ -1,7 +1,7 @@
 //! Arbitrary input never panics the parser, and every problem it reports
 //! has a location inside the text.
 
-mod common;
+use super::common;
 
 use manifest::parse_manifest;
 use proptest::prelude::*;

@@ -1,7 +1,7 @@
 //! Every kind of manifest problem, each asserted with its file:line:column,
 //! node, field and message.
 
-mod common;
+use super::common;
 
 use manifest::{parse_manifest, ProblemKind};
 use std::path::Path;
