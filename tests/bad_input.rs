@@ -30,26 +30,6 @@ fn exe() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_lintel"))
 }
 
-/// The service binaries `lintel run` starts must sit next to `lintel`.
-fn require_services() {
-    let dir = exe().parent().unwrap().to_path_buf();
-    for s in [
-        "scan-reader",
-        "segment-source",
-        "segmenter",
-        "feature-builder",
-        "partitioner",
-        "map-worker",
-        "label-aggregator",
-    ] {
-        assert!(
-            dir.join(s).is_file(),
-            "service binary {} is missing: run `cargo build --release --workspace` before the tests",
-            dir.join(s).display()
-        );
-    }
-}
-
 struct Out {
     code: Option<i32>,
     stdout: String,
@@ -772,7 +752,7 @@ fn scan_with_an_absurd_angle_increment_or_a_nan_range_max() {
             "range_max NaN: a range limit is NaN",
         ],
     );
-    require_services();
+    common::require_service_binaries();
     let o = lintel(&[
         "run",
         "-q",
@@ -885,7 +865,7 @@ fn run_stats(runs: &Path, node: &str) -> serde_json::Value {
 /// order, with one warning and a counter.
 #[test]
 fn run_replays_every_scan_when_stamps_go_backwards() {
-    require_services();
+    common::require_service_binaries();
     for (name, back, stamp) in [
         (
             "reset.mcap",
@@ -958,7 +938,7 @@ fn mcap_segment_to_an_existing_output_on_error_leaves_it_intact() {
 
 #[test]
 fn run_with_a_recording_that_is_not_mcap() {
-    require_services();
+    common::require_service_binaries();
     let d = Dir::new();
     let f = d.file("junk.mcap", b"definitely not a recording");
     let o = lintel(&[
@@ -1067,7 +1047,7 @@ fn db3_without_the_messages_table() {
 
 #[test]
 fn run_with_a_db3_that_is_not_sqlite() {
-    require_services();
+    common::require_service_binaries();
     let d = Dir::new();
     let f = d.file("junk.db3", b"definitely not a recording");
     let o = lintel(&[
@@ -1224,7 +1204,7 @@ fn db3_row_with_a_garbage_cdr_blob_or_a_data_that_is_not_a_blob() {
 
 #[test]
 fn run_with_a_truncated_db3_completes_with_data_loss() {
-    require_services();
+    common::require_service_binaries();
     let d = Dir::new();
     let whole = d.path("whole.db3");
     room_db3(&whole, 60, |_| None);
@@ -1265,7 +1245,7 @@ fn room_mcap_with_a_corrupt_chunk(nth: usize) -> (Vec<u8>, usize) {
 
 #[test]
 fn run_with_a_corrupt_chunk_completes_with_data_loss() {
-    require_services();
+    common::require_service_binaries();
     // The second chunk: the scan reader replays the scans before it.
     let (bytes, at) = room_mcap_with_a_corrupt_chunk(1);
     let d = Dir::new();
@@ -1283,7 +1263,7 @@ fn run_with_a_corrupt_chunk_completes_with_data_loss() {
 
 #[test]
 fn run_with_a_corrupt_first_chunk_replays_the_later_ones() {
-    require_services();
+    common::require_service_binaries();
     // The first chunk (with the channel records): the scan reader reads on.
     let (bytes, at) = room_mcap_with_a_corrupt_chunk(0);
     let d = Dir::new();
@@ -1872,7 +1852,7 @@ fn eval_names_the_malformed_map() {
 
 #[test]
 fn run_with_a_malformed_segment_map() {
-    require_services();
+    common::require_service_binaries();
     let d = Dir::new();
     let m = d.file(
         "bad.map",
@@ -1997,7 +1977,7 @@ fn manifest_missing_binary() {
             "bin/no-such-segmenter does not exist",
         ],
     );
-    require_services();
+    common::require_service_binaries();
     let runs = d.path("runs");
     let o = lintel(&["run", "-q", "--manifest", s(&m), "--out", s(&runs)]);
     assert_fails(&o, 1, &["no-such-segmenter"]);
@@ -2510,7 +2490,7 @@ fn features_of_a_bad_map_and_a_bad_scale() {
 
 #[test]
 fn run_with_a_malformed_carmen_log() {
-    require_services();
+    common::require_service_binaries();
     let d = Dir::new();
     let log = d.file(
         "bad.log",

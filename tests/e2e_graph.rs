@@ -7,6 +7,7 @@
 //! (`cargo build --release --workspace`, as the README's test command does).
 
 mod common;
+use common::text;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -17,23 +18,8 @@ fn root() -> PathBuf {
 }
 
 fn lintel() -> Command {
+    common::require_service_binaries();
     let exe = PathBuf::from(env!("CARGO_BIN_EXE_lintel"));
-    let dir = exe.parent().unwrap();
-    for s in [
-        "scan-reader",
-        "segment-source",
-        "segmenter",
-        "feature-builder",
-        "partitioner",
-        "map-worker",
-        "label-aggregator",
-    ] {
-        assert!(
-            dir.join(s).is_file(),
-            "service binary {} is missing: run `cargo build --release --workspace` before the tests",
-            dir.join(s).display()
-        );
-    }
     let mut c = Command::new(exe);
     c.current_dir(root());
     c
@@ -53,14 +39,6 @@ fn run(args: &[&str]) -> Output {
         lintel().args(args),
         Duration::from_secs(120),
         Duration::from_secs(8),
-    )
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
     )
 }
 
@@ -364,22 +342,7 @@ fn worker_aid_manifest(dir: &Path, name: &str, extra: &[&str]) -> PathBuf {
 /// `lintel run` of `l.map` (scale 10) with 2 workers under `manifest`,
 /// its runs under `out`.
 fn l_run_args(manifest: &Path, out: &Path) -> Vec<String> {
-    [
-        "run",
-        "-q",
-        "--manifest",
-        manifest.to_str().unwrap(),
-        "--segments",
-        "../shared/datasets/radish-rm/l.map",
-        "--scale",
-        "10",
-        "--workers",
-        "2",
-        "--out",
-        out.to_str().unwrap(),
-    ]
-    .map(String::from)
-    .to_vec()
+    common::l_map_run_args(manifest, out, 2)
 }
 
 fn run_strings(args: &[String]) -> Output {

@@ -7,6 +7,7 @@
 //! (`cargo build --release --workspace`).
 
 mod common;
+use common::report as text;
 
 use std::collections::BTreeMap;
 use std::io::ErrorKind;
@@ -169,15 +170,6 @@ fn message_data(bytes: &[u8]) -> Option<(u32, &[u8])> {
 
 fn latest(out: &Path) -> PathBuf {
     std::fs::canonicalize(out.join("latest")).expect("a run directory")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "status {:?}\nstdout:\n{}\nstderr:\n{}",
-        o.status,
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
 }
 
 /// The label whose colour a line has.

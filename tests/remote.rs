@@ -10,6 +10,7 @@
 //! (`cargo build --release --workspace`, as the README's test command does).
 
 mod common;
+use common::report as text;
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -48,15 +49,6 @@ fn free_endpoint() -> String {
     format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())
 }
 
-fn text(o: &Output) -> String {
-    format!(
-        "status {:?}\nstdout:\n{}\nstderr:\n{}",
-        o.status,
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
 /// The segments manifest with a slow local worker (300 ms a partition) and
 /// partitions of at most 40 segments: radish-rm's l makes nine, so a run
 /// lasts long enough for a remote worker to take some.
@@ -85,22 +77,7 @@ fn slow_manifest(dir: &Path) -> PathBuf {
 }
 
 fn run_args(manifest: &Path, out: &Path, listen: Option<&str>) -> Vec<String> {
-    let mut a: Vec<String> = [
-        "run",
-        "-q",
-        "--manifest",
-        manifest.to_str().unwrap(),
-        "--segments",
-        "../shared/datasets/radish-rm/l.map",
-        "--scale",
-        "10",
-        "--workers",
-        "1",
-        "--out",
-        out.to_str().unwrap(),
-    ]
-    .map(String::from)
-    .to_vec();
+    let mut a = common::l_map_run_args(manifest, out, 1);
     if let Some(ep) = listen {
         a.extend(["--listen".to_string(), ep.to_string()]);
     }

@@ -8,6 +8,7 @@
 //! (`cargo build --release --workspace`).
 
 mod common;
+use common::text;
 
 use std::collections::{BTreeMap, HashMap};
 use std::io::Cursor;
@@ -24,14 +25,6 @@ fn tmp(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
 }
 
 const MANIFEST: &str = r#"[graph]

@@ -4,9 +4,11 @@
 //! The service binaries must be built next to `lintel`
 //! (`cargo build --release --workspace`, as the README's test command does).
 
+mod common;
+use common::text;
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 
 fn lintel() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_lintel"));
@@ -20,14 +22,6 @@ fn tmp(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
 }
 
 /// A small simulated building, classified end to end from its segment map.

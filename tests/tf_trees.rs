@@ -7,6 +7,7 @@
 //! (`cargo build --release --workspace`).
 
 mod common;
+use common::text;
 
 use std::collections::BTreeMap;
 use std::io::Cursor;
@@ -32,14 +33,6 @@ fn lintel(args: &[&str]) -> Output {
     let mut c = Command::new(env!("CARGO_BIN_EXE_lintel"));
     c.current_dir(root()).args(args);
     common::output_within(&mut c, Duration::from_secs(120), Duration::from_secs(8))
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
 }
 
 fn transform(parent: &str, child: &str, t: u64, tr: Transform3) -> TransformStamped {
