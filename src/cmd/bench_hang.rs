@@ -8,7 +8,7 @@
 //! byte-identical. The figure is the hung run's wall time as a multiple of
 //! the fault-free run's, pair by pair.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
@@ -28,15 +28,8 @@ pub struct HangArgs {
     /// When to stop a worker, as a fraction of the fault-free run's wall time.
     #[arg(long, default_value_t = 0.5)]
     pub stop_at: f64,
-    /// CRALC model of the map workers (default: the manifest's).
-    #[arg(long)]
-    pub model: Option<PathBuf>,
-    /// Where the generated campus map is kept (reused when present).
-    #[arg(long)]
-    pub maps_dir: Option<PathBuf>,
-    /// Also write the table as markdown to this file.
-    #[arg(long)]
-    pub markdown: Option<PathBuf>,
+    #[command(flatten)]
+    pub campus: super::bench_scale::CampusArgs,
 }
 
 struct Pair {
@@ -74,7 +67,11 @@ fn counter(stats: &[bus::NodeStats], node: &str, name: &str) -> u64 {
 pub fn run_hang(a: HangArgs) -> anyhow::Result<ExitCode> {
     let exe = std::env::current_exe().context("locating the lintel executable")?;
     let tmp = super::bench::tempdir()?;
-    let maps_dir = a.maps_dir.clone().unwrap_or_else(|| tmp.join("maps"));
+    let maps_dir = a
+        .campus
+        .maps_dir
+        .clone()
+        .unwrap_or_else(|| tmp.join("maps"));
     std::fs::create_dir_all(&maps_dir)
         .with_context(|| format!("creating {}", maps_dir.display()))?;
     let map = super::bench::simulated_campus(&exe, &maps_dir, a.segments)?;
@@ -83,7 +80,7 @@ pub fn run_hang(a: HangArgs) -> anyhow::Result<ExitCode> {
         cmd.arg("run").arg("--segments").arg(&map);
         cmd.args(["--workers", &a.workers.to_string(), "-q", "--out"])
             .arg(out);
-        if let Some(m) = &a.model {
+        if let Some(m) = &a.campus.model {
             cmd.arg("--model").arg(m);
         }
         cmd.stdin(Stdio::null())
@@ -205,7 +202,7 @@ pub fn run_hang(a: HangArgs) -> anyhow::Result<ExitCode> {
         pairs.len()
     ));
     print!("{t}");
-    if let Some(p) = &a.markdown {
+    if let Some(p) = &a.campus.markdown {
         std::fs::write(p, &t).with_context(|| format!("writing {}", p.display()))?;
     }
     let _ = std::fs::remove_dir_all(&tmp);

@@ -17,6 +17,13 @@ pub struct ScaleArgs {
     /// Largest size that is run with every worker count (bigger ones: only the largest count).
     #[arg(long, default_value_t = 100000)]
     pub all_workers_up_to: usize,
+    #[command(flatten)]
+    pub campus: CampusArgs,
+}
+
+/// What the benches over generated campuses share.
+#[derive(clap::Args, Debug, Clone)]
+pub struct CampusArgs {
     /// CRALC model of the map workers (default: the manifest's).
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -43,7 +50,11 @@ struct ScaleRow {
 pub fn run_scale(a: ScaleArgs) -> anyhow::Result<ExitCode> {
     let exe = std::env::current_exe().context("locating the lintel executable")?;
     let tmp = super::bench::tempdir()?;
-    let maps_dir = a.maps_dir.clone().unwrap_or_else(|| tmp.join("maps"));
+    let maps_dir = a
+        .campus
+        .maps_dir
+        .clone()
+        .unwrap_or_else(|| tmp.join("maps"));
     std::fs::create_dir_all(&maps_dir)
         .with_context(|| format!("creating {}", maps_dir.display()))?;
     let mut rows = Vec::new();
@@ -64,7 +75,7 @@ pub fn run_scale(a: ScaleArgs) -> anyhow::Result<ExitCode> {
             cmd.arg("run").arg("--segments").arg(&map);
             cmd.args(["--workers", &w.to_string(), "-q", "--out"])
                 .arg(&out);
-            if let Some(m) = &a.model {
+            if let Some(m) = &a.campus.model {
                 cmd.arg("--model").arg(m);
             }
             cmd.stdin(Stdio::null())
@@ -139,7 +150,7 @@ pub fn run_scale(a: ScaleArgs) -> anyhow::Result<ExitCode> {
         ));
     }
     print!("{t}");
-    if let Some(path) = &a.markdown {
+    if let Some(path) = &a.campus.markdown {
         std::fs::write(path, &t).with_context(|| format!("writing {}", path.display()))?;
     }
     let _ = std::fs::remove_dir_all(&tmp);

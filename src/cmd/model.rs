@@ -164,31 +164,19 @@ pub fn summary(path: &Path, o: &Ontology) -> String {
         })
         .collect();
     let mut s = format!("{}: ok\n", path.display());
-    s.push_str(&format!(
-        "  sorts ({}): {}\n",
-        o.sorts.len(),
-        o.sorts.join(", ")
-    ));
-    s.push_str(&format!(
-        "  concepts ({}): {}\n",
-        concepts.len(),
-        concepts.join("; ")
-    ));
-    s.push_str(&format!(
-        "  partitions ({}): {}\n",
-        partitions.len(),
-        partitions.join("; ")
-    ));
-    s.push_str(&format!(
-        "  features ({}): {}\n",
-        features.len(),
-        features.join("; ")
-    ));
-    s.push_str(&format!(
-        "  roles ({}): {}\n",
-        roles.len(),
-        roles.join("; ")
-    ));
+    for (what, items, sep) in [
+        ("sorts", &o.sorts, ", "),
+        ("concepts", &concepts, "; "),
+        ("partitions", &partitions, "; "),
+        ("features", &features, "; "),
+        ("roles", &roles, "; "),
+    ] {
+        s.push_str(&format!(
+            "  {what} ({}): {}\n",
+            items.len(),
+            items.join(sep)
+        ));
+    }
     s.push_str(&format!("  assessments: {}\n", o.assessment_count()));
     s.push_str(&format!(
         "  credal: {}\n",
