@@ -13,38 +13,17 @@ use std::fmt::Debug;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use proptest::prelude::*;
-use proptest::test_runner::{Config, TestRunner};
-
-fn cases(default: u32) -> u32 {
-    std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
 
 fn fuzz<S: Strategy>(name: &str, default_cases: u32, strategy: S, check: impl Fn(S::Value))
 where
     S::Value: Debug,
 {
-    let tried = AtomicU64::new(0);
-    let mut runner = TestRunner::new(Config {
-        cases: cases(default_cases),
-        failure_persistence: None,
-        ..Config::default()
+    fuzz_harness::fuzz_reporting(name, default_cases, strategy, check, |_| {
+        format!(
+            " ({} valid ontologies so far in this process)",
+            CHECKED_OK.load(Ordering::Relaxed)
+        )
     });
-    let result = runner.run(&strategy, |v| {
-        tried.fetch_add(1, Ordering::Relaxed);
-        check(v);
-        Ok(())
-    });
-    eprintln!(
-        "fuzz {name}: {} inputs ({} valid ontologies so far in this process)",
-        tried.load(Ordering::Relaxed),
-        CHECKED_OK.load(Ordering::Relaxed)
-    );
-    if let Err(e) = result {
-        panic!("{name}: {e}");
-    }
 }
 
 /// Inputs that checked (and so went through the print/read-back property).

@@ -15,46 +15,15 @@ use std::collections::BTreeMap;
 use std::fmt::Debug;
 use std::io::Cursor;
 use std::path::Path;
-use std::sync::atomic::{AtomicU64, Ordering};
 
+use fuzz_harness::fuzz;
 use geometry::Pose2;
 use proptest::prelude::*;
-use proptest::test_runner::{Config, TestRunner};
 use recordings::mcap_io::ros2::{
     self, Header, LaserScanMsg, PoseStampedMsg, TfMessage, Time, Transform, TransformStamped,
 };
 use recordings::mcap_io::{McapCompression, McapRecordingWriter, ScanTopics, WriterOptions};
 use recordings::{LaserScan, McapScanReader};
-
-fn cases(default: u32) -> u32 {
-    std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
-
-/// Runs `check` on `cases` inputs of `strategy` (shrinking on failure) and
-/// reports how many inputs were tried.
-fn fuzz<S: Strategy>(name: &str, default_cases: u32, strategy: S, check: impl Fn(S::Value))
-where
-    S::Value: Debug,
-{
-    let tried = AtomicU64::new(0);
-    let mut runner = TestRunner::new(Config {
-        cases: cases(default_cases),
-        failure_persistence: None,
-        ..Config::default()
-    });
-    let result = runner.run(&strategy, |v| {
-        tried.fetch_add(1, Ordering::Relaxed);
-        check(v);
-        Ok(())
-    });
-    eprintln!("fuzz {name}: {} inputs", tried.load(Ordering::Relaxed));
-    if let Err(e) = result {
-        panic!("{name}: {e}");
-    }
-}
 
 fn header(t: u64) -> Header {
     Header {

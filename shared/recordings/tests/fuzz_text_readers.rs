@@ -11,42 +11,12 @@
 //! Each target prints `fuzz <name>: N inputs`; `PROPTEST_CASES=N` overrides
 //! the per-target case counts for a longer run.
 
-use std::fmt::Debug;
 use std::path::Path;
-use std::sync::atomic::{AtomicU64, Ordering};
 
+use fuzz_harness::fuzz;
 use proptest::prelude::*;
-use proptest::test_runner::{Config, TestRunner};
 use recordings::segment_map::{parse_segment_map, Place, SegmentMapError, SegmentMapFormat};
 use recordings::{CarmenReader, RecordingError};
-
-fn cases(default: u32) -> u32 {
-    std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
-
-fn fuzz<S: Strategy>(name: &str, default_cases: u32, strategy: S, check: impl Fn(S::Value))
-where
-    S::Value: Debug,
-{
-    let tried = AtomicU64::new(0);
-    let mut runner = TestRunner::new(Config {
-        cases: cases(default_cases),
-        failure_persistence: None,
-        ..Config::default()
-    });
-    let result = runner.run(&strategy, |v| {
-        tried.fetch_add(1, Ordering::Relaxed);
-        check(v);
-        Ok(())
-    });
-    eprintln!("fuzz {name}: {} inputs", tried.load(Ordering::Relaxed));
-    if let Err(e) = result {
-        panic!("{name}: {e}");
-    }
-}
 
 /// Garbles `text`: replaces `len` characters at `at` with `insert`.
 fn garble(text: &str, at: usize, len: usize, insert: &str) -> String {

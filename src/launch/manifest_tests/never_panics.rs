@@ -3,17 +3,10 @@
 
 use super::common;
 
+use fuzz_harness::cases;
 use manifest::parse_manifest;
 use proptest::prelude::*;
 use std::path::Path;
-
-/// `PROPTEST_CASES=N` overrides the case count for a longer run.
-fn cases(default: u32) -> u32 {
-    std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
 
 fn check(text: &str) {
     if let Err(e) = parse_manifest(text, Path::new("fuzz.toml"), common::LINTEL) {
