@@ -23,6 +23,7 @@ pub use model::{
     RestartPolicy, DEFAULT_MAX_RESTARTS, DEFAULT_REMOTE_SLOTS, DEFAULT_RESTART_DELAY,
     DEFAULT_STOP_GRACE, MAX_REPLICAS,
 };
+pub use parse::{GRAPH_FIELDS, NODE_FIELDS, REMOTE_FIELDS};
 pub use problem::{Location, ManifestErrors, Problem, ProblemKind};
 pub use validate::{check_binaries, check_replicas, loader_variable, validate};
 

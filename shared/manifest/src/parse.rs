@@ -15,9 +15,12 @@ use std::ops::Range;
 use std::path::Path;
 use toml_edit::{ImDocument, Item, TableLike};
 
-pub(crate) const GRAPH_FIELDS: &[&str] = &["name", "stop_grace", "allow_external_binaries"];
-pub(crate) const REMOTE_FIELDS: &[&str] = &["listen", "slots", "ca", "certificate", "key"];
-pub(crate) const NODE_FIELDS: &[&str] = &[
+/// The fields a `[graph]` table may hold.
+pub const GRAPH_FIELDS: &[&str] = &["name", "stop_grace", "allow_external_binaries"];
+/// The fields a `[remote]` table may hold.
+pub const REMOTE_FIELDS: &[&str] = &["listen", "slots", "ca", "certificate", "key"];
+/// The fields a `[[node]]` table may hold.
+pub const NODE_FIELDS: &[&str] = &[
     "id",
     "service",
     "path",

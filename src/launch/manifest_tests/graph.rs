@@ -12,20 +12,23 @@ fn launch(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// The node ids in the order the launcher starts them.
+fn node_order(m: &Manifest) -> Vec<&str> {
+    m.topological_order()
+        .unwrap()
+        .iter()
+        .map(|n| n.id.as_str())
+        .collect()
+}
+
 #[test]
 fn the_default_manifest_is_the_laser_pipeline() {
     let m =
         load_manifest(&launch("default.toml"), common::LINTEL).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(m.graph.name, "default");
     assert_eq!(m.graph.stop_grace, std::time::Duration::from_secs(2));
-    let order: Vec<&str> = m
-        .topological_order()
-        .unwrap()
-        .iter()
-        .map(|n| n.id.as_str())
-        .collect();
     assert_eq!(
-        order,
+        node_order(&m),
         [
             "scan-reader",
             "segmenter",
@@ -47,14 +50,8 @@ fn the_default_manifest_is_the_laser_pipeline() {
 fn the_segments_manifest_starts_from_a_segment_map() {
     let m =
         load_manifest(&launch("segments.toml"), common::LINTEL).unwrap_or_else(|e| panic!("{e}"));
-    let order: Vec<&str> = m
-        .topological_order()
-        .unwrap()
-        .iter()
-        .map(|n| n.id.as_str())
-        .collect();
     assert_eq!(
-        order,
+        node_order(&m),
         [
             "segment-source",
             "feature-builder",

@@ -31,24 +31,16 @@ fn check(text: &str) {
 
 /// Manifest-shaped text: real keys and values, some broken, in any order.
 fn manifest_like() -> impl Strategy<Value = String> {
-    let key = prop::sample::select(vec![
-        "id",
-        "service",
-        "path",
-        "args",
-        "env",
-        "inputs",
-        "outputs",
-        "replicas",
-        "restart",
-        "max_restarts",
-        "restart_delay",
-        "critical",
-        "name",
-        "stop_grace",
-        "allow_external_binaries",
-        "bogus",
-    ]);
+    // Every field the parser knows, and one it does not.
+    let key = prop::sample::select(
+        manifest::NODE_FIELDS
+            .iter()
+            .chain(manifest::GRAPH_FIELDS)
+            .chain(manifest::REMOTE_FIELDS)
+            .chain(&["bogus"])
+            .copied()
+            .collect::<Vec<&str>>(),
+    );
     let value = prop::sample::select(vec![
         "\"a\"",
         "\"b\"",
