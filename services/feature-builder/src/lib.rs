@@ -7,9 +7,11 @@ use std::collections::BTreeMap;
 use anyhow::Result;
 use bus::{Event, Node};
 use features::FeatureParams;
+use wire::records::SegmentIdentity;
 use wire::{segment_flag, FeatureBatchHeader, FeatureRecord, Features, Segments, WireSegment};
 
-use feature_records::codec::{encode_each, record_count, SegmentInfo};
+use feature_records::codec::{encode_each, record_count};
+use feature_records::convert::segment_from_geom;
 
 /// Records per chunk: large maps travel as several samples, not one huge one.
 pub const CHUNK_RECORDS: usize = 1 << 16;
@@ -61,17 +63,18 @@ impl SegmentTable {
         self.by_id.is_empty()
     }
 
-    /// In id order, so the feature map is the same whatever the arrival order.
-    pub fn infos(&self) -> Vec<SegmentInfo> {
+    /// In id order, so the feature map is the same whatever the arrival
+    /// order; all core (a whole map).
+    pub fn identities(&self) -> Vec<SegmentIdentity> {
         self.by_id
             .values()
-            .map(|w| SegmentInfo {
+            .map(|w| SegmentIdentity {
                 id: w.id,
                 revision: w.revision,
                 truth: w.truth,
                 core: true,
-                segment: feature_records::convert::segment_of(w),
                 seen_from_left: w.flags & segment_flag::SEEN_FROM_LEFT != 0,
+                ends: [w.x1, w.y1, w.x2, w.y2],
             })
             .collect()
     }
@@ -131,16 +134,19 @@ fn send_epoch(
     table: &SegmentTable,
     params: &FeatureParams,
 ) -> Result<features::FeatureMap> {
-    let infos = table.infos();
-    let geometry: Vec<_> = infos.iter().map(|s| s.segment).collect();
-    let seen: Vec<bool> = infos.iter().map(|s| s.seen_from_left).collect();
+    let segments = table.identities();
+    let geometry: Vec<_> = segments
+        .iter()
+        .map(|s| segment_from_geom(&s.ends))
+        .collect();
+    let seen: Vec<bool> = segments.iter().map(|s| s.seen_from_left).collect();
     let t0 = std::time::Instant::now();
     let fm = features::build_features_seen(&geometry, None, &seen, params);
     node.count("features_ns", t0.elapsed().as_nanos() as u64);
     // Written record by record straight into the outgoing shared-memory
     // batches: the feature map is never staged in an intermediate buffer.
-    let mut batches = FeatureChunks::new(out, epoch, record_count(&infos, &fm));
-    encode_each(&infos, &fm, |r| batches.push(r))?;
+    let mut batches = FeatureChunks::new(out, epoch, record_count(&segments, &fm));
+    encode_each(&segments, &fm, |r| batches.push(r))?;
     batches.finish()?;
     Ok(fm)
 }

@@ -8,24 +8,13 @@ use rustc_hash::FxHashMap as HashMap;
 
 use features::{Corridor, FeatureMap, Relation, RelationKind, SegmentFeatures, WallLine};
 use geometry::{Point2, Segment, Vector2};
-use wire::records::{CorridorRecord, LineRecord, Record, RelationRecord, SegmentRecord};
+use wire::records::{
+    CorridorRecord, LineRecord, Record, RelationRecord, SegmentIdentity, SegmentRecord,
+};
 use wire::FeatureRecord;
 
-/// One segment as it travels with its features.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SegmentInfo {
-    pub id: u64,
-    pub revision: u32,
-    pub truth: u8,
-    pub core: bool,
-    pub segment: Segment,
-    /// Its laser saw it from the left of `segment.a → segment.b`
-    /// (`features::build_features_seen`).
-    pub seen_from_left: bool,
-}
-
 /// Encode a feature map over `segments` (same indices) into records.
-pub fn encode(segments: &[SegmentInfo], fm: &FeatureMap, out: &mut Vec<FeatureRecord>) {
+pub fn encode(segments: &[SegmentIdentity], fm: &FeatureMap, out: &mut Vec<FeatureRecord>) {
     out.reserve(record_count(segments, fm));
     let _ = encode_each(segments, fm, |r| {
         out.push(r);
@@ -45,43 +34,38 @@ pub fn segment_map_records(segments: &[Segment]) -> (FeatureMap, Vec<FeatureReco
 /// The records of a whole segment map with its feature map (ids = indices,
 /// no ground truth).
 pub fn records_of(segments: &[Segment], fm: &FeatureMap) -> Vec<FeatureRecord> {
-    let infos: Vec<SegmentInfo> = segments
+    let identities: Vec<SegmentIdentity> = segments
         .iter()
         .enumerate()
-        .map(|(i, s)| SegmentInfo {
+        .map(|(i, s)| SegmentIdentity {
             id: i as u64,
             revision: 0,
             truth: wire::NO_LABEL,
             core: true,
-            segment: *s,
             seen_from_left: false,
+            ends: crate::convert::geom_of(s),
         })
         .collect();
     let mut records = Vec::new();
-    encode(&infos, fm, &mut records);
+    encode(&identities, fm, &mut records);
     records
 }
 
 /// How many records [`encode`] writes for this map.
-pub fn record_count(segments: &[SegmentInfo], fm: &FeatureMap) -> usize {
+pub fn record_count(segments: &[SegmentIdentity], fm: &FeatureMap) -> usize {
     segments.len() + fm.relations.len() + fm.lines.len() + fm.corridors.len()
 }
 
 /// The records of [`encode`], one at a time, in the same order: a sender
 /// writes them straight into its outgoing (shared-memory) batches.
 pub fn encode_each<E>(
-    segments: &[SegmentInfo],
+    segments: &[SegmentIdentity],
     fm: &FeatureMap,
     mut out: impl FnMut(FeatureRecord) -> Result<(), E>,
 ) -> Result<(), E> {
     for (s, f) in segments.iter().zip(&fm.segments) {
         out(SegmentRecord {
-            id: s.id,
-            revision: s.revision,
-            truth: s.truth,
-            core: s.core,
-            seen_from_left: s.seen_from_left,
-            ends: crate::convert::geom_of(&s.segment),
+            identity: *s,
             line: f.line.map(|l| l as u64),
             length: f.length,
             orientation: f.orientation,
@@ -132,13 +116,18 @@ pub fn encode_each<E>(
 /// A feature map decoded from records: local indices, with the ids they stand for.
 #[derive(Debug, Clone)]
 pub struct Decoded {
-    pub segments: Vec<SegmentInfo>,
+    pub segments: Vec<SegmentIdentity>,
     pub features: FeatureMap,
 }
 
 impl Decoded {
+    /// The segments' geometry, in the same order: what the classifier is
+    /// given with the features (their ground truth stays here).
     pub fn geometry(&self) -> Vec<Segment> {
-        self.segments.iter().map(|s| s.segment).collect()
+        self.segments
+            .iter()
+            .map(|s| crate::convert::segment_from_geom(&s.ends))
+            .collect()
     }
 }
 
@@ -193,14 +182,7 @@ pub fn decode(records: &[FeatureRecord]) -> Decoded {
     for r in records {
         match r.typed() {
             Record::Segment(r) => {
-                segments.push(SegmentInfo {
-                    id: r.id,
-                    revision: r.revision,
-                    truth: r.truth,
-                    core: r.core,
-                    segment: crate::convert::segment_from_geom(&r.ends),
-                    seen_from_left: r.seen_from_left,
-                });
+                segments.push(r.identity);
                 feats.push((
                     r.line,
                     SegmentFeatures {
@@ -330,8 +312,8 @@ pub fn outline(records: &[FeatureRecord]) -> partition::MapOutline {
     for r in records {
         match r.typed() {
             Record::Segment(r) => {
-                ids.push(r.id);
-                midpoints.push(crate::convert::segment_from_geom(&r.ends).midpoint());
+                ids.push(r.identity.id);
+                midpoints.push(crate::convert::segment_from_geom(&r.identity.ends).midpoint());
                 on_line.push(r.line);
             }
             Record::Relation(r) if (r.kind as usize) < RelationKind::ALL.len() => {
@@ -392,22 +374,23 @@ mod tests {
         }
         segs.push(Segment::from_coords(12.0, -0.1, 12.9, -0.1));
         let fm = features::build_features(&segs, &features::FeatureParams::default());
-        let infos: Vec<SegmentInfo> = segs
+        let identities: Vec<SegmentIdentity> = segs
             .iter()
             .enumerate()
-            .map(|(i, s)| SegmentInfo {
+            .map(|(i, s)| SegmentIdentity {
                 id: 100 + i as u64,
                 revision: 0,
                 truth: 1,
                 core: true,
-                segment: *s,
                 seen_from_left: i % 2 == 0,
+                ends: crate::convert::geom_of(s),
             })
             .collect();
         let mut recs = Vec::new();
-        encode(&infos, &fm, &mut recs);
+        encode(&identities, &fm, &mut recs);
         let d = decode(&recs);
-        assert_eq!(d.segments, infos);
+        assert_eq!(d.segments, identities);
+        assert_eq!(d.geometry(), segs);
         assert_eq!(d.features.relations, fm.relations);
         assert_eq!(d.features.lines.len(), fm.lines.len());
         for (a, b) in d.features.lines.iter().zip(&fm.lines) {

@@ -313,7 +313,7 @@ pub fn partition_labels(
             confidence: c.confidence[i] as f32,
             depth_inside: if s.core { 1.0 } else { 0.0 },
             revision: s.revision,
-            geom: feature_records::convert::geom_of(&s.segment),
+            geom: s.ends,
         })
         .collect()
 }

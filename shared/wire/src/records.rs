@@ -2,7 +2,9 @@
 //! [`RelationRecord`], [`LineRecord`], [`CorridorRecord`]), each written to
 //! and read from the one flat [`FeatureRecord`] layout a batch is a slice
 //! of. Which slot holds what is said here once; nothing else reads a
-//! record's `values` by position.
+//! record's `values` by position. A segment record carries its
+//! [`SegmentIdentity`], the one form of "which segment, where" that the
+//! feature builder, the decoder and the map workers share.
 
 use crate::{record_flag, record_tag, FeatureRecord, NO_LABEL};
 
@@ -50,20 +52,33 @@ fn unless_nan(v: f64) -> Option<f64> {
     (!v.is_nan()).then_some(v)
 }
 
-/// A segment with its geometry and scalar features.
+/// Which segment a record is, where it lies and what travels with it past
+/// the classifier: its id and revision, its ground truth, whether it is in
+/// the core of a corridor partition, the side its laser saw, its end
+/// points. The feature builder writes it into every [`SegmentRecord`],
+/// `feature_records::decode` gives it back for each segment, and a map
+/// worker copies it into its labels; the classifier itself is given the
+/// geometry and the features only, never `truth`.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SegmentRecord {
+pub struct SegmentIdentity {
     pub id: u64,
     pub revision: u32,
     /// Ground-truth label (`geometry::Label as u8`) or [`NO_LABEL`].
     pub truth: u8,
     /// In a corridor partition: the segment is in its core (the worker's
-    /// answer for it counts); otherwise it is halo context.
+    /// answer for it counts); otherwise it is halo context. A whole map's
+    /// segments are all core.
     pub core: bool,
     /// Its laser saw it from the left of `ends` in their order.
     pub seen_from_left: bool,
     /// End points: x1, y1, x2, y2.
     pub ends: [f64; 4],
+}
+
+/// A segment with its geometry and scalar features.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SegmentRecord {
+    pub identity: SegmentIdentity,
     /// The id of its wall line.
     pub line: Option<u64>,
     pub length: f64,
@@ -132,12 +147,14 @@ impl FeatureRecord {
             record_tag::SEGMENT => {
                 use segment_slot as s;
                 Record::Segment(SegmentRecord {
-                    id: self.a,
-                    revision: self.revision,
-                    truth: u8::try_from(self.kind).unwrap_or(NO_LABEL),
-                    core: self.flags & record_flag::CORE != 0,
-                    seen_from_left: self.flags & record_flag::SEEN_FROM_LEFT != 0,
-                    ends: self.geom,
+                    identity: SegmentIdentity {
+                        id: self.a,
+                        revision: self.revision,
+                        truth: u8::try_from(self.kind).unwrap_or(NO_LABEL),
+                        core: self.flags & record_flag::CORE != 0,
+                        seen_from_left: self.flags & record_flag::SEEN_FROM_LEFT != 0,
+                        ends: self.geom,
+                    },
                     line: (self.b != NONE).then_some(self.b),
                     length: v[s::LENGTH],
                     orientation: v[s::ORIENTATION],
@@ -207,19 +224,20 @@ impl From<SegmentRecord> for FeatureRecord {
         values[s::NEIGHBOURS] = r.neighbours as f64;
         values[s::LINE_POSITION] = nan_or(r.line_position.map(|p| p as f64));
         values[s::RUN_LENGTH] = r.run_length;
+        let id = r.identity;
         FeatureRecord {
             tag: record_tag::SEGMENT,
-            kind: r.truth as u32,
-            flags: if r.core { record_flag::CORE } else { 0 }
-                | if r.seen_from_left {
+            kind: id.truth as u32,
+            flags: if id.core { record_flag::CORE } else { 0 }
+                | if id.seen_from_left {
                     record_flag::SEEN_FROM_LEFT
                 } else {
                     0
                 },
-            revision: r.revision,
-            a: r.id,
+            revision: id.revision,
+            a: id.id,
             b: r.line.unwrap_or(NONE),
-            geom: r.ends,
+            geom: id.ends,
             values,
         }
     }
@@ -280,12 +298,14 @@ mod tests {
     #[test]
     fn every_record_type_round_trips_through_the_flat_layout() {
         let segment = SegmentRecord {
-            id: 7,
-            revision: 3,
-            truth: 1,
-            core: true,
-            seen_from_left: true,
-            ends: [0.0, 1.0, 2.0, 3.0],
+            identity: SegmentIdentity {
+                id: 7,
+                revision: 3,
+                truth: 1,
+                core: true,
+                seen_from_left: true,
+                ends: [0.0, 1.0, 2.0, 3.0],
+            },
             line: Some(4),
             length: 2.5,
             orientation: 0.3,
@@ -299,10 +319,13 @@ mod tests {
             run_length: 2.5,
         };
         let halo = SegmentRecord {
-            core: false,
-            seen_from_left: false,
+            identity: SegmentIdentity {
+                core: false,
+                seen_from_left: false,
+                truth: NO_LABEL,
+                ..segment.identity
+            },
             line: None,
-            truth: NO_LABEL,
             line_position: None,
             depth: Some(-0.2),
             ..segment
