@@ -258,8 +258,8 @@ fn ground(
     Ok(ExitCode::SUCCESS)
 }
 
-/// One UAI network (and evidence) per partition of the map, each grounded
-/// over the partition's core and halo with the features the map workers get
+/// One UAI network (and evidence) per corridor partition of the map, each
+/// grounded over its core and halo with the features the map workers get
 /// (the wire encoding of the partitioner, decoded as a worker decodes it).
 fn ground_partitions(
     model: &Path,

@@ -98,6 +98,9 @@ pub struct LabelledSegment {
     pub y2: f64,
     pub label: Label,
     pub confidence: f64,
+    /// The corridor partition whose answer it got (the partitioner names
+    /// each by a hash of its records): the field `partition` of
+    /// labels.json and labels.csv.
     pub partition: u64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub truth: Option<Label>,

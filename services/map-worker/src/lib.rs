@@ -1,6 +1,6 @@
-//! `map-worker`: partitions in, labels out. Grounds the CRALC model over the
-//! partition's core and halo and labels them all at once by MAP inference;
-//! only the core's labels count, the halo is context.
+//! `map-worker`: corridor partitions in, labels out. Grounds the CRALC model
+//! over a corridor partition's core and halo and labels them all at once by
+//! MAP inference; only the core's labels count, the halo is context.
 
 use stage::{port, Channels, PayloadType, ServiceInfo};
 use std::path::PathBuf;

@@ -33,7 +33,9 @@ pub const LINE_SORT: &str = "Line";
 /// The observed pair concept asserted on every pair individual: the pair
 /// exists because the feature builder related its two segments.
 pub const RELATED: &str = "Related";
-/// The partition of segment types, with members named as [`Label`]s capitalised.
+/// The CRALC concept partition of segment types (disjoint, exhaustive
+/// member concepts), with members named as [`Label`]s capitalised; not a
+/// corridor partition of the map (`partition::CorridorPartition`).
 pub const TYPE_PARTITION: &str = "SegType";
 
 /// The member concept of a label (`Door`, `Wall`, `Other`).
@@ -60,7 +62,7 @@ pub fn segment_map_abox(segments: &[Segment], features: &FeatureMap) -> ABox {
 
 /// [`segment_map_abox`] restricted to what `onto` reads, built directly:
 /// equal to `segment_map_abox(..).restricted_to(onto)`, without making the
-/// facts the model ignores (a map worker grounds one per partition).
+/// facts the model ignores (a map worker grounds one per corridor partition).
 pub fn segment_map_abox_for(onto: &Ontology, segments: &[Segment], features: &FeatureMap) -> ABox {
     build_abox(segments, features, Some(&ModelReads::of(onto)))
 }

@@ -1,6 +1,7 @@
 //! Collective classification of one segment map (a whole map or one
-//! partition): ground the CRALC model over the map's ABox, solve MAP, read
-//! the labels back.
+//! corridor partition): ground the CRALC model over the map's ABox, solve
+//! MAP, read the labels back as members of its `SegType` partition (the
+//! CRALC concept partition of segment types, [`abox::TYPE_PARTITION`]).
 
 use anyhow::{Context, Result};
 use cralc::Ontology;
@@ -242,9 +243,10 @@ pub fn classify_with(
     })
 }
 
-/// One partition as a map worker answers it: its records decoded, the
-/// model grounded over them and solved, and the labels batch to send back
-/// (the header carries the partition, its revision and the solve's figures).
+/// One corridor partition as a map worker answers it: its records decoded,
+/// the model grounded over them and solved, and the labels batch to send
+/// back (the header carries the corridor partition's name, its revision
+/// and the solve's figures).
 pub fn label_partition(
     onto: &Ontology,
     opts: &SolveOptions,
@@ -281,7 +283,7 @@ pub fn label_partition(
     Ok((out, labels, counts))
 }
 
-/// What a worker counts of a partition it labelled.
+/// What a worker counts of a corridor partition it labelled.
 #[derive(Debug, Clone, Copy)]
 pub struct PartitionCounts {
     pub core_segments: u64,
@@ -289,7 +291,7 @@ pub struct PartitionCounts {
     pub segments: usize,
 }
 
-/// The wire labels of one classified partition: every core and halo segment,
+/// The wire labels of one classified corridor partition: every core and halo segment,
 /// the halo flagged so the aggregator prefers a core answer.
 pub fn partition_labels(
     decoded: &feature_records::Decoded,

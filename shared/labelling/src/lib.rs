@@ -3,7 +3,7 @@
 //! use it; of the services, only the map worker (which classifies) and the
 //! aggregator (which scores against ground truth) do.
 //!
-//! * [`classify`]: ground a model over a map (or one partition's records)
+//! * [`classify`]: ground a model over a map (or one corridor partition's records)
 //!   and label it by MAP inference;
 //! * [`selection`]: learning on labelled maps, and choosing a template's
 //!   assessments by inner cross-validation;
@@ -11,8 +11,8 @@
 //!   related at all (the rows of the pair concept `Related`);
 //! * [`levels`]: `Length` level boundaries cut at the training maps' doors;
 //! * [`metrics`]: confusion matrices, accuracy, F1;
-//! * [`stitch_check`]: labels stitched from partitions against one whole
-//!   solve (the benchmark of partitioning);
+//! * [`stitch_check`]: labels stitched from corridor partitions against one
+//!   whole solve (the benchmark of partitioning);
 //!
 //! * [`bootstrap`]: 95 % intervals of accuracies over segments (per map,
 //!   pooled, the mean of maps, the worst map, and paired differences

@@ -3,7 +3,7 @@
 //! cross-validation on the training maps only.
 //!
 //! A template's *blocks* are its assessed concepts other than the label
-//! partition: all rows of `P(Length | …)` form the block `Length`, all rows
+//! partition (the CRALC concept partition `SegType`): all rows of `P(Length | …)` form the block `Length`, all rows
 //! of `P(Aligned | …)` the block `Aligned`. Dropping a block leaves its
 //! concept observed but unmodelled (uniform), which is the same model as the
 //! template without those lines. With four small maps, a feature that fits
@@ -192,7 +192,8 @@ impl LabelledMap {
 /// The options `lintel train` and `lintel eval` learn with: maximum
 /// likelihood with a Dirichlet prior `alpha`, or the imprecise Dirichlet
 /// model with `imprecise_s`; `auto` bins cut at `SegType` class boundaries
-/// when `class_bins` and the template has the partition (else quantiles).
+/// when `class_bins` and the template has the `SegType` concept partition
+/// (else quantiles).
 pub fn learn_options(
     template: &Ontology,
     imprecise_s: Option<f64>,
@@ -285,7 +286,7 @@ pub fn classify_partitioned(model: &Ontology, map: &LabelledMap) -> anyhow::Resu
     Ok(classify_partitioned_with(model, map, &SolveOptions::default())?.labels)
 }
 
-/// One partition of a [`classify_partitioned_with`] run.
+/// One corridor partition of a [`classify_partitioned_with`] run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PartitionOutcome {
     pub id: usize,
@@ -300,7 +301,7 @@ pub struct PartitionOutcome {
 }
 
 /// The stitched labels of a partitioned classification, and how each
-/// partition was solved.
+/// corridor partition was solved.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PartitionedClassification {
     /// One label per segment of the map.
@@ -309,7 +310,7 @@ pub struct PartitionedClassification {
 }
 
 impl PartitionedClassification {
-    /// Partitions solved by `method` (0 exact, 1 approximate, 2 credal).
+    /// Corridor partitions solved by `method` (0 exact, 1 approximate, 2 credal).
     pub fn solved_by(&self, method: u32) -> usize {
         self.partitions
             .iter()
@@ -319,8 +320,8 @@ impl PartitionedClassification {
 }
 
 /// [`classify_partitioned`] with the solver options `opts` (exact,
-/// approximate or auto MAP, the width limit), keeping each partition's
-/// outcome.
+/// approximate or auto MAP, the width limit), keeping each corridor
+/// partition's outcome.
 pub fn classify_partitioned_with(
     model: &Ontology,
     map: &LabelledMap,

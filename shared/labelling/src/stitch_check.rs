@@ -1,4 +1,4 @@
-//! How much partitioning costs: the stitched labels of the partitioned
+//! How much partitioning costs: the stitched labels of the corridor-partitioned
 //! pipeline (the partitioner's plan and records, the map worker's
 //! classification, the aggregator's stitching rule — the same functions the
 //! services run) against one unpartitioned MAP solve of the whole map.

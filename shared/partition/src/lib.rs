@@ -1,10 +1,14 @@
-//! Corridor partitions of a segment map, so that MAP workers can classify a
-//! large map in parallel.
+//! Corridor partitions of a segment map ([`CorridorPartition`]), so that MAP
+//! workers can classify a large map in parallel. A corridor partition is a
+//! unit of work: a piece of the map. It has nothing to do with a CRALC
+//! `partition` statement (disjoint, exhaustive concepts such as
+//! `partition SegType : Segment = {Door, Wall, Other}`).
 //!
-//! A partition's **core** is a set of segments it answers for: every segment
-//! is in exactly one core. Its **halo** is the segments just outside — one
-//! relation hop from the core — given to the worker as context, so a segment
-//! at a boundary is classified with its neighbours on both sides.
+//! A corridor partition's **core** is a set of segments it answers for:
+//! every segment is in exactly one core. Its **halo** is the segments just
+//! outside — one relation hop from the core — given to the worker as
+//! context, so a segment at a boundary is classified with its neighbours on
+//! both sides.
 //!
 //! Cores follow the structure of the building: the segments of the two wall
 //! lines of a corridor (and those lying between them) form one group; rooms
@@ -35,17 +39,21 @@ impl Default for PartitionParams {
     }
 }
 
+/// One corridor partition of a plan: a piece of the map one map worker
+/// classifies alone (its core, with its halo as context).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Partition {
+pub struct CorridorPartition {
+    /// Its place in the plan (ordered by the smallest segment of each core).
     pub id: usize,
     /// Indices into the segment slice, ascending.
     pub core: Vec<usize>,
     /// Indices of the context segments, ascending, disjoint from `core`.
     pub halo: Vec<usize>,
-    /// What the partition is made of.
+    /// What the corridor partition is made of.
     pub kind: PartitionKind,
 }
 
+/// What a [`CorridorPartition`] is made of.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum PartitionKind {
     /// (A chunk of) a corridor: its two wall lines and what lies between.
@@ -54,13 +62,14 @@ pub enum PartitionKind {
     Region,
 }
 
+/// The corridor partitions of one map: every segment in exactly one core.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct PartitionPlan {
-    pub partitions: Vec<Partition>,
+    pub partitions: Vec<CorridorPartition>,
 }
 
 impl PartitionPlan {
-    /// Which partition's core holds each segment.
+    /// Which corridor partition's core holds each segment.
     pub fn owner(&self, segments: usize) -> Vec<usize> {
         let mut owner = vec![usize::MAX; segments];
         for p in &self.partitions {
@@ -115,7 +124,7 @@ impl MapOutline {
     }
 }
 
-/// Plan the partitions of a map.
+/// Plan the corridor partitions of a map.
 pub fn plan_partitions(
     features: &FeatureMap,
     segments: &[Segment],
@@ -124,7 +133,7 @@ pub fn plan_partitions(
     plan_outline(&MapOutline::of(features, segments), params)
 }
 
-/// Plan the partitions of a map's outline.
+/// Plan the corridor partitions of a map's outline.
 pub fn plan_outline(outline: &MapOutline, params: &PartitionParams) -> PartitionPlan {
     let midpoints = &outline.midpoints;
     let n = midpoints.len();
@@ -179,7 +188,7 @@ pub fn plan_outline(outline: &MapOutline, params: &PartitionParams) -> Partition
         for chunk in cut(&members, &adjacency, max, params.cut_window) {
             let mut core = chunk.to_vec();
             core.sort_unstable();
-            partitions.push(Partition {
+            partitions.push(CorridorPartition {
                 id: 0,
                 core,
                 halo: Vec::new(),
