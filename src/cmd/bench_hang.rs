@@ -67,13 +67,7 @@ fn counter(stats: &[bus::NodeStats], node: &str, name: &str) -> u64 {
 pub fn run_hang(a: HangArgs) -> anyhow::Result<ExitCode> {
     let exe = std::env::current_exe().context("locating the lintel executable")?;
     let tmp = super::bench::tempdir()?;
-    let maps_dir = a
-        .campus
-        .maps_dir
-        .clone()
-        .unwrap_or_else(|| tmp.join("maps"));
-    std::fs::create_dir_all(&maps_dir)
-        .with_context(|| format!("creating {}", maps_dir.display()))?;
+    let maps_dir = a.campus.maps_dir_in(&tmp)?;
     let map = super::bench::simulated_campus(&exe, &maps_dir, a.segments)?;
     let command = |out: &Path| {
         let mut cmd = Command::new(&exe);

@@ -1,7 +1,7 @@
 //! `lintel bench scale`: end-to-end classification of simulated campuses
 //! of growing size, by 1 and 2 workers.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode, Stdio};
 use std::time::Instant;
 
@@ -35,6 +35,16 @@ pub struct CampusArgs {
     pub markdown: Option<PathBuf>,
 }
 
+impl CampusArgs {
+    /// The directory of the campus maps (`--maps-dir`, else one under
+    /// `tmp`), created if it is not there.
+    pub fn maps_dir_in(&self, tmp: &Path) -> anyhow::Result<PathBuf> {
+        let dir = self.maps_dir.clone().unwrap_or_else(|| tmp.join("maps"));
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        Ok(dir)
+    }
+}
+
 struct ScaleRow {
     segments: usize,
     workers: usize,
@@ -50,13 +60,7 @@ struct ScaleRow {
 pub fn run_scale(a: ScaleArgs) -> anyhow::Result<ExitCode> {
     let exe = std::env::current_exe().context("locating the lintel executable")?;
     let tmp = super::bench::tempdir()?;
-    let maps_dir = a
-        .campus
-        .maps_dir
-        .clone()
-        .unwrap_or_else(|| tmp.join("maps"));
-    std::fs::create_dir_all(&maps_dir)
-        .with_context(|| format!("creating {}", maps_dir.display()))?;
+    let maps_dir = a.campus.maps_dir_in(&tmp)?;
     let mut rows = Vec::new();
     let load_before = super::bench::load_average();
     for &target in &a.segments {

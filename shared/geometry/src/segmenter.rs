@@ -270,39 +270,18 @@ mod tests {
         let mut s = Segmenter::new(SegmenterParams::default());
         let ranges = [f32::NAN; 10];
         let good = [2.0f32; 90];
-        s.process(
-            0,
-            &ScanRef {
-                ranges: &ranges,
-                angle_min: 0.0,
-                angle_increment: 0.01,
-                range_min: 0.0,
-                range_max: 80.0,
-                pose: Pose2::default(),
-            },
-        );
-        s.process(
-            1,
-            &ScanRef {
-                ranges: &good,
-                angle_min: 0.0,
-                angle_increment: 0.01,
-                range_min: 0.0,
-                range_max: 80.0,
-                pose: Pose2::new(f64::NAN, 0.0, 0.0),
-            },
-        );
-        s.process(
-            2,
-            &ScanRef {
-                ranges: &good,
-                angle_min: 0.0,
-                angle_increment: 0.01,
-                range_min: 0.0,
-                range_max: 80.0,
-                pose: Pose2::new(5.0, 0.0, 0.0),
-            },
-        );
+        // one scan of `ranges` from `pose`, a beam every 0.01 rad
+        let scan = |ranges, pose| ScanRef {
+            ranges,
+            angle_min: 0.0,
+            angle_increment: 0.01,
+            range_min: 0.0,
+            range_max: 80.0,
+            pose,
+        };
+        s.process(0, &scan(&ranges, Pose2::default()));
+        s.process(1, &scan(&good, Pose2::new(f64::NAN, 0.0, 0.0)));
+        s.process(2, &scan(&good, Pose2::new(5.0, 0.0, 0.0)));
         let st = s.stats();
         assert_eq!(
             (

@@ -35,6 +35,19 @@ struct Pot {
     lam: Vec<usize>,
 }
 
+/// Step `counter`, the values of a factor's `vars` (last fastest), to the
+/// next joint assignment, in the order the factor's values are stored.
+#[inline]
+fn next_assignment(counter: &mut [usize], vars: &[usize], cards: &[usize]) {
+    for j in (0..counter.len()).rev() {
+        counter[j] += 1;
+        if counter[j] < cards[vars[j]] {
+            return;
+        }
+        counter[j] = 0;
+    }
+}
+
 fn finite(x: f64) -> f64 {
     if x == f64::NEG_INFINITY {
         -BIG
@@ -175,15 +188,7 @@ pub(crate) fn solve_approx(p: &Problem, max_iterations: usize, tolerance: f64) -
                         *slot = t;
                     }
                 }
-                let mut j = k;
-                while j > 0 {
-                    j -= 1;
-                    counter[j] += 1;
-                    if counter[j] < cards[f.vars[j]] {
-                        break;
-                    }
-                    counter[j] = 0;
-                }
+                next_assignment(&mut counter, &f.vars, cards);
             }
             let inv = 1.0 / k as f64;
             for (j, &v) in f.vars.iter().enumerate() {
@@ -214,15 +219,7 @@ pub(crate) fn solve_approx(p: &Problem, max_iterations: usize, tolerance: f64) -
                     t -= lambda[f.lam[j] + counter[j]];
                 }
                 mx = mx.max(t);
-                let mut j = k;
-                while j > 0 {
-                    j -= 1;
-                    counter[j] += 1;
-                    if counter[j] < cards[f.vars[j]] {
-                        break;
-                    }
-                    counter[j] = 0;
-                }
+                next_assignment(&mut counter, &f.vars, cards);
             }
             dual += mx;
         }

@@ -169,16 +169,26 @@ mod tests {
     use super::*;
     use geometry::Segment;
 
-    const TEMPLATE: &str = "sort Segment, Pair\n\
-        partition SegType : Segment = {Door, Wall, Other}\n\
-        observed concept Related : Pair\n\
-        observed functional role first : Pair -> Segment\n\
-        observed functional role second : Pair -> Segment\n\
-        P(SegType) = ?\n\
-        P(Related | some first.Door and some second.Door) = ?\n\
-        P(Related | some first.Door and some second.Wall) = ?\n\
+    /// The sorts, the `SegType` partition, the pair's roles and the first
+    /// two rows every test model here starts with.
+    macro_rules! head {
+        () => {
+            "sort Segment, Pair\n\
+            partition SegType : Segment = {Door, Wall, Other}\n\
+            observed concept Related : Pair\n\
+            observed functional role first : Pair -> Segment\n\
+            observed functional role second : Pair -> Segment\n\
+            P(SegType) = ?\n\
+            P(Related | some first.Door and some second.Door) = ?\n"
+        };
+    }
+
+    const TEMPLATE: &str = concat!(
+        head!(),
+        "P(Related | some first.Door and some second.Wall) = ?\n\
         P(Related | some first.Wall and some second.Door) = ?\n\
-        P(Related | some first.Wall and some second.Wall) = ?\n";
+        P(Related | some first.Wall and some second.Wall) = ?\n"
+    );
 
     /// Walls along a line with a door in every gap: doors touch walls, never doors.
     fn corridor() -> LabelledMap {
@@ -240,14 +250,7 @@ mod tests {
     #[test]
     fn a_row_of_another_shape_is_an_error_naming_it() {
         let map = corridor();
-        let src = "sort Segment, Pair\n\
-            partition SegType : Segment = {Door, Wall, Other}\n\
-            observed concept Related : Pair\n\
-            observed functional role first : Pair -> Segment\n\
-            observed functional role second : Pair -> Segment\n\
-            P(SegType) = ?\n\
-            P(Related | some first.Door and some second.Door) = ?\n\
-            P(Related) = ?\n";
+        let src = concat!(head!(), "P(Related) = ?\n");
         let mut model = cralc::parse_ontology(src, "t.cralc").unwrap();
         let e = learn_pair_existence(&mut model, &[&map]).unwrap_err();
         assert_eq!(

@@ -287,6 +287,29 @@ struct RawRecord {
 }
 
 impl RawRecord {
+    /// A record of a text format, its id at line and column `id_at`.
+    fn from_text(
+        id: &str,
+        coords: [f64; 4],
+        label: Option<Label>,
+        group: Option<String>,
+        (line, column): (usize, usize),
+        columns: [(usize, usize); 4],
+    ) -> RawRecord {
+        let [x1, y1, x2, y2] = coords;
+        RawRecord {
+            id: id.to_string(),
+            x1,
+            y1,
+            x2,
+            y2,
+            label,
+            group,
+            place: Place::Line { line, column },
+            columns,
+        }
+    }
+
     fn place_of(&self, field: &str) -> Place {
         let k = ["x1", "y1", "x2", "y2"]
             .iter()
@@ -460,20 +483,14 @@ fn parse_map_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
                 column: label_col,
             },
         )?;
-        out.push(RawRecord {
-            id: id.to_string(),
-            x1: coords[0],
-            y1: coords[1],
-            x2: coords[2],
-            y2: coords[3],
+        out.push(RawRecord::from_text(
+            id,
+            coords,
             label,
-            group: group_of_id(id),
-            place: Place::Line {
-                line: line_no,
-                column: id_col,
-            },
+            group_of_id(id),
+            (line_no, id_col),
             columns,
-        });
+        ));
     }
     Ok(out)
 }
@@ -699,20 +716,14 @@ fn parse_csv_text(text: &str) -> Result<Vec<RawRecord>, LineError> {
         let group = field(6)
             .map(|(t, _)| t.trim().to_string())
             .filter(|g| !g.is_empty());
-        out.push(RawRecord {
-            id: id.to_string(),
-            x1: coords[0],
-            y1: coords[1],
-            x2: coords[2],
-            y2: coords[3],
+        out.push(RawRecord::from_text(
+            id,
+            coords,
             label,
             group,
-            place: Place::Line {
-                line: id_line,
-                column: id_col,
-            },
+            (id_line, id_col),
             columns,
-        });
+        ));
     }
     if header.is_none() {
         return Err((

@@ -171,17 +171,24 @@ fn corridors_are_1_5_to_3_m_wide_and_the_drive_covers_every_corridor() {
     }
 }
 
-#[test]
-fn ray_at_a_wall_reads_its_analytic_distance() {
-    // a straight corridor: from its centre, the beam straight left hits the
-    // wall half a corridor width away; check against the geometry
+/// A straight corridor with no rooms and no clutter (seed 5): the building,
+/// the corridor's width and the middle of its centre line.
+fn empty_straight_corridor() -> (sim::Building, f64, Point2<f64>) {
     let mut p = BuildingParams::new(Layout::Straight);
     p.clutter_per_10m = 0.0;
     p.room_share = 0.0;
     let b = generate_building(&p, 5).unwrap();
-    let caster = RayCaster::new(&b.primitives);
     let w = b.corridors[0].width;
     let mid = Segment::new(b.nodes[b.corridors[0].a], b.nodes[b.corridors[0].b]).midpoint();
+    (b, w, mid)
+}
+
+#[test]
+fn ray_at_a_wall_reads_its_analytic_distance() {
+    // a straight corridor: from its centre, the beam straight left hits the
+    // wall half a corridor width away; check against the geometry
+    let (b, w, mid) = empty_straight_corridor();
+    let caster = RayCaster::new(&b.primitives);
     for (dir, expected) in [
         (Vector2::new(0.0, 1.0), w / 2.0),
         (Vector2::new(0.0, -1.0), w / 2.0),
@@ -205,13 +212,8 @@ fn ray_at_a_wall_reads_its_analytic_distance() {
 
 #[test]
 fn laser_reads_noise_free_distances_and_max_range_when_nothing_is_hit() {
-    let mut p = BuildingParams::new(Layout::Straight);
-    p.clutter_per_10m = 0.0;
-    p.room_share = 0.0;
-    let b = generate_building(&p, 5).unwrap();
+    let (b, w, mid) = empty_straight_corridor();
     let caster = RayCaster::new(&b.primitives);
-    let w = b.corridors[0].width;
-    let mid = Segment::new(b.nodes[b.corridors[0].a], b.nodes[b.corridors[0].b]).midpoint();
     let lp = LaserParams {
         beams: 181,
         fov_deg: 180.0,
