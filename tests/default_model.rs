@@ -50,3 +50,51 @@ fn the_default_model_is_complete_and_says_how_it_was_made() {
         "{made_by}"
     );
 }
+
+/// A corridor 2 m wide whose two walls hold doors of every width in
+/// `widths`, each `depth` behind its wall between 3 m wall pieces.
+fn corridor_of_doors(widths: &[f64], depth: f64) -> labelling::selection::LabelledMap {
+    use geometry::{Label, Segment};
+    let (mut segments, mut labels) = (Vec::new(), Vec::new());
+    for (y, away) in [(0.0, -1.0), (2.0, 1.0)] {
+        let mut x = 0.0;
+        for &w in widths {
+            segments.push(Segment::from_coords(x, y, x + 3.0, y));
+            labels.push(Some(Label::Wall));
+            x += 3.0;
+            let d = y + away * depth;
+            segments.push(Segment::from_coords(x + 0.05, d, x + 0.05 + w, d));
+            labels.push(Some(Label::Door));
+            x += w + 0.1;
+        }
+        segments.push(Segment::from_coords(x, y, x + 3.0, y));
+        labels.push(Some(Label::Wall));
+    }
+    labelling::selection::LabelledMap::new("doors".into(), segments, labels, None)
+}
+
+/// Issue 18: a door a little narrower or wider than any the model was
+/// trained on (radish-rm's are 0.77–1.34 m, one 0.51 m; the simulator's
+/// 0.7–1.2 m) is still a door, and so is one in a thinner or thicker wall.
+#[test]
+fn doors_narrower_and_wider_than_any_trained_one_are_still_doors() {
+    let model = cralc::parse_ontology(&model_text(), "default.cralc").unwrap();
+    let widths = [0.5, 0.6, 0.7, 0.9, 1.2, 1.4, 1.6, 1.8];
+    for depth in [0.05, 0.09, 0.2] {
+        let map = corridor_of_doors(&widths, depth);
+        let (confusion, c) = labelling::selection::score_on(&model, &map, false).unwrap();
+        let wrong: Vec<String> = map
+            .labels
+            .iter()
+            .zip(&c.labels)
+            .zip(&map.segments)
+            .filter(|((truth, got), _)| truth.as_ref() != Some(*got))
+            .map(|((truth, got), s)| format!("{truth:?} {:.2} m read as {got:?}", s.length()))
+            .collect();
+        assert_eq!(
+            confusion.correct(),
+            confusion.total(),
+            "doors {depth} m deep: {wrong:?}"
+        );
+    }
+}
