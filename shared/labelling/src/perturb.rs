@@ -429,6 +429,8 @@ mod tests {
             (0.25, -0.25, 1e-6),
             (0.15, -0.15, 1e-6),
             (0.05, -0.05, 0.015),
+            // flush with the wall: inside its surface's band
+            (0.0, 0.0, 0.015),
         ] {
             let m = Perturbation::Recess(r).apply(&s, &l, None, &[], 0);
             assert_eq!(m.labels, l);
