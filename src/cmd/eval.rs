@@ -86,7 +86,7 @@ pub struct Args {
     /// changes (transfer tests): `scale:F` (coordinates times F), `split`
     /// (every segment in two), `merge` (neighbouring collinear segments
     /// joined), `noise:SD` (end points moved by a Gaussian of SD metres),
-    /// `recess:D` (every door on a wall line moved across it to depth D m).
+    /// `recess:D` (every door on a wall line moved across it to depth D m; 0 is flush with the wall).
     #[arg(long, num_args = 1..)]
     transfer: Vec<labelling::Perturbation>,
     /// Learn from and classify every segment as it is. By default, touching

@@ -62,13 +62,19 @@ impl FromStr for Perturbation {
             Some((n, a)) => (n, Some(a)),
             None => (s, None),
         };
-        let number = |what: &str| -> Result<f64, String> {
+        // A factor or a noise must be positive; a recess may be 0 (a door
+        // flush with its wall).
+        let number = |what: &str, zero_too: bool| -> Result<f64, String> {
             let a = arg.ok_or_else(|| format!("`{name}` needs a value: `{name}:{what}`"))?;
             let v: f64 = a
                 .parse()
                 .map_err(|_| format!("`{s}`: `{a}` is not a number"))?;
-            if v.is_finite() && v > 0.0 {
+            if v.is_finite() && (v > 0.0 || (zero_too && v == 0.0)) {
                 Ok(v)
+            } else if zero_too {
+                Err(format!(
+                    "`{s}`: the value must be a number of metres, 0 or more"
+                ))
             } else {
                 Err(format!("`{s}`: the value must be a positive number"))
             }
@@ -78,9 +84,9 @@ impl FromStr for Perturbation {
             None => Ok(p),
         };
         match name {
-            "scale" => Ok(Perturbation::Scale(number("FACTOR")?)),
-            "noise" => Ok(Perturbation::Noise(number("METRES")?)),
-            "recess" => Ok(Perturbation::Recess(number("METRES")?)),
+            "scale" => Ok(Perturbation::Scale(number("FACTOR", false)?)),
+            "noise" => Ok(Perturbation::Noise(number("METRES", false)?)),
+            "recess" => Ok(Perturbation::Recess(number("METRES", true)?)),
             "split" => bare(Perturbation::Split),
             "merge" => bare(Perturbation::Merge),
             _ => Err(format!(
@@ -386,11 +392,27 @@ mod tests {
 
     #[test]
     fn changes_parse_and_print() {
-        for s in ["scale:0.8", "split", "merge", "noise:0.03", "recess:0.25"] {
+        for s in [
+            "scale:0.8",
+            "split",
+            "merge",
+            "noise:0.03",
+            "recess:0.25",
+            "recess:0",
+        ] {
             assert_eq!(s.parse::<Perturbation>().unwrap().to_string(), s);
         }
         for bad in [
-            "scale", "scale:0", "scale:x", "split:2", "rotate:1", "noise:-1", "recess",
+            "scale",
+            "scale:0",
+            "scale:x",
+            "split:2",
+            "rotate:1",
+            "noise:-1",
+            "noise:0",
+            "recess",
+            "recess:-0.1",
+            "recess:inf",
         ] {
             assert!(bad.parse::<Perturbation>().is_err(), "{bad}");
         }
