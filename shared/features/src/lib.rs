@@ -69,6 +69,13 @@ pub struct FeatureParams {
     /// surface, so that the wall itself reads as recessed. 0: every wall
     /// segment near the point shapes the fit.
     pub wall_surface_band: f64,
+    /// How the surface's offset is voted: by the length each wall segment
+    /// has *inside* the window (true), or by the whole length of the wall
+    /// segments whose midpoints lie in it (false, before session 21). With
+    /// midpoints, a long wall just past the window's end has no vote, and
+    /// where doors are wide and close together their recessed offset can
+    /// outvote the wall they are set in, which then reads as proud of them.
+    pub wall_surface_vote_by_overlap: bool,
     /// `SingleAligned`: angle to its line at most this.
     pub single_aligned_max_angle: f64,
     /// `SharpTurn`: has a neighbour and its angle to its line is at least this.
@@ -99,6 +106,7 @@ impl Default for FeatureParams {
             depth_window: 5.0,
             wall_min_length: 0.3,
             wall_surface_band: 0.05,
+            wall_surface_vote_by_overlap: true,
             single_aligned_max_angle: 0.15,
             sharp_turn_min_angle: 1.2,
             corridor_min_width: 0.8,
@@ -1118,8 +1126,14 @@ struct LocalFit {
     /// Prefix sums of [w, wx, wy, wxx, wxy, wyy] (relative to the centroid)
     /// and of the doubled direction [w cos 2θ, w sin 2θ].
     prefix: Vec<[f64; 8]>,
+    /// Half the length of each wall segment, in position order.
+    half: Vec<f64>,
+    /// The largest of `half` (0 without walls).
+    max_half: f64,
     /// [`FeatureParams::wall_surface_band`].
     band: f64,
+    /// [`FeatureParams::wall_surface_vote_by_overlap`].
+    by_overlap: bool,
 }
 
 /// A fit's centroid (relative to the line's) and its unit direction, from
@@ -1183,10 +1197,17 @@ impl LocalFit {
             }
             prefix.push(acc);
         }
+        let half: Vec<f64> = walls
+            .iter()
+            .map(|&(_, i)| segments[i].length() / 2.0)
+            .collect();
         LocalFit {
             pos: walls.iter().map(|w| w.0).collect(),
             prefix,
+            max_half: half.iter().copied().fold(0.0, f64::max),
+            half,
             band: p.wall_surface_band,
+            by_overlap: p.wall_surface_vote_by_overlap,
         }
     }
 
@@ -1225,7 +1246,17 @@ impl LocalFit {
             // one surface's pieces over several offsets.
             let t2 = m[7].atan2(m[6]) * 0.5;
             let mean = Vector2::new(t2.cos(), t2.sin());
-            if let Some((cs, ds)) = self.surface(lo..hi, c, mean) {
+            // The voters: the wall segments in the window, or (by overlap)
+            // every one reaching into it, with the length it has there.
+            let (voters, span) = if self.by_overlap && lo < hi {
+                let reach = window + self.max_half;
+                let from = self.pos.partition_point(|&x| x < t - reach);
+                let to = self.pos.partition_point(|&x| x <= t + reach);
+                (from..to, Some((t - window, t + window)))
+            } else {
+                (lo..hi, None)
+            };
+            if let Some((cs, ds)) = self.surface(voters, span, c, mean) {
                 (c, d) = (cs, ds);
             }
         }
@@ -1237,33 +1268,43 @@ impl LocalFit {
 
     /// The fit of the wall segments `range` that lie within the band of the
     /// offset across direction `d` through `c` that carries the most length
-    /// (ties: the offset nearest `c`, then the lower one).
+    /// (ties: the offset nearest `c`, then the lower one). With `span`, a
+    /// segment's vote is its length within that stretch of positions along
+    /// the line, and one with none there has no vote.
     fn surface(
         &self,
         range: std::ops::Range<usize>,
+        span: Option<(f64, f64)>,
         c: Vector2<f64>,
         d: Vector2<f64>,
     ) -> Option<(Vector2<f64>, Vector2<f64>)> {
         let left = Vector2::new(-d.y, d.x);
-        let mut offsets: Vec<(f64, usize)> = range
-            .map(|k| {
+        let vote = |k: usize| match span {
+            None => self.rod(k)[0],
+            Some((a, b)) => {
+                let (p, h) = (self.pos[k], self.half[k]);
+                ((p + h).min(b) - (p - h).max(a)).max(0.0)
+            }
+        };
+        let mut offsets: Vec<(f64, usize, f64)> = range
+            .filter_map(|k| {
                 let r = self.rod(k);
                 let mid = Vector2::new(r[1] / r[0], r[2] / r[0]);
-                ((mid - c).dot(&left), k)
+                let (o, w) = ((mid - c).dot(&left), vote(k));
+                (o.is_finite() && w > 0.0).then_some((o, k, w))
             })
-            .filter(|(o, _)| o.is_finite())
             .collect();
         offsets.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        // Length within ±band of each offset, by a sliding window.
+        // Votes within ±band of each offset, by a sliding window.
         let (mut from, mut to, mut inside) = (0, 0, 0.0);
-        let mut best: Option<(f64, f64, usize, usize)> = None; // (length, |offset|, from, to)
-        for &(o, _) in &offsets {
+        let mut best: Option<(f64, f64, usize, usize)> = None; // (votes, |offset|, from, to)
+        for &(o, _, _) in &offsets {
             while to < offsets.len() && offsets[to].0 <= o + self.band {
-                inside += self.rod(offsets[to].1)[0];
+                inside += offsets[to].2;
                 to += 1;
             }
             while offsets[from].0 < o - self.band {
-                inside -= self.rod(offsets[from].1)[0];
+                inside -= offsets[from].2;
                 from += 1;
             }
             let better = match best {
@@ -1278,7 +1319,7 @@ impl LocalFit {
         }
         let (_, _, from, to) = best?;
         let mut m = [0.0; 8];
-        for &(_, k) in &offsets[from..to] {
+        for &(_, k, _) in &offsets[from..to] {
             let r = self.rod(k);
             for j in 0..8 {
                 m[j] += r[j];

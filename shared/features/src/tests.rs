@@ -358,3 +358,47 @@ fn a_wall_cut_by_clutter_in_front_reads_on_its_surface() {
     let d = fm.segments[walls[2]].depth.unwrap();
     assert!(d > 0.1, "without the band, wall piece depth {d}");
 }
+
+/// One wall seen from below with three doors recessed 0.1 m, wide and close
+/// together, between two long wall pieces: around the middle door the
+/// doors are longer together than the wall pieces whose midpoints lie
+/// within the depth window, though not than the wall reaching into it.
+fn wall_with_close_wide_doors() -> (Vec<Segment>, Vec<usize>) {
+    let seg = Segment::from_coords;
+    let segs = vec![
+        seg(0.0, 0.0, 6.0, 0.0),
+        seg(6.05, 0.1, 7.15, 0.1), // door, 1.1 m
+        seg(7.2, 0.0, 9.3, 0.0),
+        seg(9.35, 0.1, 10.35, 0.1), // door, 1.0 m
+        seg(10.4, 0.0, 11.4, 0.0),
+        seg(11.45, 0.1, 13.1, 0.1), // door, 1.65 m
+        seg(13.15, 0.0, 13.5, 0.0),
+        seg(13.55, 0.0, 19.55, 0.0),
+    ];
+    (segs, vec![1, 3, 5])
+}
+
+#[test]
+fn wide_doors_close_together_stay_recessed_behind_their_wall() {
+    let (segs, doors) = wall_with_close_wide_doors();
+    let segs = seen_from(&segs, Point2::new(9.0, -1.5));
+    let seen = vec![true; segs.len()];
+    let depths = |p: &FeatureParams| -> Vec<f64> {
+        let fm = build_features_seen(&segs, None, &seen, p);
+        fm.segments.iter().map(|f| f.depth.unwrap()).collect()
+    };
+    let d = depths(&FeatureParams::default());
+    for (i, d) in d.iter().enumerate() {
+        let want = if doors.contains(&i) { 0.1 } else { 0.0 };
+        assert!((d - want).abs() < 0.01, "segment {i} depth {d}");
+    }
+    // Voting with whole segments whose midpoints lie in the window, the
+    // middle door's surroundings are mostly door: the surface snaps onto
+    // the doors, and the middle door reads as flush.
+    let by_midpoints = FeatureParams {
+        wall_surface_vote_by_overlap: false,
+        ..FeatureParams::default()
+    };
+    let d = depths(&by_midpoints)[3];
+    assert!(d.abs() < 0.02, "voting by midpoints, middle door depth {d}");
+}
