@@ -414,6 +414,26 @@ pub fn assessment_blocks(template: &Ontology) -> Vec<String> {
         .collect()
 }
 
+/// The blocks that tie one segment's label to another's: assessed concepts
+/// of another sort than the label partition's (the pair concepts, whose
+/// rows condition on `some first.…` and `some second.…`).
+pub fn relational_blocks(template: &Ontology) -> Vec<String> {
+    let label_sort = template
+        .nodes
+        .iter()
+        .find(|n| n.name == abox::TYPE_PARTITION)
+        .map(|n| n.sort);
+    assessment_blocks(template)
+        .into_iter()
+        .filter(|b| {
+            template
+                .nodes
+                .iter()
+                .any(|n| &n.name == b && Some(n.sort) != label_sort)
+        })
+        .collect()
+}
+
 /// `template` with the assessments of `blocks` removed.
 pub fn without_blocks(template: &Ontology, blocks: &[String]) -> Ontology {
     let mut o = template.clone();
@@ -594,8 +614,10 @@ impl Selection {
 /// Backward elimination by inner cross-validation: starting from the whole
 /// template, repeatedly drop the block whose removal gives the best inner
 /// leave-one-map-out accuracy on `train`, as long as that accuracy does not
-/// fall (a tie drops the block: the smaller model is preferred). Needs at
-/// least two training maps; uses nothing of any other map (see
+/// fall (a tie drops the block: the smaller model is preferred). The last
+/// of the template's [`relational_blocks`] is never dropped: a model lintel
+/// learns stays collective, each label decided with its neighbours'. Needs
+/// at least two training maps; uses nothing of any other map (see
 /// [`InnerFolds`] for the maps always trained on and the changed copies).
 pub fn select_blocks(
     template: &Ontology,
@@ -610,9 +632,15 @@ pub fn select_blocks(
     let mut current = folds.accuracy(template, opts)?;
     let mut trace = vec![current];
     let blocks = assessment_blocks(template);
+    let relational = relational_blocks(template);
     loop {
         let mut best: Option<(f64, &String)> = None;
-        for b in blocks.iter().filter(|b| !dropped.contains(b)) {
+        let relations_left = relational.iter().filter(|b| !dropped.contains(b)).count();
+        for b in blocks
+            .iter()
+            .filter(|b| !dropped.contains(b))
+            .filter(|b| relations_left > 1 || !relational.contains(b))
+        {
             let mut trial = dropped.clone();
             trial.push(b.clone());
             let acc = folds.accuracy(&without_blocks(template, &trial), opts)?;
@@ -632,4 +660,64 @@ pub fn select_blocks(
         }
     }
     Ok(Selection { dropped, trace })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use geometry::Segment;
+
+    /// A wall line of 3 m walls with a 0.9 m door 9 cm behind it in every
+    /// gap, `n` times over: the labels follow from length alone.
+    fn corridor(name: &str, n: usize) -> LabelledMap {
+        let (mut segments, mut labels) = (Vec::new(), Vec::new());
+        let mut x = 0.0;
+        for _ in 0..n {
+            segments.push(Segment::from_coords(x, 0.0, x + 3.0, 0.0));
+            labels.push(Some(Label::Wall));
+            segments.push(Segment::from_coords(x + 3.05, 0.09, x + 3.95, 0.09));
+            labels.push(Some(Label::Door));
+            x += 4.0;
+        }
+        segments.push(Segment::from_coords(x, 0.0, x + 3.0, 0.0));
+        labels.push(Some(Label::Wall));
+        LabelledMap::new(name.into(), segments, labels, None)
+    }
+
+    const TEMPLATE: &str = "sort Segment, Pair\n\
+        partition SegType : Segment = {Door, Wall, Other}\n\
+        observed concept NextAligned : Pair\n\
+        feature Length : Segment from \"length\" bins [0.5, 2.0]\n\
+        observed functional role first : Pair -> Segment\n\
+        observed functional role second : Pair -> Segment\n\
+        P(SegType) = ?\n\
+        P(NextAligned | some first.Door and some second.Wall) = ?\n\
+        P(NextAligned | some first.Wall and some second.Door) = ?\n\
+        P(NextAligned | some first.Wall and some second.Wall) = ?\n\
+        P(NextAligned | some first.Door and some second.Door) = ?\n\
+        P(Length | Door) = ?\n\
+        P(Length | Wall) = ?\n\
+        P(Length | Other) = ?\n";
+
+    /// The pair relation adds nothing here (length alone labels every
+    /// segment), so backward elimination would drop it as a tie; it is the
+    /// template's only relation, so it stays and the model stays collective.
+    #[test]
+    fn selection_never_drops_the_last_relation() {
+        let template = cralc::parse_ontology(TEMPLATE, "t.cralc").unwrap();
+        assert_eq!(relational_blocks(&template), ["NextAligned"]);
+        // The relation comes first, so a tie would drop it first.
+        assert_eq!(assessment_blocks(&template), ["NextAligned", "Length"]);
+        let maps = [corridor("a", 4), corridor("b", 5), corridor("c", 6)];
+        let refs: Vec<&LabelledMap> = maps.iter().collect();
+        let folds = InnerFolds::new(&refs, &[], &[]);
+        let opts = learn_options(&template, None, 1.0, false);
+        let sel = select_blocks(&template, &folds, &opts).unwrap();
+        assert!(
+            !sel.dropped.contains(&"NextAligned".to_string()),
+            "{:?}",
+            sel.dropped
+        );
+        assert_eq!(sel.inner_accuracy(), 1.0, "{:?}", sel.trace);
+    }
 }
