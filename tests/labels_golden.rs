@@ -27,19 +27,13 @@ use std::time::Duration;
 /// moves, so the radish-rm runs change too. Then again in session 19, when
 /// the default model was relearned with 3 cm of end-point noise added to
 /// its augmentation (`--augment scale:0.8 scale:1.25 noise:0.03`).
-/// Recorded again in session 21, when the wall's surface began to be voted
-/// by each wall segment's length inside the depth window
-/// (`wall_surface_vote_by_overlap`: wide doors close together no longer
-/// outvote their wall) and the default model was relearned with that, by
-/// the command in its header; the session's structure steps before it
-/// were checked against the session-19 hashes.
 const GOLDEN: &[(&str, u64)] = &[
-    ("office", 0x638941822d27ba1a),
-    ("corridor", 0x097469c8f62a7bde),
-    ("radish-a", 0xb68e879d88c62540),
-    ("radish-l", 0x204a87dfd8e2fad8),
-    ("radish-n", 0x3b801c466dc6c865),
-    ("radish-u", 0x71e38f8dc23dcda9),
+    ("office", 0x67fc7632ed13f215),
+    ("corridor", 0x57c4aafe7c0d23c1),
+    ("radish-a", 0x81b1b206c79f72b1),
+    ("radish-l", 0xba151ec0727b8fb0),
+    ("radish-n", 0xc6a1a22fa98e8941),
+    ("radish-u", 0xa971176817406f4b),
 ];
 
 fn root() -> PathBuf {

@@ -71,10 +71,13 @@ pub struct FeatureParams {
     pub wall_surface_band: f64,
     /// How the surface's offset is voted: by the length each wall segment
     /// has *inside* the window (true), or by the whole length of the wall
-    /// segments whose midpoints lie in it (false, before session 21). With
+    /// segments whose midpoints lie in it (false, the default). With
     /// midpoints, a long wall just past the window's end has no vote, and
     /// where doors are wide and close together their recessed offset can
     /// outvote the wall they are set in, which then reads as proud of them.
+    /// Off by default: session 21's rule compared both and kept midpoints
+    /// (`eval/RESULTS.md`), because the default model learned with the
+    /// vote scored 0.1 points lower on its inner criterion.
     pub wall_surface_vote_by_overlap: bool,
     /// `SingleAligned`: angle to its line at most this.
     pub single_aligned_max_angle: f64,
@@ -106,7 +109,7 @@ impl Default for FeatureParams {
             depth_window: 5.0,
             wall_min_length: 0.3,
             wall_surface_band: 0.05,
-            wall_surface_vote_by_overlap: true,
+            wall_surface_vote_by_overlap: false,
             single_aligned_max_angle: 0.15,
             sharp_turn_min_angle: 1.2,
             corridor_min_width: 0.8,

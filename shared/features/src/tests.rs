@@ -379,7 +379,7 @@ fn wall_with_close_wide_doors() -> (Vec<Segment>, Vec<usize>) {
 }
 
 #[test]
-fn wide_doors_close_together_stay_recessed_behind_their_wall() {
+fn voted_by_overlap_wide_doors_close_together_stay_recessed() {
     let (segs, doors) = wall_with_close_wide_doors();
     let segs = seen_from(&segs, Point2::new(9.0, -1.5));
     let seen = vec![true; segs.len()];
@@ -387,18 +387,18 @@ fn wide_doors_close_together_stay_recessed_behind_their_wall() {
         let fm = build_features_seen(&segs, None, &seen, p);
         fm.segments.iter().map(|f| f.depth.unwrap()).collect()
     };
-    let d = depths(&FeatureParams::default());
+    let by_overlap = FeatureParams {
+        wall_surface_vote_by_overlap: true,
+        ..FeatureParams::default()
+    };
+    let d = depths(&by_overlap);
     for (i, d) in d.iter().enumerate() {
         let want = if doors.contains(&i) { 0.1 } else { 0.0 };
         assert!((d - want).abs() < 0.01, "segment {i} depth {d}");
     }
-    // Voting with whole segments whose midpoints lie in the window, the
-    // middle door's surroundings are mostly door: the surface snaps onto
-    // the doors, and the middle door reads as flush.
-    let by_midpoints = FeatureParams {
-        wall_surface_vote_by_overlap: false,
-        ..FeatureParams::default()
-    };
-    let d = depths(&by_midpoints)[3];
+    // Voting with whole segments whose midpoints lie in the window (the
+    // default), the middle door's surroundings are mostly door: the
+    // surface snaps onto the doors, and the middle door reads as flush.
+    let d = depths(&FeatureParams::default())[3];
     assert!(d.abs() < 0.02, "voting by midpoints, middle door depth {d}");
 }
