@@ -296,6 +296,9 @@ fn intervals_baselines_and_transfer_rows_are_reported() {
         "--transfer",
         "scale:1.25",
         "split",
+        "noise:0.03",
+        "--transfer-draws",
+        "3",
         "--bootstrap",
         "300",
     ]);
@@ -328,9 +331,32 @@ fn intervals_baselines_and_transfer_rows_are_reported() {
     }
     // Transfer rows: one per change, per map.
     let t = r["transfer"].as_array().unwrap();
-    assert_eq!(t.len(), 2);
+    assert_eq!(t.len(), 3);
     assert_eq!(t[0]["change"], "scale:1.25");
     assert_eq!(t[1]["per_map"].as_array().unwrap().len(), 4);
+    // A scale is the same map whatever the seed: one draw. A split and the
+    // noise are drawn three times, and each map's figure is over all three
+    // (every draw of a map has as many segments, so it is their mean).
+    assert_eq!(t[0]["draws"], 1);
+    for row in &t[1..] {
+        assert_eq!(row["draws"], 3, "{}", row["change"]);
+        for (acc, draws) in row["per_map"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(row["per_map_per_draw"].as_array().unwrap())
+        {
+            let d: Vec<f64> = draws
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            assert_eq!(d.len(), 3);
+            let mean = d.iter().sum::<f64>() / 3.0;
+            assert!((acc.as_f64().unwrap() - mean).abs() < 1e-9, "{acc} vs {d:?}");
+        }
+    }
     // The logistic regression is scored on the same folds.
     let others = r["others"].as_array().unwrap();
     assert_eq!(others.len(), 1);
@@ -403,6 +429,8 @@ fn bad_transfer_changes_and_test_maps_are_clear_errors() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("rotate:1") && e.contains("scale:FACTOR"), "{e}");
     let o = eval(&["--maps", &maps[0], &maps[1], "--transfer", "noise:-0.1"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = eval(&["--maps", &maps[0], &maps[1], "--transfer", "noise:0.03", "--transfer-draws", "0"]);
     assert_eq!(o.status.code(), Some(2));
     let o = eval(&["--maps", &maps[0], "--test-on", "no/such.map"]);
     assert_eq!(o.status.code(), Some(1));

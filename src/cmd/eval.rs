@@ -71,6 +71,12 @@ pub struct Args {
     /// a model that keeps its accuracy when units or noise change.
     #[arg(long, num_args = 1..)]
     select_under: Vec<labelling::Perturbation>,
+    /// With `--select-under`: draws of each random change (`split`,
+    /// `noise`) each held-out map of the selection is scored after; the
+    /// change counts by its mean over them, so more draws estimate the same
+    /// criterion with less of one draw's luck. Draw 1 is the one always made.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=200))]
+    select_draws: u32,
     /// Learn every model (of every fold, and of every inner fold of
     /// `--select`) from each training map together with its copies after
     /// these changes (data augmentation; as `--transfer`), e.g. `scale:0.8
@@ -89,6 +95,12 @@ pub struct Args {
     /// `recess:D` (every door on a wall line moved across it to depth D m; 0 is flush with the wall).
     #[arg(long, num_args = 1..)]
     transfer: Vec<labelling::Perturbation>,
+    /// Draws of each random change of `--transfer` (`split`, `noise`): the
+    /// held-out map is changed this many times, each with its own seed, and
+    /// the row gives the accuracy over all draws, with the spread of the
+    /// mean from draw to draw. Draw 1 is the one change always drawn.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=200))]
+    transfer_draws: u32,
     /// Learn from and classify every segment as it is. By default, touching
     /// collinear pieces (a wall or door a segmenter cut) are learned from
     /// and classified as the one segment they make, and each piece is
@@ -201,8 +213,12 @@ struct MapScore {
     length_right: f64,
     length_scored: f64,
     length_total: f64,
-    /// Per `--transfer` change: the confusion on the changed map.
+    /// Per `--transfer` change: the confusion on the changed map, summed
+    /// over the change's draws.
     transfer: Vec<Confusion>,
+    /// Per `--transfer` change, per draw: the accuracy on that draw (one
+    /// draw for a change that is not random).
+    transfer_draws: Vec<Vec<f64>>,
     /// How MAP was solved on this map, in words.
     solved: String,
     /// `--per-partition`: the partitions and the stitched labels.
@@ -390,6 +406,7 @@ fn learn_without(
         for &with_extra in extra_choices {
             let always: &[&EvalMap] = if with_extra { &always } else { &[] };
             let folds = labelling::selection::InnerFolds::new(&train, always, &args.select_under)
+                .drawn(args.select_draws as usize)
                 .augmented(&args.augment);
             for (name, template) in templates {
                 let opts = labelling::selection::learn_options(
@@ -524,13 +541,9 @@ fn evaluate(
                 not_shown.add(*truth, c.labels[i]);
             }
         }
-        let mut transfer = Vec::new();
-        for (k, change) in args.transfer.iter().enumerate() {
-            let changed = m.perturbed(change, k);
-            let (tc, _) = labelling::selection::score_on(&model, &changed, false)
-                .with_context(|| format!("map {} after {change}", m.name))?;
-            transfer.push(tc);
-        }
+        let (transfer, transfer_draws) = transfer_scores(m, args, |changed| {
+            Ok(labelling::selection::score_on(&model, changed, false)?.0)
+        })?;
         if let Some(dir) = pictures {
             write_picture(dir, title, m, &c)?;
         }
@@ -578,6 +591,7 @@ fn evaluate(
             length_scored,
             length_total,
             transfer,
+            transfer_draws,
             solved,
             partitioned,
         });
@@ -586,6 +600,38 @@ fn evaluate(
         title: title.to_string(),
         maps: scores,
     })
+}
+
+/// `m` scored by `score` after each `--transfer` change: per change the
+/// confusion summed over its draws (`--transfer-draws` of a random change,
+/// one of any other), and each draw's accuracy.
+fn transfer_scores(
+    m: &EvalMap,
+    args: &Args,
+    score: impl Fn(&EvalMap) -> anyhow::Result<Confusion>,
+) -> anyhow::Result<(Vec<Confusion>, Vec<Vec<f64>>)> {
+    let mut summed = Vec::new();
+    let mut per_draw = Vec::new();
+    for (k, change) in args.transfer.iter().enumerate() {
+        let draws = if change.is_random() {
+            args.transfer_draws as usize
+        } else {
+            1
+        };
+        let mut sum = Confusion::default();
+        let mut accuracies = Vec::with_capacity(draws);
+        for d in 0..draws {
+            let changed = m.perturbed(change, k + d * labelling::selection::TRANSFER_DRAW_SEEDS);
+            let c = score(&changed).with_context(|| {
+                format!("map {} after {change} (draw {} of {draws})", m.name, d + 1)
+            })?;
+            accuracies.push(c.accuracy());
+            sum.merge(&c);
+        }
+        summed.push(sum);
+        per_draw.push(accuracies);
+    }
+    Ok((summed, per_draw))
 }
 
 /// The labelled segments of `maps` as logistic-regression rows.
@@ -639,10 +685,8 @@ fn evaluate_logistic(maps: &[EvalMap], extra: &[EvalMap], args: &Args) -> anyhow
         let lr = labelling::LogisticRegression::fit(&rows, &labels, args.lr_c)
             .with_context(|| format!("fitting the logistic regression without map {}", m.name))?;
         let (confusion, right) = lr_score(&lr, m);
-        let mut transfer = Vec::new();
-        for (k, change) in args.transfer.iter().enumerate() {
-            transfer.push(lr_score(&lr, &m.perturbed(change, k)).0);
-        }
+        let (transfer, transfer_draws) =
+            transfer_scores(m, args, |changed| Ok(lr_score(&lr, changed).0))?;
         eprintln!(
             "{title}: map {}: {}/{} = {:.3}",
             m.name,
@@ -665,6 +709,7 @@ fn evaluate_logistic(maps: &[EvalMap], extra: &[EvalMap], args: &Args) -> anyhow
             length_scored: f64::NAN,
             length_total: f64::NAN,
             transfer,
+            transfer_draws,
             solved: "per-segment logistic regression".into(),
             partitioned: None,
         });
@@ -1240,6 +1285,7 @@ fn cross_source(args: &Args, extra: Vec<EvalMap>, work: &Path) -> anyhow::Result
             length_scored,
             length_total,
             transfer: Vec::new(),
+            transfer_draws: Vec::new(),
             solved: solved_whole(c.method, args),
             partitioned: None,
         });
@@ -1440,14 +1486,37 @@ fn transfer_json(row: &Row, args: &Args) -> Value {
             .enumerate()
             .map(|(k, change)| {
                 let per: Vec<f64> = row.maps.iter().map(|m| m.transfer[k].accuracy()).collect();
+                let means = draw_means(row, k);
                 json!({
                     "change": change.to_string(),
                     "per_map": per,
                     "mean": per.iter().sum::<f64>() / per.len().max(1) as f64,
+                    "draws": means.len(),
+                    "mean_per_draw": means,
+                    "per_map_per_draw": row.maps.iter().map(|m| m.transfer_draws[k].clone()).collect::<Vec<_>>(),
                 })
             })
             .collect(),
     )
+}
+
+/// Per draw of `--transfer` change `k`, the mean over the row's maps.
+fn draw_means(row: &Row, k: usize) -> Vec<f64> {
+    let draws = row
+        .maps
+        .iter()
+        .map(|m| m.transfer_draws[k].len())
+        .min()
+        .unwrap_or(0);
+    (0..draws)
+        .map(|d| {
+            row.maps
+                .iter()
+                .map(|m| m.transfer_draws[k][d])
+                .sum::<f64>()
+                / row.maps.len() as f64
+        })
+        .collect()
 }
 
 /// Per segment, right under `a` and under `b` (rows over the same maps).
@@ -1539,8 +1608,21 @@ fn print_intervals(rows: &[Row], summaries: &[labelling::bootstrap::Summary], ar
                 .iter()
                 .map(|m| m.confusion.accuracy() - m.transfer[k].accuracy())
                 .fold(f64::NEG_INFINITY, f64::max);
+            let means = draw_means(r, k);
+            let spread = if means.len() > 1 {
+                let lo = means.iter().copied().fold(f64::INFINITY, f64::min);
+                let hi = means.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                format!(
+                    "; {} draws, their means {:.1}–{:.1}%",
+                    means.len(),
+                    100.0 * lo,
+                    100.0 * hi
+                )
+            } else {
+                String::new()
+            };
             println!(
-                " {:>7.1}%   {:+.1} (worst map {:+.1}){}",
+                " {:>7.1}%   {:+.1} (worst map {:+.1}){}{spread}",
                 100.0 * mean,
                 100.0 * (mean - base),
                 -100.0 * worst_drop,

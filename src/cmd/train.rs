@@ -51,6 +51,12 @@ pub struct Args {
     /// `recess:D`), so the choice favours a model that transfers.
     #[arg(long, num_args = 1..)]
     select_under: Vec<labelling::Perturbation>,
+    /// With `--select-under`: draws of each random change (`split`,
+    /// `noise`) each held-out map of the selection is scored after; the
+    /// change counts by its mean over them, so more draws estimate the same
+    /// criterion with less of one draw's luck. Draw 1 is the one always made.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=200))]
+    select_draws: u32,
     /// Learn from each map together with its copies after these changes
     /// (data augmentation; e.g. `scale:0.8 scale:1.25`), in the selection's
     /// inner folds too (the held-out maps are never changed by it).
@@ -130,6 +136,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             args.select_on
         );
         let folds = labelling::selection::InnerFolds::new(&held, &always, &args.select_under)
+            .drawn(args.select_draws as usize)
             .augmented(&args.augment);
         let mut best: Option<(f64, cralc::Ontology, Vec<String>, PathBuf)> = None;
         for (path, t) in &candidates {

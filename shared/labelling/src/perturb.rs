@@ -107,6 +107,12 @@ pub struct PerturbedMap {
 }
 
 impl Perturbation {
+    /// Whether the change is drawn at random (a seed moves it): a split's
+    /// points and the noise. The others give the same map whatever the seed.
+    pub fn is_random(&self) -> bool {
+        matches!(self, Perturbation::Split | Perturbation::Noise(_))
+    }
+
     /// The map after this change; `seed` drives the random ones. Each
     /// segment keeps the side it was seen from (`seen_from_left`, per
     /// segment, or empty when unknown).
@@ -471,6 +477,17 @@ mod tests {
             "recess:0.25".parse::<Perturbation>().unwrap(),
             Perturbation::Recess(0.25)
         );
+    }
+
+    #[test]
+    fn only_a_split_and_the_noise_are_random() {
+        let s = vec![Segment::from_coords(0.0, 0.0, 1.0, 0.0)];
+        let l = vec![Some(Label::Wall)];
+        for p in ["scale:0.8", "merge", "recess:0.1", "split", "noise:0.03"] {
+            let p: Perturbation = p.parse().unwrap();
+            let (one, other) = (p.apply(&s, &l, None, &[], 1), p.apply(&s, &l, None, &[], 2));
+            assert_eq!(p.is_random(), one != other, "{p}");
+        }
     }
 
     #[test]

@@ -474,6 +474,12 @@ pub fn learn_on_augmented(
 /// 0, 1, …).
 const AUGMENT_SEEDS: usize = 1 << 16;
 
+/// Keys of the transfer tests' further draws (`lintel eval
+/// --transfer-draws`): draw `d` of change `k` is keyed `k + d *
+/// TRANSFER_DRAW_SEEDS`, so draw 0 is the one change `k` always had, and no
+/// draw meets the augmentation's keys ([`AUGMENT_SEEDS`] and above).
+pub const TRANSFER_DRAW_SEEDS: usize = 1 << 8;
+
 /// The inner folds of a model choice: leave-one-map-out over `maps`, with
 /// the maps of `always` (e.g. simulated buildings) in every training set and
 /// never scored, and each held-out map scored as it is and after each of
@@ -483,12 +489,15 @@ const AUGMENT_SEEDS: usize = 1 << 16;
 pub struct InnerFolds<'a> {
     pub maps: Vec<&'a LabelledMap>,
     pub always: Vec<&'a LabelledMap>,
-    /// Per map of `maps`, its changed copies.
-    pub variants: Vec<Vec<LabelledMap>>,
+    /// Per map of `maps`, per change, its changed copies: one, or one per
+    /// draw of a random change ([`InnerFolds::drawn`]).
+    pub variants: Vec<Vec<Vec<LabelledMap>>>,
     /// Per map of `maps`, the copies learned from beside it whenever it is
     /// trained on ([`InnerFolds::augmented`]); then those of `always`.
     pub augments: Vec<Vec<LabelledMap>>,
     pub always_augments: Vec<LabelledMap>,
+    /// The changes the held-out maps are scored after.
+    pub changes: Vec<crate::Perturbation>,
 }
 
 impl<'a> InnerFolds<'a> {
@@ -507,13 +516,31 @@ impl<'a> InnerFolds<'a> {
                     changes
                         .iter()
                         .enumerate()
-                        .map(|(k, c)| m.perturbed(c, k))
+                        .map(|(k, c)| vec![m.perturbed(c, k)])
                         .collect()
                 })
                 .collect(),
             augments: maps.iter().map(|_| Vec::new()).collect(),
             always_augments: Vec::new(),
+            changes: changes.to_vec(),
         }
+    }
+
+    /// The same folds, each random change (a split, the noise) drawn
+    /// `draws` times and scored by its mean over the draws: the same
+    /// criterion as one draw (each change still weighs as one), with less of
+    /// one draw's luck in it. Draw 1 is the one [`InnerFolds::new`] makes.
+    pub fn drawn(mut self, draws: usize) -> Self {
+        for (m, per_change) in self.maps.iter().zip(&mut self.variants) {
+            for (k, (c, copies)) in self.changes.iter().zip(per_change).enumerate() {
+                if c.is_random() {
+                    copies.extend(
+                        (1..draws.max(1)).map(|d| m.perturbed(c, k + d * TRANSFER_DRAW_SEEDS)),
+                    );
+                }
+            }
+        }
+        self
     }
 
     /// The same folds, every training map learned from together with its
@@ -585,8 +612,12 @@ impl<'a> InnerFolds<'a> {
             .collect();
         let model = learn_on(template, &train, opts)?;
         let mut fold = accuracy_of(self.maps[t], &classify_partitioned(&model, self.maps[t])?);
-        for v in &self.variants[t] {
-            fold += accuracy_of(v, &classify_partitioned(&model, v)?);
+        for copies in &self.variants[t] {
+            let mut change = 0.0;
+            for v in copies {
+                change += accuracy_of(v, &classify_partitioned(&model, v)?);
+            }
+            fold += change / copies.len() as f64;
         }
         Ok(fold / (1 + self.variants[t].len()) as f64)
     }
@@ -719,5 +750,41 @@ mod tests {
             sel.dropped
         );
         assert_eq!(sel.inner_accuracy(), 1.0, "{:?}", sel.trace);
+    }
+
+    /// More draws of the noise give the same criterion with less luck: a
+    /// random change is drawn that many times (draw 1 as before), a change
+    /// that is not random once, and each change weighs as one in the mean.
+    #[test]
+    fn drawn_inner_folds_average_each_random_change_over_its_draws() {
+        let template = cralc::parse_ontology(TEMPLATE, "t.cralc").unwrap();
+        let maps = [corridor("a", 4), corridor("b", 5), corridor("c", 6)];
+        let refs: Vec<&LabelledMap> = maps.iter().collect();
+        let changes: Vec<crate::Perturbation> = ["scale:1.25", "noise:0.2"]
+            .iter()
+            .map(|c| c.parse().unwrap())
+            .collect();
+        let one = InnerFolds::new(&refs, &[], &changes);
+        let five = InnerFolds::new(&refs, &[], &changes).drawn(5);
+        for (a, b) in one.variants.iter().zip(&five.variants) {
+            assert_eq!((a[0].len(), a[1].len()), (1, 1));
+            assert_eq!((b[0].len(), b[1].len()), (1, 5));
+            assert_eq!(a[1][0].segments, b[1][0].segments, "draw 1 is the old draw");
+            assert_ne!(b[1][0].segments, b[1][1].segments, "each draw has its own seed");
+        }
+        let opts = learn_options(&template, None, 1.0, false);
+        let (acc_one, acc_five) = (
+            one.accuracy(&template, &opts).unwrap(),
+            five.accuracy(&template, &opts).unwrap(),
+        );
+        // Unchanged and scaled corridors are labelled right by length; the
+        // mean weighs the noise as one change of three either way.
+        assert!(acc_one >= 2.0 / 3.0 && acc_five >= 2.0 / 3.0, "{acc_one} {acc_five}");
+        // By hand: (unchanged + scaled + the noise's mean over its draws) / 3.
+        let model = learn_on(&template, &refs[1..], &opts).unwrap();
+        let score = |m: &LabelledMap| accuracy_of(m, &classify_partitioned(&model, m).unwrap());
+        let noise: f64 = five.variants[0][1].iter().map(score).sum::<f64>() / 5.0;
+        let by_hand = (score(refs[0]) + score(&five.variants[0][0][0]) + noise) / 3.0;
+        assert!((five.fold_accuracy(0, &template, &opts).unwrap() - by_hand).abs() < 1e-12);
     }
 }
