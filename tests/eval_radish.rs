@@ -354,7 +354,10 @@ fn intervals_baselines_and_transfer_rows_are_reported() {
                 .collect();
             assert_eq!(d.len(), 3);
             let mean = d.iter().sum::<f64>() / 3.0;
-            assert!((acc.as_f64().unwrap() - mean).abs() < 1e-9, "{acc} vs {d:?}");
+            assert!(
+                (acc.as_f64().unwrap() - mean).abs() < 1e-9,
+                "{acc} vs {d:?}"
+            );
         }
     }
     // The logistic regression is scored on the same folds.
@@ -430,7 +433,15 @@ fn bad_transfer_changes_and_test_maps_are_clear_errors() {
     assert!(e.contains("rotate:1") && e.contains("scale:FACTOR"), "{e}");
     let o = eval(&["--maps", &maps[0], &maps[1], "--transfer", "noise:-0.1"]);
     assert_eq!(o.status.code(), Some(2));
-    let o = eval(&["--maps", &maps[0], &maps[1], "--transfer", "noise:0.03", "--transfer-draws", "0"]);
+    let o = eval(&[
+        "--maps",
+        &maps[0],
+        &maps[1],
+        "--transfer",
+        "noise:0.03",
+        "--transfer-draws",
+        "0",
+    ]);
     assert_eq!(o.status.code(), Some(2));
     let o = eval(&["--maps", &maps[0], "--test-on", "no/such.map"]);
     assert_eq!(o.status.code(), Some(1));

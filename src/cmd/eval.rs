@@ -1510,11 +1510,7 @@ fn draw_means(row: &Row, k: usize) -> Vec<f64> {
         .unwrap_or(0);
     (0..draws)
         .map(|d| {
-            row.maps
-                .iter()
-                .map(|m| m.transfer_draws[k][d])
-                .sum::<f64>()
-                / row.maps.len() as f64
+            row.maps.iter().map(|m| m.transfer_draws[k][d]).sum::<f64>() / row.maps.len() as f64
         })
         .collect()
 }

@@ -770,7 +770,10 @@ mod tests {
             assert_eq!((a[0].len(), a[1].len()), (1, 1));
             assert_eq!((b[0].len(), b[1].len()), (1, 5));
             assert_eq!(a[1][0].segments, b[1][0].segments, "draw 1 is the old draw");
-            assert_ne!(b[1][0].segments, b[1][1].segments, "each draw has its own seed");
+            assert_ne!(
+                b[1][0].segments, b[1][1].segments,
+                "each draw has its own seed"
+            );
         }
         let opts = learn_options(&template, None, 1.0, false);
         let (acc_one, acc_five) = (
@@ -779,7 +782,10 @@ mod tests {
         );
         // Unchanged and scaled corridors are labelled right by length; the
         // mean weighs the noise as one change of three either way.
-        assert!(acc_one >= 2.0 / 3.0 && acc_five >= 2.0 / 3.0, "{acc_one} {acc_five}");
+        assert!(
+            acc_one >= 2.0 / 3.0 && acc_five >= 2.0 / 3.0,
+            "{acc_one} {acc_five}"
+        );
         // By hand: (unchanged + scaled + the noise's mean over its draws) / 3.
         let model = learn_on(&template, &refs[1..], &opts).unwrap();
         let score = |m: &LabelledMap| accuracy_of(m, &classify_partitioned(&model, m).unwrap());
