@@ -55,7 +55,13 @@ fn latest(out: &Path) -> PathBuf {
 fn shm_files_of(pid: u32) -> Vec<String> {
     let prefix = format!("lintel_{pid}_");
     let mut found = Vec::new();
-    for dir in ["/dev/shm", "/tmp/iceoryx2/services", "/tmp/iceoryx2/nodes"] {
+    let root = bus::ipc::root_dir();
+    let dirs = [
+        "/dev/shm".to_string(),
+        format!("{root}services"),
+        format!("{root}nodes"),
+    ];
+    for dir in &dirs {
         if let Ok(entries) = std::fs::read_dir(dir) {
             for e in entries.flatten() {
                 let n = e.file_name().to_string_lossy().to_string();

@@ -86,6 +86,34 @@ fn run_outputs_are_readable_by_their_user_only() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// iceoryx2's files of a run (its services' and nodes' descriptions) are
+/// kept in a directory of this user's alone, and a run refuses one that
+/// others may write to, naming it, before it starts a node.
+#[test]
+fn iceoryx2_run_files_stay_in_a_private_directory() {
+    let dir = tmp("root");
+    classify_small_map(&dir, None);
+    let root = PathBuf::from(bus::ipc::root_dir());
+    assert_eq!(mode(&root) & 0o077, 0, "{} is private", root.display());
+    let open = dir.join("open-root");
+    std::fs::create_dir(&open).unwrap();
+    std::fs::set_permissions(&open, std::fs::Permissions::from_mode(0o777)).unwrap();
+    let o = lintel()
+        .env(bus::ipc::ROOT_DIR_ENV, &open)
+        .args(["run", "-q", "--out"])
+        .arg(dir.join("out2"))
+        .output()
+        .unwrap();
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{t}");
+    assert!(
+        t.contains(&open.display().to_string()) && t.contains("others may write"),
+        "{t}"
+    );
+    assert!(!t.contains("panicked"), "{t}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn lintel_umask_opens_the_outputs_when_asked() {
     let dir = tmp("shared");

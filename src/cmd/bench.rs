@@ -1,7 +1,7 @@
 //! `lintel bench`: the figures of BENCHMARKS.md, each measured side by side
 //! in one run. One module per bench: `bench_ipc`, `bench_stitch`,
 //! `bench_scale`, `bench_soak`, `bench_hang`, `bench_reader`, `bench_bags`,
-//! `bench_remote`.
+//! `bench_remote`, `bench_ports`.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode, Stdio};
@@ -34,6 +34,9 @@ pub enum Which {
     TfReplay(super::bench_bags::TfReplayArgs),
     /// A map worker on another host (a network namespace) against a local one.
     Remote(super::bench_remote::RemoteArgs),
+    /// Opening a node and its ports with the run's iceoryx2 files in memory
+    /// against on the temp dir, in process and in whole runs.
+    Ports(super::bench_ports::PortsArgs),
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -47,6 +50,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Which::BigRecording(a) => super::bench_bags::run_big(a),
         Which::TfReplay(a) => super::bench_bags::run_tf_replay(a),
         Which::Remote(a) => super::bench_remote::run_remote(a),
+        Which::Ports(a) => super::bench_ports::run_ports(a),
     }
 }
 

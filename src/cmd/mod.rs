@@ -3,6 +3,7 @@ pub mod bench;
 pub mod bench_bags;
 pub mod bench_hang;
 pub mod bench_ipc;
+pub mod bench_ports;
 pub mod bench_reader;
 pub mod bench_remote;
 pub mod bench_scale;

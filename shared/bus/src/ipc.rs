@@ -41,11 +41,92 @@ pub(crate) fn service_name(name: &str) -> Result<ServiceName, BusError> {
     ServiceName::new(name).map_err(|e| BusError::Ipc(format!("bad service name '{name}': {e:?}")))
 }
 
-/// An iceoryx2 config for one run: its own prefix, no config file lookups.
+/// Where this user's runs keep their iceoryx2 files (service and node
+/// descriptions, port tags): in memory beside the shared memory, and not
+/// under iceoryx2's default `/tmp/iceoryx2/`, which may be on a disk and is
+/// shared by every user. iceoryx2 writes and syncs a few small files for
+/// every node and port it opens; on a disk each sync waits for the journal
+/// (about half the CPU of opening a port, and milliseconds of waiting).
+/// `LINTEL_ICEORYX2_ROOT=DIR` puts them elsewhere (a directory of this
+/// user's that only they may write to; `lintel bench ports` compares one on
+/// disk), for every process of the run, which inherit it.
+pub fn root_dir() -> String {
+    match std::env::var(ROOT_DIR_ENV) {
+        Ok(dir) if !dir.is_empty() => {
+            if dir.ends_with('/') {
+                dir
+            } else {
+                format!("{dir}/")
+            }
+        }
+        // SAFETY: geteuid has no preconditions.
+        _ => format!("{SHM_DIR}/lintel-iceoryx2-{}/", unsafe { libc::geteuid() }),
+    }
+}
+
+/// The environment variable that moves [`root_dir`].
+pub const ROOT_DIR_ENV: &str = "LINTEL_ICEORYX2_ROOT";
+
+/// [`root_dir`], made if missing (only this user may enter it), and
+/// refused if it is not a directory of this user's that only they may
+/// write to ([`check_private_dir`]).
+pub fn ensure_root_dir() -> Result<String, BusError> {
+    use std::os::unix::fs::DirBuilderExt;
+    let dir = root_dir();
+    match std::fs::DirBuilder::new().mode(0o700).create(&dir) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(e) => {
+            return Err(BusError::UnsafeRootDir {
+                dir,
+                problem: format!("cannot be made: {e}"),
+            })
+        }
+    }
+    check_private_dir(std::path::Path::new(&dir))?;
+    Ok(dir)
+}
+
+/// `dir` is a directory (not a link to one) of this user's that nobody
+/// else may write to: a directory another user made, or may write to, could
+/// hold files planted for a run to open.
+pub fn check_private_dir(dir: &std::path::Path) -> Result<(), BusError> {
+    use std::os::unix::fs::MetadataExt;
+    let unsafe_dir = |problem: String| BusError::UnsafeRootDir {
+        dir: dir.display().to_string(),
+        problem,
+    };
+    let m = std::fs::symlink_metadata(dir).map_err(|e| unsafe_dir(e.to_string()))?;
+    // SAFETY: geteuid has no preconditions.
+    let me = unsafe { libc::geteuid() };
+    if !m.file_type().is_dir() {
+        return Err(unsafe_dir("not a directory".into()));
+    }
+    if m.uid() != me {
+        return Err(unsafe_dir(format!(
+            "owned by uid {}, not by this user ({me})",
+            m.uid()
+        )));
+    }
+    if m.mode() & 0o022 != 0 {
+        return Err(unsafe_dir(format!(
+            "others may write to it (mode {:o})",
+            m.mode() & 0o777
+        )));
+    }
+    Ok(())
+}
+
+/// An iceoryx2 config for one run: its own prefix, its files in this
+/// user's [`root_dir`], no config file lookups.
 pub fn run_config(prefix: &str) -> Result<Config, BusError> {
     let mut config = Config::default();
     config.global.prefix = FileName::new(prefix.as_bytes())
         .map_err(|e| BusError::Ipc(format!("bad prefix '{prefix}': {e:?}")))?;
+    let root = ensure_root_dir()?;
+    let path = iceoryx2::prelude::Path::new(root.as_bytes())
+        .map_err(|e| BusError::Ipc(format!("bad root directory '{root}': {e:?}")))?;
+    config.global.set_root_path(&path);
     Ok(config)
 }
 
@@ -366,13 +447,15 @@ pub fn run_prefix(pid: u32, tag: &str) -> String {
     format!("lintel_{pid}_{tag}_")
 }
 
-/// Directories where iceoryx2 keeps the files of a run.
+/// Directories where iceoryx2 keeps the files of a run: the shared memory,
+/// and [`root_dir`] (walked as part of it when it lies below it).
 fn resource_dirs() -> Vec<std::path::PathBuf> {
-    let root = Config::default().global.root_path().to_string();
-    vec![
-        std::path::PathBuf::from("/dev/shm"),
-        std::path::PathBuf::from(root),
-    ]
+    let root = root_dir();
+    let mut dirs = vec![std::path::PathBuf::from(SHM_DIR)];
+    if !std::path::Path::new(&root).starts_with(SHM_DIR) {
+        dirs.push(std::path::PathBuf::from(root));
+    }
+    dirs
 }
 
 /// Visit every file below iceoryx2's resource directories (shared memory and
@@ -648,6 +731,32 @@ pub fn stale_run_prefixes() -> Vec<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The run files' directory must be this user's alone: one that others
+    /// may write to, or a link, is refused with its path and the reason.
+    #[test]
+    fn only_a_private_directory_holds_the_run_files() {
+        use std::os::unix::fs::PermissionsExt;
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("root");
+        std::fs::create_dir(&dir).unwrap();
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700)).unwrap();
+        check_private_dir(&dir).unwrap();
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o777)).unwrap();
+        let e = check_private_dir(&dir).unwrap_err().to_string();
+        assert!(e.contains("others may write") && e.contains("root"), "{e}");
+        let link = tmp.path().join("link");
+        std::os::unix::fs::symlink(&dir, &link).unwrap();
+        let e = check_private_dir(&link).unwrap_err().to_string();
+        assert!(e.contains("not a directory"), "{e}");
+        let file = tmp.path().join("file");
+        std::fs::write(&file, b"").unwrap();
+        assert!(check_private_dir(&file).is_err());
+        // This user's own root is made private and accepted.
+        let root = ensure_root_dir().unwrap();
+        assert!(root.starts_with(SHM_DIR) && root.ends_with('/'), "{root}");
+        check_private_dir(std::path::Path::new(&root)).unwrap();
+    }
 
     /// `retry_on` with "busy" transient, over an op whose `n`-th call
     /// (from 1) returns `outcome(n)`: its result and the calls made.

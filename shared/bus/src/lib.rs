@@ -48,6 +48,8 @@ use transport::{NodeInputs, NodeLink};
 pub enum BusError {
     #[error("{dir} has {} free; a run needs at least {} of shared memory (a node that runs out dies of SIGBUS): free some, or enlarge it (Docker: --shm-size=512m)", mib(*free), mib(*need))]
     SharedMemoryLow { dir: String, free: u64, need: u64 },
+    #[error("{dir}: {problem}; iceoryx2 keeps this user's run files there, so it must be a directory of this user's that nobody else may write to: remove it and run again")]
+    UnsafeRootDir { dir: String, problem: String },
     #[error("environment variable {NODE_CONFIG_ENV} is not set: this service is started by `lintel run`")]
     MissingConfig,
     #[error("node configuration in {NODE_CONFIG_ENV} is invalid: {0}")]
