@@ -75,6 +75,9 @@ struct Opened {
     port_wall: Vec<f64>,
 }
 
+/// One figure of [`Opened`], per round.
+type Column = fn(&Opened) -> &Vec<f64>;
+
 /// One round in this process, with the run files in `root` (None: the default).
 fn open_round(
     root: Option<&Path>,
@@ -242,7 +245,7 @@ pub fn run_ports(a: PortsArgs) -> anyhow::Result<ExitCode> {
     );
     println!("| | run files in memory | on the temp dir | memory / temp dir |");
     println!("|---|---:|---:|---:|");
-    let rows: [(&str, fn(&Opened) -> &Vec<f64>); 5] = [
+    let rows: [(&str, Column); 5] = [
         ("the launcher's services (CPU)", |o| &o.services_cpu),
         ("a node (CPU)", |o| &o.node_cpu),
         ("a node (wall)", |o| &o.node_wall),
