@@ -59,6 +59,19 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 /// Segments per corridor of the simulated campus (measured: 72–76).
 pub(crate) const CAMPUS_SEGMENTS_PER_CORRIDOR: usize = 74;
 
+/// The clock `clock` (`CLOCK_MONOTONIC`, `CLOCK_THREAD_CPUTIME_ID`, …) in
+/// nanoseconds.
+pub(crate) fn clock_ns(clock: libc::clockid_t) -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes the timespec we pass; the benches ask
+    // only for clocks Linux always has.
+    unsafe { libc::clock_gettime(clock, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
 pub(crate) fn load_average() -> String {
     std::fs::read_to_string("/proc/loadavg")
         .map(|s| s.trim().to_string())

@@ -78,13 +78,7 @@ const ACK_EDGE: &str = "bench-subscriber/ack";
 
 /// `CLOCK_MONOTONIC` in nanoseconds: one clock for every process of the machine.
 fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes the timespec we pass; CLOCK_MONOTONIC always exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    super::bench::clock_ns(libc::CLOCK_MONOTONIC)
 }
 
 fn publisher_config(transport: Transport) -> NodeConfig {
