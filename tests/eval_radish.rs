@@ -427,10 +427,10 @@ fn bad_transfer_changes_and_test_maps_are_clear_errors() {
             .output()
             .unwrap()
     };
-    let o = eval(&["--maps", &maps[0], &maps[1], "--transfer", "rotate:1"]);
+    let o = eval(&["--maps", &maps[0], &maps[1], "--transfer", "shear:1"]);
     assert_eq!(o.status.code(), Some(2));
     let e = String::from_utf8_lossy(&o.stderr);
-    assert!(e.contains("rotate:1") && e.contains("scale:FACTOR"), "{e}");
+    assert!(e.contains("shear:1") && e.contains("scale:FACTOR"), "{e}");
     let o = eval(&["--maps", &maps[0], &maps[1], "--transfer", "noise:-0.1"]);
     assert_eq!(o.status.code(), Some(2));
     let o = eval(&[

@@ -69,6 +69,51 @@ pub struct Args {
     /// Clutter objects per 10 m of corridor (default 1.5).
     #[arg(long)]
     clutter: Option<f64>,
+    /// Write the same building, drive and scans in a map frame turned by
+    /// this many degrees about its origin (the poses, the ground truth and
+    /// the segment map turn; every range stays the same): a map's axes are
+    /// wherever its SLAM started, and nothing lintel computes may depend on
+    /// them.
+    #[arg(
+        long,
+        value_name = "DEGREES",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
+    rotate: f64,
+}
+
+/// A turn of the map frame about its origin.
+#[derive(Debug, Clone, Copy)]
+struct FrameTurn {
+    radians: f64,
+    iso: geometry::Isometry2<f64>,
+}
+
+impl FrameTurn {
+    fn new(degrees: f64) -> FrameTurn {
+        let radians = degrees.to_radians();
+        FrameTurn {
+            radians,
+            iso: geometry::Isometry2::rotation(radians),
+        }
+    }
+
+    fn pose(&self, p: geometry::Pose2) -> geometry::Pose2 {
+        let q = self.iso * geometry::Point2::new(p.x, p.y);
+        let theta = (p.theta + self.radians + std::f64::consts::PI)
+            .rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        geometry::Pose2::new(q.x, q.y, theta)
+    }
+
+    fn building(&self, b: &sim::Building) -> sim::Building {
+        let mut b = b.clone();
+        for p in &mut b.primitives {
+            p.segment = geometry::Segment::new(self.iso * p.segment.a, self.iso * p.segment.b);
+        }
+        b
+    }
 }
 
 fn parse_range(s: &str) -> Result<(f64, f64), String> {
@@ -141,6 +186,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         eprintln!("error: {e}");
         return Ok(ExitCode::from(2));
     }
+    if !args.rotate.is_finite() {
+        eprintln!("error: --rotate {}: not a number of degrees", args.rotate);
+        return Ok(ExitCode::from(2));
+    }
+    let turn = (args.rotate != 0.0).then(|| FrameTurn::new(args.rotate));
 
     let t0 = Instant::now();
     // Without a recording only the building is needed: skip the ray-cast
@@ -157,6 +207,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .as_ref()
         .or(sim.as_ref().map(|s| &s.building))
         .expect("one of the two is set");
+    // The scans are cast in the building as generated; only what is written
+    // in map coordinates turns.
+    let turned = turn.map(|t| t.building(building));
+    let building = turned.as_ref().unwrap_or(building);
     let t_generate = t0.elapsed();
 
     if let Some(path) = &args.segments_out {
@@ -187,7 +241,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 ground_truth::TOPIC,
                 ground_truth::SCHEMA_NAME,
                 ground_truth::JSON_SCHEMA,
-                &s.ground_truth().to_json(),
+                &sim::GroundTruth::from_building(
+                    building,
+                    s.seed,
+                    serde_json::to_value(&s.params).context("parameters to JSON")?,
+                )
+                .to_json(),
                 start_ns,
             )
             .with_context(|| format!("writing the ground truth to {}", path.display()))?;
@@ -199,7 +258,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .expect("valid progress template")
             .progress_chars("=> "),
         );
-        for scan in s.scans() {
+        for mut scan in s.scans() {
+            if let Some(t) = &turn {
+                scan.pose = t.pose(scan.pose);
+            }
             writer
                 .write_scan(&to_laser_scan(scan))
                 .with_context(|| format!("writing a scan to {}", path.display()))?;

@@ -91,6 +91,33 @@ pub struct FeatureParams {
     pub corridor_max_width: f64,
     pub corridor_max_angle: f64,
     pub corridor_min_overlap: f64,
+    /// Which way a seen segment (and so its line) runs: see
+    /// [`ViewOrientation`].
+    pub view_orientation: ViewOrientation,
+}
+
+/// Which way each segment of a map with a view (lintel's segmenter's) is
+/// turned before its lines are found and ordered: a line's direction
+/// decides which member is `StartLine` and which `EndLine`, and which
+/// neighbour is `NextAligned` rather than `PreviousAligned`. A map read
+/// from a file keeps its own end-point order whatever this says.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ViewOrientation {
+    /// As a line fit orients it: along +x, or +y when steeper than 45°.
+    /// It depends on the map's axes, so the same building drawn in another
+    /// frame gets other features (session 23 found 6-8 of office.mcap's 213
+    /// labels change with the frame).
+    #[default]
+    Axes,
+    /// With the side the laser saw on its left (as the segmenter emits it):
+    /// the two walls of a corridor run opposite ways.
+    SeenLeft,
+    /// With the map's centre (the length-weighted mean of the segments'
+    /// midpoints) on its left: both walls of a corridor that does not cross
+    /// the centre run the same way, as the robot's travel orders
+    /// radish-rm's, and nothing depends on the frame.
+    CentreLeft,
 }
 
 impl Default for FeatureParams {
@@ -116,6 +143,7 @@ impl Default for FeatureParams {
             corridor_max_width: 3.5,
             corridor_max_angle: 0.2,
             corridor_min_overlap: 2.0,
+            view_orientation: ViewOrientation::default(),
         }
     }
 }
@@ -331,7 +359,7 @@ pub fn build_features_seen(
     seen_from_left: &[bool],
     params: &FeatureParams,
 ) -> FeatureMap {
-    let (turned, seen_side) = fit_orientation(segments, seen_from_left);
+    let (turned, seen_side) = fit_orientation(segments, seen_from_left, params.view_orientation);
     let segments: &[Segment] = turned.as_deref().unwrap_or(segments);
     let n = segments.len();
     let groups = groups.filter(|g| g.len() == n);
@@ -458,21 +486,42 @@ pub fn build_features_seen(
 fn fit_orientation(
     segments: &[Segment],
     seen_from_left: &[bool],
+    how: ViewOrientation,
 ) -> (Option<Vec<Segment>>, Vec<i8>) {
     let mut seen_side = vec![0i8; segments.len()];
     if !seen_from_left.iter().any(|&s| s) {
         return (None, seen_side);
     }
+    let seen = |i: usize| seen_from_left.get(i).copied().unwrap_or(false);
+    let usable = |s: &Segment| s.is_finite() && s.length() > 0.0;
+    // The map's centre: the length-weighted mean of the seen segments' midpoints.
+    let centre = {
+        let (mut sum, mut w) = (Vector2::zeros(), 0.0);
+        for (i, s) in segments.iter().enumerate() {
+            if seen(i) && usable(s) {
+                sum += s.midpoint().coords * s.length();
+                w += s.length();
+            }
+        }
+        Point2::from(if w > 0.0 { sum / w } else { sum })
+    };
     let mut turned = segments.to_vec();
     for (i, s) in turned.iter_mut().enumerate() {
-        if !seen_from_left.get(i).copied().unwrap_or(false) {
+        if !seen(i) {
             continue;
         }
         let d = s.b - s.a;
-        let canonical = if d.x.abs() >= d.y.abs() {
-            d.x >= 0.0
-        } else {
-            d.y >= 0.0
+        let canonical = match how {
+            ViewOrientation::Axes => {
+                if d.x.abs() >= d.y.abs() {
+                    d.x >= 0.0
+                } else {
+                    d.y >= 0.0
+                }
+            }
+            ViewOrientation::SeenLeft => true,
+            // The centre on the left of a → b (exactly on the line: as seen).
+            ViewOrientation::CentreLeft => d.perp(&(centre - s.a)) >= 0.0,
         };
         seen_side[i] = if canonical {
             1

@@ -36,6 +36,33 @@ pub enum Perturbation {
     /// behind frames of another depth. Doors on no wall line, and every
     /// other segment, stay where they are.
     Recess(f64),
+    /// The whole map turned by this many degrees about its centre: the same
+    /// building drawn in another frame (a map's axes are wherever its SLAM
+    /// started). Nothing lintel computes may depend on them.
+    Rotate(f64),
+}
+
+/// The segments turned by `degrees` about the centre of their end points'
+/// bounding box (a rotation keeps lengths, angles and sides).
+fn rotate_about_centre(segments: &[Segment], degrees: f64) -> Vec<Segment> {
+    let (mut lo, mut hi) = (
+        Point2::new(f64::INFINITY, f64::INFINITY),
+        Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY),
+    );
+    for p in segments.iter().flat_map(|s| [s.a, s.b]) {
+        lo = Point2::new(lo.x.min(p.x), lo.y.min(p.y));
+        hi = Point2::new(hi.x.max(p.x), hi.y.max(p.y));
+    }
+    let c = nalgebra::center(&lo, &hi);
+    let (sin, cos) = degrees.to_radians().sin_cos();
+    let turn = |p: Point2<f64>| {
+        let d = p - c;
+        c + Vector2::new(cos * d.x - sin * d.y, sin * d.x + cos * d.y)
+    };
+    segments
+        .iter()
+        .map(|s| Segment::new(turn(s.a), turn(s.b)))
+        .collect()
 }
 
 /// Merge limits, fixed in advance (a line extractor with a 5 cm tolerance).
@@ -51,6 +78,7 @@ impl fmt::Display for Perturbation {
             Perturbation::Merge => write!(f, "merge"),
             Perturbation::Noise(s) => write!(f, "noise:{s}"),
             Perturbation::Recess(d) => write!(f, "recess:{d}"),
+            Perturbation::Rotate(d) => write!(f, "rotate:{d}"),
         }
     }
 }
@@ -87,10 +115,17 @@ impl FromStr for Perturbation {
             "scale" => Ok(Perturbation::Scale(number("FACTOR", false)?)),
             "noise" => Ok(Perturbation::Noise(number("METRES", false)?)),
             "recess" => Ok(Perturbation::Recess(number("METRES", true)?)),
+            "rotate" => {
+                let a = arg.ok_or("`rotate` needs a value: `rotate:DEGREES`")?;
+                match a.parse::<f64>() {
+                    Ok(v) if v.is_finite() => Ok(Perturbation::Rotate(v)),
+                    _ => Err(format!("`{s}`: `{a}` is not a number of degrees")),
+                }
+            }
             "split" => bare(Perturbation::Split),
             "merge" => bare(Perturbation::Merge),
             _ => Err(format!(
-                "`{s}` is not a change: use scale:FACTOR, split, merge, noise:METRES or recess:METRES"
+                "`{s}` is not a change: use scale:FACTOR, split, merge, noise:METRES, recess:METRES or rotate:DEGREES"
             )),
         }
     }
@@ -191,6 +226,12 @@ impl Perturbation {
             Perturbation::Merge => merge_collinear(segments, labels, groups, seen),
             Perturbation::Recess(depth) => PerturbedMap {
                 segments: recess_doors(segments, labels, groups, seen, depth),
+                labels: labels.to_vec(),
+                groups: groups.map(<[u32]>::to_vec),
+                seen_from_left: seen.to_vec(),
+            },
+            Perturbation::Rotate(degrees) => PerturbedMap {
+                segments: rotate_about_centre(segments, degrees),
                 labels: labels.to_vec(),
                 groups: groups.map(<[u32]>::to_vec),
                 seen_from_left: seen.to_vec(),
@@ -405,6 +446,8 @@ mod tests {
             "noise:0.03",
             "recess:0.25",
             "recess:0",
+            "rotate:30",
+            "rotate:-45",
         ] {
             assert_eq!(s.parse::<Perturbation>().unwrap().to_string(), s);
         }
@@ -413,7 +456,10 @@ mod tests {
             "scale:0",
             "scale:x",
             "split:2",
-            "rotate:1",
+            "shear:1",
+            "rotate",
+            "rotate:x",
+            "rotate:inf",
             "noise:-1",
             "noise:0",
             "recess",
@@ -506,6 +552,38 @@ mod tests {
         // Mean distance of a 2-D Gaussian of sd 3 cm: 3.76 cm; loose bounds.
         assert!((0.01..0.08).contains(&moved), "{moved}");
         assert_eq!(n, Perturbation::Noise(0.03).apply(&s, &l, None, &[], 5));
+    }
+
+    #[test]
+    fn a_turn_keeps_lengths_labels_and_sides_and_a_full_turn_changes_nothing() {
+        let (s, l) = wall_door_wall();
+        let seen = vec![true, false, true, true];
+        let m = Perturbation::Rotate(137.0).apply(&s, &l, Some(&[0, 0, 0, 1]), &seen, 0);
+        assert_eq!(m.labels, l);
+        assert_eq!(m.seen_from_left, seen);
+        assert_eq!(m.groups.as_deref(), Some(&[0, 0, 0, 1][..]));
+        for (a, b) in s.iter().zip(&m.segments) {
+            assert!((a.length() - b.length()).abs() < 1e-9);
+            // Turned, not only moved: the direction is 137° away.
+            let turn =
+                (b.direction().perp(&a.direction())).atan2(b.direction().dot(&a.direction()));
+            assert!((turn.to_degrees().abs() - 137.0).abs() < 1e-6, "{turn}");
+        }
+        // About the centre of the map: its bounding box keeps its centre.
+        let centre = |v: &[Segment]| {
+            let xs = v.iter().flat_map(|x| [x.a.x, x.b.x]);
+            let ys = v.iter().flat_map(|x| [x.a.y, x.b.y]);
+            let (x0, x1) = xs.fold((f64::MAX, f64::MIN), |(lo, hi), x| (lo.min(x), hi.max(x)));
+            let (y0, y1) = ys.fold((f64::MAX, f64::MIN), |(lo, hi), y| (lo.min(y), hi.max(y)));
+            ((x0 + x1) / 2.0, (y0 + y1) / 2.0)
+        };
+        let full = Perturbation::Rotate(360.0).apply(&s, &l, None, &[], 0);
+        for (a, b) in s.iter().zip(&full.segments) {
+            assert!((a.a - b.a).norm() < 1e-9 && (a.b - b.b).norm() < 1e-9);
+        }
+        let quarter = Perturbation::Rotate(90.0).apply(&s, &l, None, &[], 0);
+        let (c0, c1) = (centre(&s), centre(&quarter.segments));
+        assert!((c0.0 - c1.0).abs() < 1e-9, "{c0:?} {c1:?}");
     }
 
     #[test]
