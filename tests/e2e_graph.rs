@@ -236,6 +236,84 @@ fn labels_do_not_depend_on_transport_or_workers() {
     }
 }
 
+/// A map's axes are wherever its SLAM started: the same building, drive and
+/// ranges written in a frame turned by 90° and by 137° (`lintel simulate
+/// --rotate`) get the same segments, turned, and the same labels, from the
+/// segmenter through the partitions to the aggregator.
+#[test]
+fn the_same_building_in_another_frame_gets_the_same_labels() {
+    let work = tmp("frames");
+    let mut runs = Vec::new();
+    for degrees in ["0", "90", "137"] {
+        let rec = work.join(format!("office-{degrees}.mcap"));
+        let o = run(&[
+            "simulate",
+            "--out",
+            rec.to_str().unwrap(),
+            "--layout",
+            "office",
+            "--seed",
+            "1",
+            "--speed",
+            "0.8",
+            "--scan-rate",
+            "4",
+            "--rotate",
+            degrees,
+        ]);
+        assert!(
+            o.status.success(),
+            "simulate --rotate {degrees}: {}",
+            text(&o)
+        );
+        let out = work.join(format!("out-{degrees}"));
+        let o = run(&[
+            "run",
+            "-q",
+            "--recording",
+            rec.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "run at {degrees}°: {}", text(&o));
+        let doc: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(latest(&out).join("labels.json")).unwrap())
+                .unwrap();
+        runs.push((
+            degrees.parse::<f64>().unwrap(),
+            doc["segments"].as_array().unwrap().clone(),
+        ));
+    }
+    let (_, reference) = &runs[0];
+    assert!(reference.len() > 100, "{} segments", reference.len());
+    for (degrees, segs) in &runs[1..] {
+        assert_eq!(
+            segs.len(),
+            reference.len(),
+            "{degrees}°: number of segments"
+        );
+        let (sin, cos) = degrees.to_radians().sin_cos();
+        for (a, b) in reference.iter().zip(segs) {
+            assert_eq!(a["id"], b["id"], "{degrees}°: segment order");
+            assert_eq!(
+                a["label"], b["label"],
+                "{degrees}°: the label of segment {}",
+                a["id"]
+            );
+            let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap();
+            for (x, y) in [("x1", "y1"), ("x2", "y2")] {
+                let (ax, ay) = (f(a, x), f(a, y));
+                let (tx, ty) = (cos * ax - sin * ay, sin * ax + cos * ay);
+                assert!(
+                    (tx - f(b, x)).abs() < 1e-6 && (ty - f(b, y)).abs() < 1e-6,
+                    "{degrees}°: segment {} is not the reference turned",
+                    a["id"]
+                );
+            }
+        }
+    }
+}
+
 /// The map worker's arguments in the shipped manifests.
 const WORKER_ARGS: &str = "args = [\"--model\", \"models/default.cralc\"]";
 

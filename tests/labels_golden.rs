@@ -27,13 +27,21 @@ use std::time::Duration;
 /// moves, so the radish-rm runs change too. Then again in session 19, when
 /// the default model was relearned with 3 cm of end-point noise added to
 /// its augmentation (`--augment scale:0.8 scale:1.25 noise:0.03`).
+/// Recorded again in session 23, when the segments of lintel's own maps
+/// began to run with the map's centre on their left instead of along the
+/// map's axes (`ViewOrientation::CentreLeft`: the same building in another
+/// frame gets the same labels) and the default model was relearned with
+/// that. Checked before the new hashes were taken: with session 19's model
+/// the radish-rm runs still give their old bytes (a map file carries no
+/// view, and the two tie-breaks that came with it moved none of their
+/// features or partitions).
 const GOLDEN: &[(&str, u64)] = &[
-    ("office", 0x67fc7632ed13f215),
-    ("corridor", 0x57c4aafe7c0d23c1),
-    ("radish-a", 0x81b1b206c79f72b1),
-    ("radish-l", 0xba151ec0727b8fb0),
-    ("radish-n", 0xc6a1a22fa98e8941),
-    ("radish-u", 0xa971176817406f4b),
+    ("office", 0x0fdba964ce84611e),
+    ("corridor", 0xeaa20645bf025b9d),
+    ("radish-a", 0x6a02425d6acd2ff9),
+    ("radish-l", 0xc5b9ab635aa1c421),
+    ("radish-n", 0x80a011fd57ebb404),
+    ("radish-u", 0x6dee3287c374ef6b),
 ];
 
 fn root() -> PathBuf {

@@ -108,7 +108,6 @@ pub enum ViewOrientation {
     /// It depends on the map's axes, so the same building drawn in another
     /// frame gets other features (session 23 found 6-8 of office.mcap's 213
     /// labels change with the frame).
-    #[default]
     Axes,
     /// With the side the laser saw on its left (as the segmenter emits it):
     /// the two walls of a corridor run opposite ways.
@@ -117,6 +116,7 @@ pub enum ViewOrientation {
     /// midpoints) on its left: both walls of a corridor that does not cross
     /// the centre run the same way, as the robot's travel orders
     /// radish-rm's, and nothing depends on the frame.
+    #[default]
     CentreLeft,
 }
 
@@ -629,7 +629,10 @@ fn join_nearest_lines(
                     continue;
                 }
                 let d = segment_distance(s, &segments[j]);
-                if d <= radius && best.is_none_or(|(bd, _)| d < bd) {
+                // Ties (a piece touching two lines) go to the smaller index,
+                // not to whichever the grid lists first: the grid's order
+                // follows the map's axes.
+                if d <= radius && best.is_none_or(|(bd, bj)| d < bd || (d == bd && j < bj)) {
                     best = Some((d, j));
                 }
             }

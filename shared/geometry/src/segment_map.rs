@@ -301,7 +301,9 @@ impl SegmentMap {
                         .map(|s| (s, true))
                 });
             if let Some((score, absorbed)) = score {
-                if best.is_none_or(|(_, s, _)| score < s) {
+                // Ties to the older entry, whatever order the grid lists
+                // them in (it follows the map's axes).
+                if best.is_none_or(|(b, s, _)| score < s || (score == s && c < b)) {
                     best = Some((c, score, absorbed));
                 }
             }

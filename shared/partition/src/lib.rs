@@ -248,7 +248,16 @@ fn principal_direction(midpoints: &[Point2<f64>], members: &[usize]) -> Vector2<
         syy += d.y * d.y;
     }
     let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
-    Vector2::new(theta.cos(), theta.sin())
+    let dir = Vector2::new(theta.cos(), theta.sin());
+    // The fit's sign follows the map's axes; the group's first segment (by
+    // index: the order segments came in) behind its centre does not, so a
+    // group is cut from the same end in any frame.
+    let first = members.iter().copied().min().unwrap_or(members[0]);
+    if (midpoints[first].coords - c).dot(&dir) > 0.0 {
+        -dir
+    } else {
+        dir
+    }
 }
 
 /// Split an ordered list into chunks of at most `max`, each cut at the
@@ -374,6 +383,47 @@ mod tests {
             a.partitions.iter().map(|p| p.core.len()).sum::<usize>(),
             segs.len()
         );
+    }
+
+    #[test]
+    fn a_map_turned_in_its_frame_gets_the_same_plan() {
+        // A long room of scattered clutter (regions longer than a core, cut
+        // along their fit) and a corridor, turned by angles that flip the
+        // fit's sign.
+        let mut segs = corridor(200);
+        for k in 0..400 {
+            let x = (k % 200) as f64 * 0.5;
+            let y = 4.0 + (k / 200) as f64 * 0.3 + 0.05 * ((k * 7) % 5) as f64;
+            segs.push(Segment::from_coords(x, y, x + 0.2, y + 0.1));
+        }
+        let params = PartitionParams {
+            max_segments: 70,
+            ..Default::default()
+        };
+        let plan_of = |segs: &[Segment]| {
+            let fm = build_features(segs, &FeatureParams::default());
+            plan_partitions(&fm, segs, &params)
+        };
+        let cores = |p: &PartitionPlan| {
+            p.partitions
+                .iter()
+                .map(|c| c.core.clone())
+                .collect::<Vec<_>>()
+        };
+        let before = plan_of(&segs);
+        assert!(before.partitions.len() >= 6);
+        for degrees in [90.0f64, 137.0, 180.0, -91.0] {
+            let r = geometry::Isometry2::rotation(degrees.to_radians());
+            let turned: Vec<Segment> = segs
+                .iter()
+                .map(|s| Segment::new(r * s.a, r * s.b))
+                .collect();
+            assert_eq!(
+                cores(&plan_of(&turned)),
+                cores(&before),
+                "turned {degrees}°"
+            );
+        }
     }
 
     #[test]
