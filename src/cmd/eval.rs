@@ -92,7 +92,8 @@ pub struct Args {
     /// changes (transfer tests): `scale:F` (coordinates times F), `split`
     /// (every segment in two), `merge` (neighbouring collinear segments
     /// joined), `noise:SD` (end points moved by a Gaussian of SD metres),
-    /// `recess:D` (every door on a wall line moved across it to depth D m; 0 is flush with the wall).
+    /// `recess:D` (every door on a wall line moved across it to depth D m; 0 is flush with the wall),
+    /// `rotate:DEG` (the whole map turned about its centre: another frame).
     #[arg(long, num_args = 1..)]
     transfer: Vec<labelling::Perturbation>,
     /// Draws of each random change of `--transfer` (`split`, `noise`): the
