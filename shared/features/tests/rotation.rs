@@ -4,48 +4,13 @@
 //! the whole map is turned, or a fifth building drawn at another angle would
 //! be labelled by its frame, not by its walls and doors.
 
+mod radish;
+
 use features::{
     build_features_grouped, build_features_seen, FeatureMap, FeatureParams, ViewOrientation,
 };
 use geometry::{Point2, Segment, Vector2};
-use std::collections::{BTreeSet, HashMap};
-use std::path::{Path, PathBuf};
-
-fn dataset() -> PathBuf {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/datasets/radish-rm");
-    assert!(
-        p.join("a.map").exists(),
-        "radish-rm data missing at {} (expected ../shared/datasets beside the project)",
-        p.display()
-    );
-    p
-}
-
-/// The `.map` format read directly (this crate's tests depend on geometry
-/// only); ×10 gives metres.
-fn read_map(path: &Path) -> (Vec<Segment>, Vec<u32>) {
-    let text = std::fs::read_to_string(path).unwrap();
-    let (mut segs, mut groups) = (Vec::new(), Vec::new());
-    let mut group_ids: HashMap<String, u32> = HashMap::new();
-    for line in text.lines().filter(|l| !l.trim().is_empty()) {
-        let (id, rest) = line.split_once(':').unwrap();
-        let nums: Vec<f64> = rest
-            .split(|c: char| c == '(' || c == ')' || c == ',')
-            .filter_map(|t| t.trim().parse::<f64>().ok())
-            .collect();
-        assert_eq!(nums.len(), 4, "{line}");
-        let g = id.rsplit_once('_').unwrap().0.to_string();
-        let n = group_ids.len() as u32;
-        groups.push(*group_ids.entry(g).or_insert(n));
-        segs.push(Segment::from_coords(
-            nums[0] * 10.0,
-            nums[1] * 10.0,
-            nums[2] * 10.0,
-            nums[3] * 10.0,
-        ));
-    }
-    (segs, groups)
-}
+use std::collections::BTreeSet;
 
 /// Turned by `degrees` about `centre`, end points kept in their order.
 fn turned(segments: &[Segment], degrees: f64, centre: Point2<f64>) -> Vec<Segment> {
@@ -145,7 +110,7 @@ fn differences(before: &FeatureMap, after: &FeatureMap) -> Vec<String> {
 fn frame_differences(params: &FeatureParams, with_view: bool) -> Vec<String> {
     let mut problems = Vec::new();
     for map in ["a", "l", "n", "u"] {
-        let (segs, groups) = read_map(&dataset().join(format!("{map}.map")));
+        let (_, segs, groups) = radish::read_map(&radish::dataset().join(format!("{map}.map")));
         // As a segment map file gives them, and as lintel's segmenter does:
         // each segment oriented so that the laser saw it from its left.
         let seen = vec![true; segs.len()];
