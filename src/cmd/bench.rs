@@ -72,6 +72,20 @@ pub(crate) fn clock_ns(clock: libc::clockid_t) -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// Run `cmd` to its end as a bench runs a `lintel` command: no input, its
+/// output dropped, its stderr kept for the error; with the wall time it
+/// took, in seconds.
+pub(crate) fn output_timed(cmd: &mut Command) -> anyhow::Result<(std::process::Output, f64)> {
+    cmd.stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    let start = std::time::Instant::now();
+    let output = cmd
+        .output()
+        .with_context(|| format!("running {}", cmd.get_program().to_string_lossy()))?;
+    Ok((output, start.elapsed().as_secs_f64()))
+}
+
 pub(crate) fn load_average() -> String {
     std::fs::read_to_string("/proc/loadavg")
         .map(|s| s.trim().to_string())

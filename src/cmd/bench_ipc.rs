@@ -369,14 +369,7 @@ fn replay_once(
     if in_process {
         cmd.arg("--in-process");
     }
-    cmd.stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped());
-    let start = Instant::now();
-    let output = cmd
-        .output()
-        .with_context(|| format!("running {}", exe.display()))?;
-    let wall = start.elapsed().as_secs_f64();
+    let (output, wall) = super::bench::output_timed(&mut cmd)?;
     let code = output.status.code().unwrap_or(-1);
     if code != 0 && code != 3 {
         let err = String::from_utf8_lossy(&output.stderr);

@@ -9,7 +9,7 @@
 //!   nodes' CPU summed, the label aggregator's CPU.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, ExitCode, Stdio};
+use std::process::{Command, ExitCode};
 use std::time::Instant;
 
 use anyhow::{bail, Context};
@@ -151,14 +151,7 @@ fn run_once(
         Some(r) => cmd.env(bus::ipc::ROOT_DIR_ENV, r),
         None => cmd.env_remove(bus::ipc::ROOT_DIR_ENV),
     };
-    cmd.stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped());
-    let start = Instant::now();
-    let output = cmd
-        .output()
-        .with_context(|| format!("running {}", exe.display()))?;
-    let wall = start.elapsed().as_secs_f64();
+    let (output, wall) = super::bench::output_timed(&mut cmd)?;
     if !output.status.success() {
         bail!(
             "lintel run failed with {}: {}",

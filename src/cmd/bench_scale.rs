@@ -2,8 +2,7 @@
 //! of growing size, by 1 and 2 workers.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, ExitCode, Stdio};
-use std::time::Instant;
+use std::process::{Command, ExitCode};
 
 use anyhow::{bail, Context};
 #[derive(clap::Args)]
@@ -82,12 +81,7 @@ pub fn run_scale(a: ScaleArgs) -> anyhow::Result<ExitCode> {
             if let Some(m) = &a.campus.model {
                 cmd.arg("--model").arg(m);
             }
-            cmd.stdin(Stdio::null())
-                .stdout(Stdio::null())
-                .stderr(Stdio::piped());
-            let start = Instant::now();
-            let output = cmd.output().context("running lintel run")?;
-            let wall_s = start.elapsed().as_secs_f64();
+            let (output, wall_s) = super::bench::output_timed(&mut cmd)?;
             let code = output.status.code().unwrap_or(-1);
             if code != 0 && code != 3 {
                 bail!(
