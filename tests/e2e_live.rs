@@ -368,6 +368,52 @@ fn a_client_that_never_reads_does_not_hold_up_the_run() {
     drop(ws);
 }
 
+/// With nobody connected the live view costs the pipeline nothing: the
+/// aggregator never opens the live feeds (their producers never wait for
+/// it), nothing counts as lost, and the labels are those of a run without it.
+#[test]
+fn with_nobody_watching_the_live_feeds_are_never_opened() {
+    let run = |name: &str, live: bool| {
+        let out = tmp(name);
+        let mut args: Vec<String> =
+            vec!["run".into(), "--rate".into(), "0".into(), "--quiet".into()];
+        if live {
+            args.extend(["--foxglove".into(), "127.0.0.1:0".into()]);
+        }
+        args.extend(["--out".into(), out.to_string_lossy().into_owned()]);
+        let o = start_run(args).join().unwrap();
+        assert!(o.status.success(), "{}", text(&o));
+        latest(&out)
+    };
+    let (watched, plain) = (run("nobody", true), run("plain", false));
+    let stats: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(watched.join("label-aggregator.stats.json")).unwrap(),
+    )
+    .unwrap();
+    let inputs: Vec<&str> = stats["inputs"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(String::as_str)
+        .collect();
+    assert_eq!(
+        inputs,
+        ["labels", "plans"],
+        "only the pipeline's inputs were opened"
+    );
+    // The feed was there, and went to nobody.
+    let reader: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(watched.join("scan-reader.stats.json")).unwrap())
+            .unwrap();
+    assert!(reader["outputs"]["live_scans"]["batches"].as_u64().unwrap() > 0);
+    assert_eq!(stats["counters"]["live_frames"].as_u64(), Some(0));
+    assert_eq!(
+        std::fs::read(watched.join("labels.json")).unwrap(),
+        std::fs::read(plain.join("labels.json")).unwrap(),
+        "the same labels with the live view on"
+    );
+}
+
 /// `labels.mcap` of a replayed run carries the scans and their poses beside
 /// the labels, and an outside decoder (ROS 2 CDR and JSON only) reads
 /// every message of it. Needs Python with `mcap`, `mcap-ros2-support` and

@@ -89,6 +89,7 @@ fn publisher_config(transport: Transport) -> NodeConfig {
             services: vec![DATA_EDGE.into()],
             wake: vec![SUBSCRIBER.into()],
             subscribers: 1,
+            live: false,
         },
     );
     c.inputs.insert(
@@ -96,6 +97,7 @@ fn publisher_config(transport: Transport) -> NodeConfig {
         InputSpec {
             service: ACK_EDGE.into(),
             publishers: 1,
+            live: false,
         },
     );
     c
@@ -108,6 +110,7 @@ fn subscriber_config(transport: Transport) -> NodeConfig {
         InputSpec {
             service: DATA_EDGE.into(),
             publishers: 1,
+            live: false,
         },
     );
     c.outputs.insert(
@@ -116,6 +119,7 @@ fn subscriber_config(transport: Transport) -> NodeConfig {
             services: vec![ACK_EDGE.into()],
             wake: vec![PUBLISHER.into()],
             subscribers: 1,
+            live: false,
         },
     );
     c

@@ -106,6 +106,7 @@ fn open_round(
             InputSpec {
                 service: format!("bench-producer/out{k}"),
                 publishers: 1,
+                live: false,
             },
         );
     }

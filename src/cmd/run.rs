@@ -582,6 +582,65 @@ mod tests {
         );
     }
 
+    /// With nobody watching, a live run must cost the pipeline nothing: the
+    /// producers' live outputs never wait for the aggregator, which opens
+    /// them only for a client. A segment map's segments stay lossless.
+    #[test]
+    fn only_the_live_feeds_are_live_edges() {
+        use crate::launch::plan::{plan_run, PlanSettings};
+        let settings = PlanSettings {
+            cores: 2,
+            transport: bus::Transport::InProcess,
+            out_dir: None,
+            backpressure_timeout: std::time::Duration::from_secs(1),
+            connect_timeout: std::time::Duration::from_secs(1),
+        };
+        let mut m = default_graph();
+        add_live_view_edges(&mut m).unwrap();
+        let plan = plan_run(&m, &settings).unwrap();
+        let config = |id: &str| {
+            &plan
+                .instances
+                .iter()
+                .find(|i| i.node_id == id)
+                .unwrap()
+                .config
+        };
+        let agg = config("label-aggregator");
+        assert!(agg.inputs["live_scans"].live && agg.inputs["live_segments"].live);
+        assert!(!agg.inputs["labels"].live && !agg.inputs["plans"].live);
+        assert!(config("scan-reader").outputs["live_scans"].live);
+        assert!(!config("scan-reader").outputs["scans"].live);
+        assert!(config("segmenter").outputs["live_segments"].live);
+        assert!(!config("segmenter").outputs["segments"].live);
+        let live: Vec<_> = plan
+            .edges
+            .iter()
+            .filter(|e| e.live)
+            .map(|e| e.input.as_str())
+            .collect();
+        assert_eq!(live, ["live_scans", "live_segments"]);
+
+        let mut seg = manifest::load_manifest(
+            std::path::Path::new(&root("launch/segments.toml")),
+            crate::launch::services::CATALOGUE,
+        )
+        .unwrap();
+        add_live_view_edges(&mut seg).unwrap();
+        let plan = plan_run(&seg, &settings).unwrap();
+        assert!(
+            plan.edges.iter().all(|e| !e.live),
+            "a segment map's segments are data"
+        );
+        let agg = &plan
+            .instances
+            .iter()
+            .find(|i| i.node_id == "label-aggregator")
+            .unwrap()
+            .config;
+        assert!(!agg.inputs["live_segments"].live);
+    }
+
     #[test]
     fn labels_mcap_reads_the_recording_the_run_replays() {
         let m = default_graph();

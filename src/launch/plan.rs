@@ -21,6 +21,9 @@ pub struct EdgeService {
     pub output: String,
     pub to_node: String,
     pub input: String,
+    /// A live view's edge (see [`manifest::Port::live`]): lossy by design,
+    /// so the summary does not count what it skipped as lost.
+    pub live: bool,
 }
 
 /// Payload of an edge: a manifest type, or one of the internal channels:
@@ -65,13 +68,14 @@ pub struct PlanSettings {
 const _: () = assert!(manifest::MAX_REPLICAS as usize <= bus::ipc::MAX_PUBLISHERS);
 
 /// `producer`'s output `port` also publishes on `service`, read by `consumer`
-/// (woken on every batch).
+/// (woken on every batch); `live`: a live view's output.
 fn add_output(
     configs: &mut BTreeMap<String, NodeConfig>,
     producer: &str,
     port: &str,
     service: &str,
     consumer: &str,
+    live: bool,
 ) {
     let out = configs
         .get_mut(producer)
@@ -82,7 +86,9 @@ fn add_output(
             services: Vec::new(),
             wake: Vec::new(),
             subscribers: 1,
+            live,
         });
+    out.live |= live;
     out.services.push(service.to_string());
     out.wake.push(consumer.to_string());
 }
@@ -148,6 +154,13 @@ pub fn plan_run(m: &Manifest, s: &PlanSettings) -> Result<RunPlan> {
                 e.to
             );
         }
+        // A live view's output makes its edge live: lossy, never waited for.
+        let live = m
+            .node(&e.from)
+            .and_then(NodeSpec::service)
+            .and_then(|s| m.catalogue.service(s))
+            .and_then(|info| info.output(&e.output))
+            .is_some_and(|p| p.live);
         let base = format!("{}/{}", e.from, e.output);
         let shared_output = m
             .edges()
@@ -170,16 +183,18 @@ pub fn plan_run(m: &Manifest, s: &PlanSettings) -> Result<RunPlan> {
                 output: e.output.clone(),
                 to_node: e.to.clone(),
                 input: e.input.clone(),
+                live,
             });
             configs.get_mut(consumer).unwrap().inputs.insert(
                 e.input.clone(),
                 InputSpec {
                     service: name.clone(),
                     publishers: np as u32,
+                    live,
                 },
             );
             for p in &producers {
-                add_output(&mut configs, p, &e.output, &name, consumer);
+                add_output(&mut configs, p, &e.output, &name, consumer, live);
             }
         }
         // The consumers of an answered output (the map workers) answer
@@ -201,6 +216,7 @@ pub fn plan_run(m: &Manifest, s: &PlanSettings) -> Result<RunPlan> {
                 output: port.into(),
                 to_node: e.from.clone(),
                 input: port.into(),
+                live: false,
             });
             for p in &producers {
                 configs.get_mut(p).unwrap().inputs.insert(
@@ -208,6 +224,7 @@ pub fn plan_run(m: &Manifest, s: &PlanSettings) -> Result<RunPlan> {
                     InputSpec {
                         service: name.clone(),
                         publishers: nc as u32,
+                        live: false,
                     },
                 );
             }
@@ -218,6 +235,7 @@ pub fn plan_run(m: &Manifest, s: &PlanSettings) -> Result<RunPlan> {
                         services: vec![name.clone()],
                         wake: producers.clone(),
                         subscribers: 1,
+                        live: false,
                     },
                 );
             }
@@ -250,9 +268,10 @@ pub fn plan_run(m: &Manifest, s: &PlanSettings) -> Result<RunPlan> {
                 output: port.into(),
                 to_node: a.id.clone(),
                 input: port.into(),
+                live: false,
             });
             for pi in &producers {
-                add_output(&mut configs, pi, port, &name, consumer);
+                add_output(&mut configs, pi, port, &name, consumer, false);
             }
             {
                 configs.get_mut(consumer).unwrap().inputs.insert(
@@ -260,6 +279,7 @@ pub fn plan_run(m: &Manifest, s: &PlanSettings) -> Result<RunPlan> {
                     InputSpec {
                         service: name.clone(),
                         publishers: producers.len() as u32,
+                        live: false,
                     },
                 );
             }

@@ -119,7 +119,8 @@ pub fn report(
     }
     let mut lost = 0;
     let mut mismatched = 0;
-    for ((from, output, to, input), _) in groups {
+    for ((from, output, to, input), services) in groups {
+        let live = services.iter().any(|e| e.live);
         let k = consumers_of[&(from.clone(), output.clone())];
         let sum = |node: &str, port: &str, is_input: bool| -> (u64, u64, u64, u64, bool) {
             let mut t: (u64, u64, u64, u64, bool) = (0, 0, 0, 0, false);
@@ -156,7 +157,13 @@ pub fn report(
         });
         let dropped = sent.3 + recv.3;
         lost += dropped;
-        let check = if !sent.4 || !recv.4 {
+        let check = if live {
+            // A live view's feed: what a client asked for, never waited for.
+            match recv.4 {
+                true => format!("live (seen {} of {})", recv.0, sent.0),
+                false => "live (nobody watched)".to_string(),
+            }
+        } else if !sent.4 || !recv.4 {
             "incomplete".to_string()
         } else if sent.0 == recv.0 && sent.1 == recv.1 && sent.2 == recv.2 {
             "ok".to_string()

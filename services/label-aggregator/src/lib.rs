@@ -11,7 +11,7 @@ pub mod foxglove_schema;
 pub mod live;
 pub mod outputs;
 
-use stage::{optional_port, port, Channels, PayloadType, ServiceInfo};
+use stage::{live_port, optional_port, port, Channels, PayloadType, ServiceInfo};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -132,23 +132,26 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         false => None,
     };
     let mut name_decoder = names.as_ref().map(|_| NameDecoder::default());
-    // The live view's extra inputs (present in a `--foxglove` run).
-    let mut scans = match node
-        .config()
-        .inputs
-        .contains_key(stage::live_feed::LIVE_SCANS)
-    {
-        true => Some(node.input::<Scans>(stage::live_feed::LIVE_SCANS)?),
-        false => None,
+    // The live view's extra inputs (present in a `--foxglove` run). A live
+    // edge (the scan reader's and the segmenter's feeds) is opened only once
+    // a client wants what it carries, and never holds up the end: with
+    // nobody watching it costs nothing. A lossless one (a segment map's
+    // segments) is read from the start, as any input.
+    let live_edge = |port: &str| node.config().inputs.get(port).map(|s| s.live);
+    let (scans_edge, segments_edge) = (
+        live_edge(stage::live_feed::LIVE_SCANS),
+        live_edge(stage::live_feed::LIVE_SEGMENTS),
+    );
+    let mut scans = match scans_edge {
+        Some(false) => Some(node.input::<Scans>(stage::live_feed::LIVE_SCANS)?),
+        _ => None,
     };
-    let mut segments = match node
-        .config()
-        .inputs
-        .contains_key(stage::live_feed::LIVE_SEGMENTS)
-    {
-        true => Some(node.input::<Segments>(stage::live_feed::LIVE_SEGMENTS)?),
-        false => None,
+    let mut segments = match segments_edge {
+        Some(false) => Some(node.input::<Segments>(stage::live_feed::LIVE_SEGMENTS)?),
+        _ => None,
     };
+    let (mut scans_lazy, mut segments_lazy) =
+        (scans_edge == Some(true), segments_edge == Some(true));
     let mut live = match &args.foxglove {
         Some(addr) => {
             let view = LiveView::start(addr)?;
@@ -234,6 +237,18 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         }
         // The live inputs: drained as they come (their producers also feed
         // the pipeline, which must not wait on the view).
+        if let Some(view) = live.as_ref() {
+            if scans_lazy && view.wants_scans() {
+                scans = Some(node.input::<Scans>(stage::live_feed::LIVE_SCANS)?);
+                scans_lazy = false;
+            }
+            if segments_lazy && view.wants_segments() {
+                segments = Some(node.input::<Segments>(stage::live_feed::LIVE_SEGMENTS)?);
+                segments_lazy = false;
+            }
+        }
+        // Only lossless live inputs must close: a live edge's end may have
+        // come before it was opened, or found it full.
         let mut live_closed = true;
         if let Some(input) = scans.as_mut() {
             match input.try_recv()? {
@@ -242,7 +257,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                         l.scan(b.header(), b.items());
                     }
                     progressed = true;
-                    live_closed = false;
+                    live_closed &= scans_edge == Some(true);
                 }
                 Some(Event::InputClosed) => scans = None,
                 Some(Event::Stop) => {
@@ -250,7 +265,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                     interrupted = true;
                     break;
                 }
-                None => live_closed = false,
+                None => live_closed &= scans_edge == Some(true),
             }
         }
         if let Some(input) = segments.as_mut() {
@@ -260,7 +275,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                         l.segments(b.items());
                     }
                     progressed = true;
-                    live_closed = false;
+                    live_closed &= segments_edge == Some(true);
                 }
                 Some(Event::InputClosed) => segments = None,
                 Some(Event::Stop) => {
@@ -268,7 +283,7 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
                     interrupted = true;
                     break;
                 }
-                None => live_closed = false,
+                None => live_closed &= segments_edge == Some(true),
             }
         }
         if labels_closed && plans_closed && names_closed && live_closed {
@@ -276,6 +291,17 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         }
         if !progressed {
             node.wait(std::time::Duration::from_millis(100))?;
+        }
+    }
+    // What the live edges still hold goes to the view before it closes.
+    if let (Some(view), false) = (live.as_mut(), interrupted) {
+        while let Some(Some(Event::Input(b))) = scans.as_mut().map(|i| i.try_recv()).transpose()? {
+            view.scan(b.header(), b.items());
+        }
+        while let Some(Some(Event::Input(b))) =
+            segments.as_mut().map(|i| i.try_recv()).transpose()?
+        {
+            view.segments(b.items());
         }
     }
     // With a plan, the map is exactly its partitions.
@@ -626,8 +652,8 @@ impl stage::Stage for LabelAggregator {
         inputs: &[
             port("labels", PayloadType::Labels),
             optional_port("names", PayloadType::Names),
-            optional_port("live_scans", PayloadType::Scans),
-            optional_port("live_segments", PayloadType::Segments),
+            live_port("live_scans", PayloadType::Scans),
+            live_port("live_segments", PayloadType::Segments),
         ],
         outputs: &[],
         channels: Channels {

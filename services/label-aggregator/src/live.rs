@@ -14,6 +14,11 @@
 //!   palette). A client that subscribes mid-run first gets every partition
 //!   classified so far.
 //!
+//! With nobody watching it costs the run nothing: the scan reader's and the
+//! segmenter's feeds are live edges, which never wait for the aggregator,
+//! and the aggregator opens them only once a client subscribes to what they
+//! carry (`/scan`, `/tf` or `/pose`; `/segments`).
+//!
 //! Never in the way of the run: the aggregator hands frames to a publisher
 //! thread through a bounded queue and never waits on it (a frame that finds
 //! it full is dropped and counted); nothing is built for a channel no client
@@ -200,6 +205,17 @@ impl LiveView {
             Ok(()) => {}
             Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => self.dropped += 1,
         }
+    }
+
+    /// Whether a client wants scans or poses (subscribed to `/scan`, `/tf`
+    /// or `/pose`).
+    pub fn wants_scans(&self) -> bool {
+        self.channels.wants_scans()
+    }
+
+    /// Whether a client wants the segments as they settle.
+    pub fn wants_segments(&self) -> bool {
+        self.channels.segments.has_sinks()
     }
 
     /// A replayed scan (and its pose), if any client wants scans or poses.

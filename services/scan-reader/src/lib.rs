@@ -1,7 +1,7 @@
 //! `scan-reader`: replays a recording into the graph, with the flags robotics
 //! users know from `ros2 bag play`.
 
-use stage::{port, Channels, PayloadType, ServiceInfo};
+use stage::{live_port, port, Channels, PayloadType, ServiceInfo};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -247,7 +247,7 @@ impl stage::Stage for ScanReader {
         // live view (wired by `lintel run --foxglove`).
         outputs: &[
             port("scans", PayloadType::Scans),
-            port("live_scans", PayloadType::Scans),
+            live_port("live_scans", PayloadType::Scans),
         ],
         channels: Channels::NONE,
         summary: "replays the laser scans of an MCAP recording",

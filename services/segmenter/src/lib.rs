@@ -3,7 +3,7 @@
 use anyhow::Result;
 use bus::{Event, Node};
 use geometry::{MapSegment, ScanRef, Segmenter, SegmenterParams, SegmenterProfile};
-use stage::{port, Channels, PayloadType, ServiceInfo};
+use stage::{live_port, port, Channels, PayloadType, ServiceInfo};
 use wire::{segment_flag, Scans, SegmentBatchHeader, Segments, WireSegment};
 
 #[derive(clap::Parser, Debug, Clone)]
@@ -136,7 +136,7 @@ impl stage::Stage for SegmenterStage {
         // most 30 frames a second, for a live view.
         outputs: &[
             port("segments", PayloadType::Segments),
-            port("live_segments", PayloadType::Segments),
+            live_port("live_segments", PayloadType::Segments),
         ],
         channels: Channels::NONE,
         summary: "extracts line segments from scans and fuses them into a map",

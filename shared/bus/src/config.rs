@@ -25,6 +25,11 @@ pub struct InputSpec {
     pub service: String,
     /// Publishers that feed the service; the input is closed when all sent `End`.
     pub publishers: u32,
+    /// A live edge (a live view's feed): its publishers never wait for this
+    /// input, which may be opened late and miss frames; a gap in a
+    /// publisher's numbers is counted as skipped, not lost.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub live: bool,
 }
 
 /// Where an output writes to.
@@ -37,6 +42,15 @@ pub struct OutputSpec {
     pub wake: Vec<String>,
     /// Subscribers expected on each service before data flows.
     pub subscribers: u32,
+    /// A live output (see [`InputSpec::live`]): no handshake and no
+    /// backpressure; a batch that finds no room, or nobody listening, is
+    /// not delivered.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub live: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 /// Everything a node needs to know about its place in the graph.

@@ -71,35 +71,41 @@ pub(crate) struct IpcSender<P: Payload> {
 impl<P: Payload> IpcSender<P> {
     /// Opens edge `service` (created by the launcher) for port `port`;
     /// `wake`: the consumer's instance, if the run named it. A full consumer
-    /// blocks a send for at most `backpressure_timeout`.
+    /// blocks a send for at most `backpressure_timeout`, unless the edge is
+    /// `live`: then the batch is not delivered to it.
     pub(crate) fn open(
         node: &Rc<IpcNode>,
         port: &str,
         service: &str,
         wake: &str,
         backpressure_timeout: Duration,
+        live: bool,
     ) -> Result<IpcSender<P>, BusError> {
         let factory = edge::<P>(node, port, service)?;
-        let publisher = factory
+        let builder = factory
             .publisher_builder()
             // Sized for the largest batch up front: a segment that grows
             // later races with subscribers mapping it (seen as a lost batch).
             .initial_max_slice_len(P::MAX_BATCH)
-            .allocation_strategy(AllocationStrategy::PowerOfTwo)
-            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(move |info: &iceoryx2::port::BackpressureInfo| {
-                if signal::stop_requested() || info.elapsed_time > backpressure_timeout {
-                    BackpressureAction::DiscardDataAndFail
-                } else {
-                    if info.retries > 1000 {
-                        // Not a busy spin: a full subscriber is a slow consumer.
-                        std::thread::sleep(Duration::from_micros(50));
+            .allocation_strategy(AllocationStrategy::PowerOfTwo);
+        let publisher = match live {
+            true => builder.backpressure_strategy(BackpressureStrategy::DiscardData),
+            false => builder
+                .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+                .set_backpressure_handler(move |info: &iceoryx2::port::BackpressureInfo| {
+                    if signal::stop_requested() || info.elapsed_time > backpressure_timeout {
+                        BackpressureAction::DiscardDataAndFail
+                    } else {
+                        if info.retries > 1000 {
+                            // Not a busy spin: a full subscriber is a slow consumer.
+                            std::thread::sleep(Duration::from_micros(50));
+                        }
+                        BackpressureAction::Retry
                     }
-                    BackpressureAction::Retry
-                }
-            })
-            .create()
-            .map_err(ipc_err)?;
+                }),
+        }
+        .create()
+        .map_err(ipc_err)?;
         let ack = acks(node, service)?
             .listener_builder()
             .create()

@@ -13,7 +13,10 @@
 //! `End`. An input is closed when every publisher feeding it has sent `End`.
 //! Publishers never drop: a full subscriber buffer blocks the sender
 //! (backpressure), up to a time limit that turns a dead consumer into an error
-//! instead of a hang.
+//! instead of a hang. The one exception is declared per edge: a *live* edge
+//! (a live view's feed, [`OutputSpec::live`]) greets nobody and never blocks;
+//! a consumer that is absent, late or full misses frames, and its input
+//! counts them as skipped ([`PortStats::skipped`]), not lost.
 //!
 //! The protocol is written once (`port`) over three traits of `transport`
 //! (the node, an edge's sending end, its receiving end), which iceoryx2
@@ -206,6 +209,7 @@ impl Node {
             services: Vec::new(),
             wake: Vec::new(),
             subscribers: 0,
+            live: false,
         };
         let spec = self.config.outputs.get(port).unwrap_or(&unconnected);
         Output::open(self, port, spec)

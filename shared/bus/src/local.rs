@@ -105,15 +105,24 @@ pub(crate) struct LocalSender<P: Payload> {
     hub: Arc<Hub>,
     tx: Sender<LocalMsg<P>>,
     wake: Sender<()>,
+    /// A live edge: a batch that finds the channel full is not delivered.
+    live: bool,
 }
 
 impl<P: Payload> LocalSender<P> {
-    pub(crate) fn open(hub: &Arc<Hub>, port: &str, service: &str, wake: &str) -> LocalSender<P> {
+    pub(crate) fn open(
+        hub: &Arc<Hub>,
+        port: &str,
+        service: &str,
+        wake: &str,
+        live: bool,
+    ) -> LocalSender<P> {
         LocalSender {
             port: port.to_string(),
             hub: hub.clone(),
             tx: hub.edge::<P>(service).0,
             wake: hub.wake_channel(wake).0,
+            live,
         }
     }
 }
@@ -137,6 +146,13 @@ impl<P: Payload> SendLink<P> for LocalSender<P> {
             unreachable!("an in-process edge sends only what it lent");
         };
         let mut msg = (header, items);
+        if self.live {
+            // Full: the consumer misses this frame (its numbers show it).
+            if self.tx.try_send(msg).is_ok() {
+                let _ = self.wake.try_send(());
+            }
+            return Ok(());
+        }
         loop {
             match self.tx.send_timeout(msg, POLL) {
                 Ok(()) => break,

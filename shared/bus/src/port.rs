@@ -203,9 +203,14 @@ impl<P: Payload> InputState<P> {
         let expected = self.next_seq.get(&publisher).copied().unwrap_or(0);
         if batches > expected {
             let lost = batches - expected;
-            eprintln!("warning: port '{}': publisher {publisher} sent {batches} batches, {lost} never arrived", self.port);
-            self.stats
-                .update_port(true, &self.port, |p| p.dropped += lost);
+            if self.spec.live {
+                self.stats
+                    .update_port(true, &self.port, |p| p.skipped += lost);
+            } else {
+                eprintln!("warning: port '{}': publisher {publisher} sent {batches} batches, {lost} never arrived", self.port);
+                self.stats
+                    .update_port(true, &self.port, |p| p.dropped += lost);
+            }
         }
         self.ended.insert(publisher);
     }
@@ -225,10 +230,12 @@ impl<P: Payload> InputState<P> {
                 });
             }
             lost = env.seq - *expected;
-            eprintln!(
-                "warning: port '{}': {lost} batches of publisher {} lost before batch {}",
-                self.port, env.publisher, env.seq
-            );
+            if !self.spec.live {
+                eprintln!(
+                    "warning: port '{}': {lost} batches of publisher {} lost before batch {}",
+                    self.port, env.publisher, env.seq
+                );
+            }
         }
         *expected = env.seq + 1;
         let items = batch.items();
@@ -245,11 +252,16 @@ impl<P: Payload> InputState<P> {
             }
         }
         let n = items.len() as u64;
+        let live = self.spec.live;
         self.stats.update_port(true, &self.port, |p| {
             p.batches += 1;
             p.items += n;
             p.checksum = p.checksum.wrapping_add(env.checksum);
-            p.dropped += lost;
+            // A live input misses frames by design: skipped, not lost.
+            match live {
+                true => p.skipped += lost,
+                false => p.dropped += lost,
+            }
         });
         Ok(())
     }
@@ -283,10 +295,15 @@ impl<P: Payload> Output<P> {
                     service,
                     wake,
                     node.config.backpressure_timeout,
+                    spec.live,
                 )?),
-                NodeTransport::Local(n) => {
-                    Box::new(LocalSender::<P>::open(n.hub(), port, service, wake))
-                }
+                NodeTransport::Local(n) => Box::new(LocalSender::<P>::open(
+                    n.hub(),
+                    port,
+                    service,
+                    wake,
+                    spec.live,
+                )),
             });
         }
         node.stats
@@ -352,7 +369,8 @@ impl<P: Payload> Output<P> {
     /// deadlock on their greetings.
     pub fn connect_to(&mut self, k: usize) -> Result<(), BusError> {
         self.check_target(k)?;
-        if self.connected[k] {
+        // A live output greets nobody: whoever listens gets what comes.
+        if self.connected[k] || self.spec.live {
             return Ok(());
         }
         let want = self.spec.subscribers as usize;

@@ -19,6 +19,10 @@ pub struct PortStats {
     pub checksum: u64,
     /// Batches lost (sequence gaps) or dropped by an explicit option.
     pub dropped: u64,
+    /// A live input's frames that it never saw (opened late, or full when
+    /// they came): missed by design, so not lost.
+    #[serde(default)]
+    pub skipped: u64,
     /// Time spent blocked on a full subscriber (outputs) or waiting (inputs).
     pub blocked_ns: u64,
 }

@@ -16,6 +16,7 @@ fn configs(transport: Transport, publishers: u32) -> (Vec<NodeConfig>, NodeConfi
                 services: vec!["src/scans".into()],
                 wake: vec!["dst".into()],
                 subscribers: 1,
+                live: false,
             },
         );
         pubs.push(a);
@@ -26,6 +27,7 @@ fn configs(transport: Transport, publishers: u32) -> (Vec<NodeConfig>, NodeConfi
         InputSpec {
             service: "src/scans".into(),
             publishers,
+            live: false,
         },
     );
     (pubs, b)
@@ -170,6 +172,7 @@ fn run_crossed(transport: Transport, hub: Option<Arc<bus::local::Hub>>) {
                 services: vec![format!("{me}/out")],
                 wake: vec![other.into()],
                 subscribers: 1,
+                live: false,
             },
         );
         c.inputs.insert(
@@ -177,6 +180,7 @@ fn run_crossed(transport: Transport, hub: Option<Arc<bus::local::Hub>>) {
             InputSpec {
                 service: format!("{other}/out"),
                 publishers: 1,
+                live: false,
             },
         );
         c
@@ -276,4 +280,117 @@ fn another_thread_wakes_a_shared_memory_node() {
     services.create_wake("dst").unwrap();
     let c = NodeConfig::new("dst", 0, 1, Transport::Ipc { prefix });
     woken_from_another_thread(Node::from_config(c).unwrap());
+}
+
+/// A live view's feed (`live` edges): its publisher never waits for a
+/// consumer, one that is absent or full misses frames, and one that opens
+/// late gets what comes after. What it missed is counted as skipped, never
+/// as lost, and everything it got arrived whole and in order.
+fn run_live(transport: Transport, hub: Option<Arc<bus::local::Hub>>) {
+    let make = |c: NodeConfig| match &hub {
+        Some(h) => Node::in_process(c, h.clone()).unwrap(),
+        None => Node::from_config(c).unwrap(),
+    };
+    let mut src = NodeConfig::new("src", 0, 1, transport.clone());
+    // A lossless output would fail its handshake within these limits, with
+    // nobody subscribed, or block on a full subscriber.
+    src.connect_timeout = std::time::Duration::from_millis(100);
+    src.backpressure_timeout = std::time::Duration::from_millis(100);
+    src.outputs.insert(
+        "live".into(),
+        OutputSpec {
+            services: vec!["src/live".into()],
+            wake: vec!["dst".into()],
+            subscribers: 1,
+            live: true,
+        },
+    );
+    let mut dst = NodeConfig::new("dst", 0, 1, transport);
+    dst.inputs.insert(
+        "live".into(),
+        InputSpec {
+            service: "src/live".into(),
+            publishers: 1,
+            live: true,
+        },
+    );
+    let producer = make(src);
+    let mut out = producer.output::<Scans>("live").unwrap();
+    let mut sent = 0u64;
+    let mut send = |out: &mut bus::Output<Scans>, n: u64| {
+        for _ in 0..n {
+            let header = ScanHeader {
+                scan_index: sent,
+                ..Default::default()
+            };
+            out.send(header, &[sent as f32; 3]).unwrap();
+            sent += 1;
+        }
+    };
+    // Nobody watches yet: frames go nowhere (in process, the channel keeps
+    // what fits).
+    send(&mut out, 3 * bus::ipc::SUBSCRIBER_BUFFER as u64);
+    // A viewer opens late, and falls behind: more than it buffers comes
+    // before it reads.
+    let consumer = make(dst);
+    let mut input = consumer.input::<Scans>("live").unwrap();
+    send(&mut out, 3 * bus::ipc::SUBSCRIBER_BUFFER as u64);
+    let mut seen = Vec::new();
+    let mut drain = |input: &mut bus::Input<Scans>, seen: &mut Vec<u64>| loop {
+        match input.try_recv().unwrap() {
+            Some(Event::Input(b)) => {
+                let i = b.header().scan_index;
+                assert!(b.items().iter().all(|&r| r == i as f32));
+                seen.push(i);
+            }
+            Some(Event::InputClosed) => return true,
+            Some(Event::Stop) => panic!("unexpected stop"),
+            None => return false,
+        }
+    };
+    assert!(!drain(&mut input, &mut seen));
+    assert!(!seen.is_empty(), "the late viewer got frames");
+    // Now it keeps up: every frame from here arrives, then the end.
+    let kept_up = seen.len();
+    send(&mut out, 5);
+    out.close().unwrap();
+    assert!(drain(&mut input, &mut seen), "the end arrived");
+    assert_eq!(
+        &seen[seen.len() - 5..],
+        &[sent - 5, sent - 4, sent - 3, sent - 2, sent - 1]
+    );
+    assert!(seen.windows(2).all(|w| w[0] < w[1]), "in order: {seen:?}");
+    assert!(kept_up + 5 == seen.len());
+    let got = consumer.finish().unwrap();
+    let port = &got.inputs["live"];
+    assert_eq!(port.dropped, 0, "a live input loses nothing");
+    assert_eq!(got.dropped(), 0);
+    assert!(
+        port.skipped > 0,
+        "it missed frames while away and while full"
+    );
+    assert_eq!(
+        port.skipped + seen.len() as u64,
+        sent,
+        "every frame seen or counted"
+    );
+    assert_eq!(producer.finish().unwrap().outputs["live"].batches, sent);
+}
+
+#[test]
+fn a_live_feed_never_waits_and_counts_what_a_viewer_missed() {
+    run_live(Transport::InProcess, Some(Arc::new(bus::local::Hub::new())));
+    let prefix = bus::ipc::run_prefix(std::process::id(), "livetest");
+    let mut services = bus::ipc::RunServices::new(&prefix).unwrap();
+    services.create_edge::<Scans>("src/live").unwrap();
+    services.create_wake("dst").unwrap();
+    services.create_wake("src").unwrap();
+    run_live(
+        Transport::Ipc {
+            prefix: prefix.clone(),
+        },
+        None,
+    );
+    drop(services);
+    bus::ipc::remove_run_files(&prefix);
 }

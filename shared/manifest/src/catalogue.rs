@@ -63,6 +63,12 @@ pub struct Port {
     pub payload: PayloadType,
     /// An input the service runs without (the live view's): never missing.
     pub optional: bool,
+    /// A live view's port: lossy by design. A live output never waits for a
+    /// consumer (no handshake, no backpressure: a full or absent subscriber
+    /// misses the frame), and a live input may be opened late, when someone
+    /// watches, and holds up nobody's end. An edge is live when its
+    /// producer's output is.
+    pub live: bool,
 }
 
 /// What the catalogue knows about one service binary.
@@ -125,6 +131,7 @@ pub const fn port(name: &'static str, payload: PayloadType) -> Port {
         name,
         payload,
         optional: false,
+        live: false,
     }
 }
 
@@ -134,6 +141,17 @@ pub const fn optional_port(name: &'static str, payload: PayloadType) -> Port {
         name,
         payload,
         optional: true,
+        live: false,
+    }
+}
+
+/// A live view's port (see [`Port::live`]): as an input, also optional.
+pub const fn live_port(name: &'static str, payload: PayloadType) -> Port {
+    Port {
+        name,
+        payload,
+        optional: true,
+        live: true,
     }
 }
 

@@ -14,7 +14,7 @@ mod problem;
 mod validate;
 
 pub use catalogue::{
-    optional_port, port, Answered, Catalogue, Channels, PayloadType, Port, ServiceInfo,
+    live_port, optional_port, port, Answered, Catalogue, Channels, PayloadType, Port, ServiceInfo,
 };
 pub use duration::{format_duration, parse_duration};
 pub use graph::{Edge, ExtraNode, InstanceInput, NodeInstance, ResolveError};

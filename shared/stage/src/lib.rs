@@ -19,7 +19,7 @@ pub mod live_feed;
 
 /// What a stage declares of itself: the launcher gathers these into the
 /// catalogue manifests are checked against.
-pub use manifest::{optional_port, port, Answered, Channels, PayloadType, ServiceInfo};
+pub use manifest::{live_port, optional_port, port, Answered, Channels, PayloadType, ServiceInfo};
 
 /// One service's stage: its declaration, its command line, its loop.
 pub trait Stage {

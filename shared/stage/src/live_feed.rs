@@ -191,6 +191,7 @@ mod tests {
                 services: vec![format!("producer/{port}")],
                 wake: vec!["viewer".into()],
                 subscribers: 1,
+                live: false,
             },
         );
         let mut b = NodeConfig::new("viewer", 0, 1, Transport::InProcess);
@@ -199,6 +200,7 @@ mod tests {
             InputSpec {
                 service: format!("producer/{port}"),
                 publishers: 1,
+                live: false,
             },
         );
         let producer = Node::in_process(a, hub.clone()).unwrap();
