@@ -51,6 +51,9 @@ pub enum ProblemKind {
     UnknownInput,
     /// An output feeds an input of another payload type.
     TypeMismatch,
+    /// A live view's feed (lossy by design) feeds an input that needs every
+    /// batch.
+    LiveFeedToDataInput,
     /// A required input of a known service is not connected.
     MissingInput,
     /// Declared outputs that differ from the catalogue's.

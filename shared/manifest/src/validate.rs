@@ -290,6 +290,26 @@ pub(crate) fn validate_except(manifest: &Manifest, dropped: &HashSet<String>) ->
                     );
                 }
                 Some(produced) => {
+                    // A live feed drops what nobody takes in time: only a
+                    // live view's input may read one.
+                    let live_out = producer
+                        .service()
+                        .and_then(|s| manifest.catalogue.service(s))
+                        .and_then(|i| i.output(&source.output))
+                        .is_some_and(|p| p.live);
+                    let data_in = info.and_then(|i| i.input(port)).is_some_and(|p| !p.live);
+                    if live_out && data_in {
+                        push(
+                            node,
+                            &field,
+                            ProblemKind::LiveFeedToDataInput,
+                            format!(
+                                "'{source}' is a live view's feed, which drops frames nobody takes in time, but input '{port}' of '{}' needs every batch: read another output of '{}'",
+                                node.service().unwrap_or("?"),
+                                producer.id
+                            ),
+                        );
+                    }
                     if let Some(wanted) = wanted {
                         if *produced != wanted {
                             push(

@@ -181,6 +181,16 @@ fn type_mismatch_between_output_and_input() {
 }
 
 #[test]
+fn a_live_feed_cannot_feed_a_stage_that_needs_every_batch() {
+    let text = "[[node]]\nid = \"scan-reader\"\nservice = \"scan-reader\"\n\n[[node]]\nid = \"seg\"\nservice = \"segmenter\"\n\n[node.inputs]\nscans = \"scan-reader/live_scans\"\n";
+    assert_eq!(
+        problems(text),
+        vec!["launch/x.toml:10:9: node 'seg', field 'inputs.scans': 'scan-reader/live_scans' is a live view's feed, which drops frames nobody takes in time, but input 'scans' of 'segmenter' needs every batch: read another output of 'scan-reader'"]
+    );
+    assert_eq!(kinds(text), vec![ProblemKind::LiveFeedToDataInput]);
+}
+
+#[test]
 fn unknown_input_port_and_missing_required_input() {
     let text = format!("{SOURCE}\n[[node]]\nid = \"fb\"\nservice = \"feature-builder\"\ninputs = {{ segs = \"segment-source/segments\" }}\n");
     assert_eq!(
