@@ -368,6 +368,103 @@ fn a_client_that_never_reads_does_not_hold_up_the_run() {
     drop(ws);
 }
 
+/// A viewer that subscribes to `/segments` once the map is well under way
+/// still gets the whole map: the segmenter sends what it has again when its
+/// live feed gains a subscriber (the aggregator opens it only then), and the
+/// view keeps it for clients that come later still.
+#[test]
+fn a_viewer_that_subscribes_late_gets_the_segments_so_far() {
+    let out = tmp("late");
+    let port = free_port();
+    let run = start_run(vec![
+        "run".into(),
+        "--foxglove".into(),
+        format!("127.0.0.1:{port}"),
+        "--rate".into(),
+        "10".into(),
+        "--playback-duration".into(),
+        "60".into(),
+        "--quiet".into(),
+        "--out".into(),
+        out.to_string_lossy().into_owned(),
+    ]);
+    assert!(
+        wait_for_port(port, &run, Duration::from_secs(60)),
+        "the live view never listened on {port}: {}",
+        text(&run.join().unwrap())
+    );
+    // A first client watches the scans until 40 s of the recording have
+    // been replayed: by then segments have settled (after 100 scans, 25 s,
+    // unchanged), and the segmenter is still at work.
+    let (mut first, _) = connect(port, "foxglove.sdk.v1").unwrap();
+    let channels = advertised(&mut first, &["/scan", "/segments"], Duration::from_secs(10));
+    subscribe(&mut first, &[(1, channels["/scan"].0)]);
+    let start = Instant::now();
+    let mut first_stamp = None;
+    loop {
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "the scans stopped"
+        );
+        let m = match next(&mut first) {
+            Ok(m) => m,
+            Err(e) => panic!("the run ended before 40 s were replayed: {e}"),
+        };
+        let Some(Message::Binary(b)) = m else {
+            continue;
+        };
+        let Some((1, payload)) = message_data(&b) else {
+            continue;
+        };
+        let scan = foxglove::schemas::LaserScan::decode(payload).expect("a LaserScan");
+        let t = scan
+            .timestamp
+            .map(|t| f64::from(t.sec()) + f64::from(t.nsec()) * 1e-9)
+            .unwrap_or(0.0);
+        if t - *first_stamp.get_or_insert(t) >= 40.0 {
+            break;
+        }
+    }
+    // Then a second client subscribes to the segments alone.
+    let (mut late, _) = connect(port, "foxglove.sdk.v1").unwrap();
+    let channels = advertised(&mut late, &["/segments"], Duration::from_secs(10));
+    subscribe(&mut late, &[(1, channels["/segments"].0)]);
+    let mut shown = std::collections::HashSet::new();
+    loop {
+        assert!(
+            start.elapsed() < Duration::from_secs(170),
+            "the live view never closed"
+        );
+        let m = match next(&mut late) {
+            Ok(Some(m)) => m,
+            Ok(None) => continue,
+            Err(_) => break, // the run ended: the server closed
+        };
+        let Message::Binary(bytes) = m else { continue };
+        let Some((1, payload)) = message_data(&bytes) else {
+            continue;
+        };
+        let update = SceneUpdate::decode(payload).expect("a SceneUpdate");
+        for d in update.deletions {
+            shown.remove(&d.id);
+        }
+        for e in update.entities {
+            shown.insert(e.id);
+        }
+    }
+    drop(first);
+    let o = run.join().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let labels: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(latest(&out).join("labels.json")).unwrap()).unwrap();
+    let mapped = labels["segments"].as_array().unwrap().len();
+    assert!(
+        shown.len() * 10 >= mapped * 9,
+        "the late viewer was shown {} segments of the map's {mapped}",
+        shown.len()
+    );
+}
+
 /// With nobody connected the live view costs the pipeline nothing: the
 /// aggregator never opens the live feeds (their producers never wait for
 /// it), nothing counts as lost, and the labels are those of a run without it.

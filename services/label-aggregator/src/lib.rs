@@ -271,8 +271,13 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         if let Some(input) = segments.as_mut() {
             match input.try_recv()? {
                 Some(Event::Input(b)) => {
+                    // A live feed was opened for a client: the view keeps
+                    // all of it. A segment map's segments, read from the
+                    // start, go to the view only while someone watches.
                     if let Some(l) = live.as_mut() {
-                        l.segments(b.items());
+                        if segments_edge == Some(true) || l.wants_segments() {
+                            l.segments(b.items());
+                        }
                     }
                     progressed = true;
                     live_closed &= segments_edge == Some(true);
@@ -301,7 +306,9 @@ pub fn run(node: &Node, args: Args) -> Result<()> {
         while let Some(Some(Event::Input(b))) =
             segments.as_mut().map(|i| i.try_recv()).transpose()?
         {
-            view.segments(b.items());
+            if segments_edge == Some(true) || view.wants_segments() {
+                view.segments(b.items());
+            }
         }
     }
     // With a plan, the map is exactly its partitions.

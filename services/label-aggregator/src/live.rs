@@ -114,17 +114,21 @@ impl Channels {
     }
 }
 
-/// Notes clients and their subscriptions to `/labels`.
+/// Notes clients and their subscriptions to `/labels` and `/segments`.
 struct Listener {
     clients: AtomicU64,
     /// A client subscribed to `/labels`: send it the map so far.
     resend_labels: AtomicBool,
+    /// A client subscribed to `/segments`: send it the segments so far.
+    resend_segments: AtomicBool,
 }
 
 impl ServerListener for Listener {
     fn on_subscribe(&self, _client: Client, channel: ChannelView) {
-        if channel.topic() == "/labels" {
-            self.resend_labels.store(true, Ordering::Release);
+        match channel.topic() {
+            "/labels" => self.resend_labels.store(true, Ordering::Release),
+            "/segments" => self.resend_segments.store(true, Ordering::Release),
+            _ => {}
         }
     }
 
@@ -161,6 +165,7 @@ impl LiveView {
         let listener = Arc::new(Listener {
             clients: AtomicU64::new(0),
             resend_labels: AtomicBool::new(false),
+            resend_segments: AtomicBool::new(false),
         });
         let server = WebSocketServer::new()
             .name("lintel")
@@ -225,11 +230,11 @@ impl LiveView {
         }
     }
 
-    /// Segments as they settle, if any client wants them.
+    /// Segments as they settle. The view keeps the latest of each for
+    /// clients that subscribe later, so the aggregator hands over every
+    /// frame of a feed it opened for a client (see [`Self::wants_segments`]).
     pub fn segments(&mut self, segments: &[WireSegment]) {
-        if self.channels.segments.has_sinks() {
-            self.hand_over(Frame::Segments(segments.to_vec()));
-        }
+        self.hand_over(Frame::Segments(segments.to_vec()));
     }
 
     /// The labels of one partition as a worker sent them.
@@ -418,15 +423,24 @@ pub fn partition_entity(partition: u64, labels: &[WireLabel]) -> SceneEntity {
 
 /// The publisher thread: frames in, messages out; the frames it published.
 fn publish(rx: Receiver<Frame>, ch: &Channels, listener: &Listener) -> u64 {
-    // The latest entity of every partition, for clients that subscribe late.
+    // The latest entity of every partition, and the latest version of every
+    // segment not retired, for clients that subscribe late.
     let mut partitions: BTreeMap<u64, SceneEntity> = BTreeMap::new();
+    let mut segments: BTreeMap<u64, WireSegment> = BTreeMap::new();
     let mut published = 0u64;
-    let resend = |partitions: &BTreeMap<u64, SceneEntity>, published: &mut u64| {
+    let resend = |partitions: &BTreeMap<u64, SceneEntity>,
+                  segments: &BTreeMap<u64, WireSegment>,
+                  published: &mut u64| {
         if listener.resend_labels.swap(false, Ordering::AcqRel) && !partitions.is_empty() {
             ch.labels.log(&SceneUpdate {
                 deletions: Vec::new(),
                 entities: partitions.values().cloned().collect(),
             });
+            *published += 1;
+        }
+        if listener.resend_segments.swap(false, Ordering::AcqRel) && !segments.is_empty() {
+            let all: Vec<WireSegment> = segments.values().copied().collect();
+            ch.segments.log(&segments_update(&all));
             *published += 1;
         }
     };
@@ -438,7 +452,7 @@ fn publish(rx: Receiver<Frame>, ch: &Channels, listener: &Listener) -> u64 {
             Err(crossbeam_channel::RecvTimeoutError::Timeout) => None,
             Err(crossbeam_channel::RecvTimeoutError::Disconnected) => break,
         };
-        resend(&partitions, &mut published);
+        resend(&partitions, &segments, &mut published);
         match frame {
             None => {}
             Some(Frame::Scan(h, ranges)) => {
@@ -462,8 +476,16 @@ fn publish(rx: Receiver<Frame>, ch: &Channels, listener: &Listener) -> u64 {
                 published += 1;
             }
             Some(Frame::Segments(s)) => {
-                ch.segments.log(&segments_update(&s));
-                published += 1;
+                for w in &s {
+                    match w.flags & segment_flag::RETIRED != 0 {
+                        true => segments.remove(&w.id),
+                        false => segments.insert(w.id, *w),
+                    };
+                }
+                if ch.segments.has_sinks() {
+                    ch.segments.log(&segments_update(&s));
+                    published += 1;
+                }
             }
             Some(Frame::Labels(partition, labels)) => {
                 let e = partition_entity(partition, &labels);

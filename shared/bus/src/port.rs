@@ -332,6 +332,14 @@ impl<P: Payload> Output<P> {
         self.links.len()
     }
 
+    /// How many subscribers target `k`'s service has now, where the
+    /// transport can tell (iceoryx2; `None` in process, where the channel
+    /// exists before either end). A live output's producer reads it to see
+    /// a viewer arrive.
+    pub fn subscribers(&self, k: usize) -> Option<usize> {
+        self.links.get(k).and_then(|l| l.subscribers())
+    }
+
     /// The instance id of target `k`'s consumer, if the run named it.
     pub fn target_instance(&self, k: usize) -> Option<&str> {
         self.spec

@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Result;
 use bus::{Node, Output};
-use wire::{ScanHeader, Scans, SegmentBatchHeader, Segments, WireSegment};
+use wire::{segment_flag, ScanHeader, Scans, SegmentBatchHeader, Segments, WireSegment};
 
 /// At most this often a feed sends a frame: a display's rate (30 Hz).
 pub const LIVE_FRAME_PERIOD: Duration = Duration::from_nanos(1_000_000_000 / 30);
@@ -112,7 +112,9 @@ impl ScanFeed {
 }
 
 /// Segments changed since the last frame, the latest version of each,
-/// sent at most once a period.
+/// sent at most once a period; when a viewer subscribes (the feed is a live
+/// edge, so it missed what went before), the next frame also holds every
+/// segment so far.
 pub struct SegmentFeed {
     out: Output<Segments>,
     clock: FrameClock,
@@ -120,6 +122,13 @@ pub struct SegmentFeed {
     offered: u64,
     sent: u64,
     frames: u64,
+    /// The latest version of every segment not retired: what a viewer that
+    /// arrives late is sent first.
+    current: BTreeMap<u64, WireSegment>,
+    /// Subscribers of the live output when last looked at.
+    viewers: usize,
+    /// Segments sent again for viewers that arrived late.
+    resent: u64,
 }
 
 impl SegmentFeed {
@@ -136,6 +145,9 @@ impl SegmentFeed {
             offered: 0,
             sent: 0,
             frames: 0,
+            current: BTreeMap::new(),
+            viewers: 0,
+            resent: 0,
         }))
     }
 
@@ -144,7 +156,22 @@ impl SegmentFeed {
         self.offered += segments.len() as u64;
         for s in segments {
             self.pending.insert(s.id, *s);
+            match s.flags & segment_flag::RETIRED != 0 {
+                true => self.current.remove(&s.id),
+                false => self.current.insert(s.id, *s),
+            };
         }
+        // A viewer that arrived since (the feed is a live edge: it missed
+        // what went before) gets the map so far in the next frame.
+        let viewers = self.out.subscribers(0).unwrap_or(0);
+        if viewers > self.viewers {
+            for (id, s) in &self.current {
+                if self.pending.insert(*id, *s).is_none() {
+                    self.resent += 1;
+                }
+            }
+        }
+        self.viewers = viewers;
         if !self.pending.is_empty() && self.clock.due(Instant::now()) {
             self.flush()?;
         }
@@ -169,7 +196,11 @@ impl SegmentFeed {
         }
         self.out.close()?;
         node.count("live_segment_frames", self.frames);
-        node.count("live_segment_versions_coalesced", self.offered - self.sent);
+        node.count("live_segments_resent", self.resent);
+        node.count(
+            "live_segment_versions_coalesced",
+            (self.offered + self.resent).saturating_sub(self.sent),
+        );
         Ok(())
     }
 }
@@ -290,6 +321,78 @@ mod tests {
             2000 - 100 * frames,
             "every frame but the coalesced versions"
         );
+    }
+
+    /// Over shared memory, as in a run: the feed is a live edge, so a viewer
+    /// that subscribes late missed the frames before, and gets the map so
+    /// far (without the retired segments) with the next one.
+    #[test]
+    fn a_late_viewer_gets_the_map_so_far() {
+        let prefix = bus::ipc::run_prefix(std::process::id(), "latefeed");
+        let service = format!("producer/{LIVE_SEGMENTS}");
+        let mut services = bus::ipc::RunServices::new(&prefix).unwrap();
+        services.create_edge::<Segments>(&service).unwrap();
+        services.create_wake("viewer").unwrap();
+        services.create_wake("producer").unwrap();
+        let transport = Transport::Ipc {
+            prefix: prefix.clone(),
+        };
+        let mut a = NodeConfig::new("producer", 0, 1, transport.clone());
+        a.outputs.insert(
+            LIVE_SEGMENTS.into(),
+            OutputSpec {
+                services: vec![service.clone()],
+                wake: vec!["viewer".into()],
+                subscribers: 1,
+                live: true,
+            },
+        );
+        let mut b = NodeConfig::new("viewer", 0, 1, transport);
+        b.inputs.insert(
+            LIVE_SEGMENTS.into(),
+            InputSpec {
+                service,
+                publishers: 1,
+                live: true,
+            },
+        );
+        let producer = Node::from_config(a).unwrap();
+        let mut feed = SegmentFeed::open(&producer).unwrap().expect("wired");
+        let segment = |id: u64, flags: u8| WireSegment {
+            id,
+            flags,
+            ..Default::default()
+        };
+        // Ten segments with nobody watching, then one of them retired.
+        let early: Vec<WireSegment> = (0..10).map(|id| segment(id, 0)).collect();
+        feed.offer(&early).unwrap();
+        feed.offer(&[segment(3, wire::segment_flag::RETIRED)])
+            .unwrap();
+        let viewer = Node::from_config(b).unwrap();
+        let mut input = viewer.input::<Segments>(LIVE_SEGMENTS).unwrap();
+        feed.offer(&[segment(10, 0)]).unwrap();
+        // The next frame (due at the feed's pace; here at once), read while
+        // the producer lives, as the aggregator reads a running segmenter.
+        feed.flush().unwrap();
+        let mut shown = std::collections::BTreeSet::new();
+        let mut deleted = std::collections::BTreeSet::new();
+        while let Some(Event::Input(b)) = input.try_recv().unwrap() {
+            for s in b.items() {
+                match s.flags & wire::segment_flag::RETIRED != 0 {
+                    true => deleted.insert(s.id),
+                    false => shown.insert(s.id),
+                };
+            }
+        }
+        feed.finish(&producer).unwrap();
+        let mut want: std::collections::BTreeSet<u64> = (0..=10).collect();
+        want.remove(&3);
+        assert_eq!(shown, want, "every segment so far, and the new one");
+        assert!(deleted.is_subset(&[3].into()), "{deleted:?}");
+        let stats = producer.finish().unwrap();
+        assert!(stats.counters["live_segments_resent"] >= 9);
+        drop((input, viewer, services));
+        bus::ipc::remove_run_files(&prefix);
     }
 
     #[test]
