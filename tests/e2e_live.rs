@@ -59,6 +59,32 @@ fn start_run(args: Vec<String>) -> std::thread::JoinHandle<Output> {
     })
 }
 
+/// `lintel run --foxglove` on a free port with `replay` flags, writing under
+/// a fresh `tmp(name)`, once its live view listens: the run's output
+/// directory, the port and the running run.
+fn start_live_run(name: &str, replay: &[&str]) -> (PathBuf, u16, std::thread::JoinHandle<Output>) {
+    let out = tmp(name);
+    let port = free_port();
+    let mut args: Vec<String> = vec![
+        "run".into(),
+        "--foxglove".into(),
+        format!("127.0.0.1:{port}"),
+    ];
+    args.extend(replay.iter().map(|a| a.to_string()));
+    args.extend([
+        "--quiet".into(),
+        "--out".into(),
+        out.to_string_lossy().into_owned(),
+    ]);
+    let run = start_run(args);
+    assert!(
+        wait_for_port(port, &run, Duration::from_secs(60)),
+        "the live view never listened on {port}: {}",
+        text(&run.join().unwrap())
+    );
+    (out, port, run)
+}
+
 /// Wait until something listens on `port` (the aggregator's server is up),
 /// polling, at most `limit`; false when the run ended first or time ran out.
 fn wait_for_port(port: u16, run: &std::thread::JoinHandle<Output>, limit: Duration) -> bool {
@@ -181,27 +207,10 @@ fn label_of(color: &foxglove::schemas::Color) -> Option<Label> {
 
 #[test]
 fn a_foxglove_client_receives_labels_while_the_run_goes_on() {
-    let out = tmp("labels");
-    let port = free_port();
     // 100 s of the office replayed at 10× real time: the run lasts long
     // enough to watch.
-    let run = start_run(vec![
-        "run".into(),
-        "--foxglove".into(),
-        format!("127.0.0.1:{port}"),
-        "--rate".into(),
-        "10".into(),
-        "--playback-duration".into(),
-        "100".into(),
-        "--quiet".into(),
-        "--out".into(),
-        out.to_string_lossy().into_owned(),
-    ]);
-    assert!(
-        wait_for_port(port, &run, Duration::from_secs(60)),
-        "the live view never listened on {port}: {}",
-        text(&run.join().unwrap())
-    );
+    let (out, port, run) =
+        start_live_run("labels", &["--rate", "10", "--playback-duration", "100"]);
 
     // The issue names the Foxglove WebSocket protocol's subprotocol,
     // `foxglove.websocket.v1`; the SDK's server (0.30) negotiates only its
@@ -330,24 +339,8 @@ fn a_foxglove_client_receives_labels_while_the_run_goes_on() {
 
 #[test]
 fn a_client_that_never_reads_does_not_hold_up_the_run() {
-    let out = tmp("slow");
-    let port = free_port();
     // As fast as possible: the server has more than a stalled client takes.
-    let run = start_run(vec![
-        "run".into(),
-        "--foxglove".into(),
-        format!("127.0.0.1:{port}"),
-        "--rate".into(),
-        "0".into(),
-        "--quiet".into(),
-        "--out".into(),
-        out.to_string_lossy().into_owned(),
-    ]);
-    assert!(
-        wait_for_port(port, &run, Duration::from_secs(60)),
-        "the live view never listened on {port}: {}",
-        text(&run.join().unwrap())
-    );
+    let (_out, port, run) = start_live_run("slow", &["--rate", "0"]);
     let (mut ws, _) = connect(port, "foxglove.sdk.v1").unwrap();
     let channels = advertised(
         &mut ws,
@@ -374,25 +367,7 @@ fn a_client_that_never_reads_does_not_hold_up_the_run() {
 /// view keeps it for clients that come later still.
 #[test]
 fn a_viewer_that_subscribes_late_gets_the_segments_so_far() {
-    let out = tmp("late");
-    let port = free_port();
-    let run = start_run(vec![
-        "run".into(),
-        "--foxglove".into(),
-        format!("127.0.0.1:{port}"),
-        "--rate".into(),
-        "10".into(),
-        "--playback-duration".into(),
-        "60".into(),
-        "--quiet".into(),
-        "--out".into(),
-        out.to_string_lossy().into_owned(),
-    ]);
-    assert!(
-        wait_for_port(port, &run, Duration::from_secs(60)),
-        "the live view never listened on {port}: {}",
-        text(&run.join().unwrap())
-    );
+    let (out, port, run) = start_live_run("late", &["--rate", "10", "--playback-duration", "60"]);
     // A first client watches the scans until 40 s of the recording have
     // been replayed: by then segments have settled (after 100 scans, 25 s,
     // unchanged), and the segmenter is still at work.
