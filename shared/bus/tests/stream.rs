@@ -336,7 +336,7 @@ fn run_live(transport: Transport, hub: Option<Arc<bus::local::Hub>>) {
     let mut input = consumer.input::<Scans>("live").unwrap();
     send(&mut out, 3 * bus::ipc::SUBSCRIBER_BUFFER as u64);
     let mut seen = Vec::new();
-    let mut drain = |input: &mut bus::Input<Scans>, seen: &mut Vec<u64>| loop {
+    let drain = |input: &mut bus::Input<Scans>, seen: &mut Vec<u64>| loop {
         match input.try_recv().unwrap() {
             Some(Event::Input(b)) => {
                 let i = b.header().scan_index;
