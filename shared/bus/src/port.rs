@@ -203,16 +203,27 @@ impl<P: Payload> InputState<P> {
         let expected = self.next_seq.get(&publisher).copied().unwrap_or(0);
         if batches > expected {
             let lost = batches - expected;
-            if self.spec.live {
-                self.stats
-                    .update_port(true, &self.port, |p| p.skipped += lost);
-            } else {
-                eprintln!("warning: port '{}': publisher {publisher} sent {batches} batches, {lost} never arrived", self.port);
-                self.stats
-                    .update_port(true, &self.port, |p| p.dropped += lost);
-            }
+            self.missed(lost, || {
+                format!("publisher {publisher} sent {batches} batches, {lost} never arrived")
+            });
         }
         self.ended.insert(publisher);
+    }
+
+    /// `lost` batches never arrived: lost, with a warning, or on a live
+    /// input, which misses frames by design, skipped.
+    fn missed(&self, lost: u64, what: impl FnOnce() -> String) {
+        if lost == 0 {
+            return;
+        }
+        if self.spec.live {
+            self.stats
+                .update_port(true, &self.port, |p| p.skipped += lost);
+        } else {
+            eprintln!("warning: port '{}': {}", self.port, what());
+            self.stats
+                .update_port(true, &self.port, |p| p.dropped += lost);
+        }
     }
 
     fn account(&mut self, batch: &Batch<P>) -> Result<(), BusError> {
@@ -230,12 +241,6 @@ impl<P: Payload> InputState<P> {
                 });
             }
             lost = env.seq - *expected;
-            if !self.spec.live {
-                eprintln!(
-                    "warning: port '{}': {lost} batches of publisher {} lost before batch {}",
-                    self.port, env.publisher, env.seq
-                );
-            }
         }
         *expected = env.seq + 1;
         let items = batch.items();
@@ -251,17 +256,17 @@ impl<P: Payload> InputState<P> {
                 });
             }
         }
+        self.missed(lost, || {
+            format!(
+                "{lost} batches of publisher {} lost before batch {}",
+                env.publisher, env.seq
+            )
+        });
         let n = items.len() as u64;
-        let live = self.spec.live;
         self.stats.update_port(true, &self.port, |p| {
             p.batches += 1;
             p.items += n;
             p.checksum = p.checksum.wrapping_add(env.checksum);
-            // A live input misses frames by design: skipped, not lost.
-            match live {
-                true => p.skipped += lost,
-                false => p.dropped += lost,
-            }
         });
         Ok(())
     }
