@@ -194,6 +194,30 @@ fn message_data(bytes: &[u8]) -> Option<(u32, &[u8])> {
     Some((sub, &bytes[13..]))
 }
 
+/// Every `messageData` frame (subscription id, payload) until the run ends
+/// and the server closes the connection, within 170 s of `start`.
+fn each_message_until_closed(
+    ws: &mut WebSocket<TcpStream>,
+    start: Instant,
+    mut on: impl FnMut(u32, &[u8]),
+) {
+    loop {
+        assert!(
+            start.elapsed() < Duration::from_secs(170),
+            "the live view never closed"
+        );
+        let m = match next(ws) {
+            Ok(Some(m)) => m,
+            Ok(None) => continue,
+            Err(_) => return, // the run ended: the server closed
+        };
+        let Message::Binary(bytes) = m else { continue };
+        if let Some((sub, payload)) = message_data(&bytes) {
+            on(sub, payload);
+        }
+    }
+}
+
 fn latest(out: &Path) -> PathBuf {
     std::fs::canonicalize(out.join("latest")).expect("a run directory")
 }
@@ -243,42 +267,28 @@ fn a_foxglove_client_receives_labels_while_the_run_goes_on() {
     let mut first_labelled_while_running = None;
     let mut scans = 0;
     let start = Instant::now();
-    loop {
-        assert!(
-            start.elapsed() < Duration::from_secs(170),
-            "the live view never closed"
-        );
-        let m = match next(&mut ws) {
-            Ok(Some(m)) => m,
-            Ok(None) => continue,
-            Err(_) => break, // the run ended: the server closed
-        };
-        let Message::Binary(bytes) = m else { continue };
-        let Some((sub, payload)) = message_data(&bytes) else {
-            continue;
-        };
-        match sub {
-            1 => {
-                let update = SceneUpdate::decode(payload).expect("a SceneUpdate");
-                for e in update.entities {
-                    let labelled = e.lines.iter().any(|l| {
-                        !l.points.is_empty() && l.color.as_ref().and_then(label_of).is_some()
-                    });
-                    if labelled && first_labelled_while_running.is_none() {
-                        first_labelled_while_running = Some(!run.is_finished());
-                    }
-                    partitions.insert(e.id.clone(), e);
+    each_message_until_closed(&mut ws, start, |sub, payload| match sub {
+        1 => {
+            let update = SceneUpdate::decode(payload).expect("a SceneUpdate");
+            for e in update.entities {
+                let labelled = e
+                    .lines
+                    .iter()
+                    .any(|l| !l.points.is_empty() && l.color.as_ref().and_then(label_of).is_some());
+                if labelled && first_labelled_while_running.is_none() {
+                    first_labelled_while_running = Some(!run.is_finished());
                 }
+                partitions.insert(e.id.clone(), e);
             }
-            2 => {
-                let scan = foxglove::schemas::LaserScan::decode(payload).expect("a LaserScan");
-                assert_eq!(scan.frame_id, "laser");
-                assert!(!scan.ranges.is_empty());
-                scans += 1;
-            }
-            _ => {}
         }
-    }
+        2 => {
+            let scan = foxglove::schemas::LaserScan::decode(payload).expect("a LaserScan");
+            assert_eq!(scan.frame_id, "laser");
+            assert!(!scan.ranges.is_empty());
+            scans += 1;
+        }
+        _ => {}
+    });
     let o = run.join().unwrap();
     assert!(o.status.success(), "{}", text(&o));
     assert_eq!(
@@ -405,20 +415,10 @@ fn a_viewer_that_subscribes_late_gets_the_segments_so_far() {
     let channels = advertised(&mut late, &["/segments"], Duration::from_secs(10));
     subscribe(&mut late, &[(1, channels["/segments"].0)]);
     let mut shown = std::collections::HashSet::new();
-    loop {
-        assert!(
-            start.elapsed() < Duration::from_secs(170),
-            "the live view never closed"
-        );
-        let m = match next(&mut late) {
-            Ok(Some(m)) => m,
-            Ok(None) => continue,
-            Err(_) => break, // the run ended: the server closed
-        };
-        let Message::Binary(bytes) = m else { continue };
-        let Some((1, payload)) = message_data(&bytes) else {
-            continue;
-        };
+    each_message_until_closed(&mut late, start, |sub, payload| {
+        if sub != 1 {
+            return;
+        }
         let update = SceneUpdate::decode(payload).expect("a SceneUpdate");
         for d in update.deletions {
             shown.remove(&d.id);
@@ -426,7 +426,7 @@ fn a_viewer_that_subscribes_late_gets_the_segments_so_far() {
         for e in update.entities {
             shown.insert(e.id);
         }
-    }
+    });
     drop(first);
     let o = run.join().unwrap();
     assert!(o.status.success(), "{}", text(&o));
