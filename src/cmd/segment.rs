@@ -125,17 +125,28 @@ fn read_recording(path: &Path, fixed_frame: Option<&str>) -> anyhow::Result<Scan
 /// Result of segmenting one recording.
 pub struct SegmentRun {
     pub segments: Vec<MapSegment>,
+    /// Every segment of every scan in the map frame, before fusion (kept
+    /// when asked for): what the lines seen explain at most.
+    pub scan_segments: Vec<Segment>,
     pub stats: geometry::SegmenterStats,
     pub seconds: f64,
 }
 
-fn segment_scans(scans: &[recordings::LaserScan], params: &SegmenterParams) -> SegmentRun {
+fn segment_scans(
+    scans: &[recordings::LaserScan],
+    params: &SegmenterParams,
+    keep_scan_segments: bool,
+) -> SegmentRun {
     let t = Instant::now();
     let mut seg = Segmenter::new(params.clone());
     let mut emitted = Vec::new();
     let mut retired = Vec::new();
+    let mut scan_segments = Vec::new();
     for (i, s) in scans.iter().enumerate() {
         seg.process(i as u64, &s.scan_ref());
+        if keep_scan_segments {
+            scan_segments.extend(seg.last_scan_segments().iter().map(|s| s.segment));
+        }
         emitted.extend(seg.take_settled(i as u64));
         retired.extend(seg.take_retired());
     }
@@ -144,6 +155,7 @@ fn segment_scans(scans: &[recordings::LaserScan], params: &SegmenterParams) -> S
     let segments = latest_revisions(&emitted, &retired);
     SegmentRun {
         segments,
+        scan_segments,
         stats: seg.stats(),
         seconds: t.elapsed().as_secs_f64(),
     }
@@ -240,12 +252,20 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut data_loss = false;
     let mut by_range = Vec::new();
     println!(
-        "{:<20} {:>7} {:>8} {:>9} {:>8} {:>8} {:>8}",
-        "recording", "scans", "segments", "median_m", "time_s", "near", "near_long"
+        "{:<20} {:>7} {:>8} {:>9} {:>8} {:>8} {:>9} {:>10} {:>10}",
+        "recording",
+        "scans",
+        "segments",
+        "median_m",
+        "time_s",
+        "near",
+        "near_long",
+        "scans_near",
+        "scans_long"
     );
     for input in &args.inputs {
         let scans = read_recording(input, args.fixed_frame.as_deref())?;
-        let run = segment_scans(&scans.scans, &params_for(input));
+        let run = segment_scans(&scans.scans, &params_for(input), args.coverage);
         let name = input
             .file_name()
             .map(|n| {
@@ -266,30 +286,33 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let text = serde_json::to_string_pretty(&labels_json(&run.segments))?;
         whole_file::write(&labels, text.as_bytes())?;
         write_pictures(&dir, &name, &run.segments)?;
-        let (near, near_long) = if args.coverage {
+        let [near, near_long, scans_near, scans_long] = if args.coverage {
             let segs: Vec<Segment> = run.segments.iter().map(|m| m.segment).collect();
             let (points, ranges) = valid_points(&scans.scans);
             let hits = point_hits(&points, &segs, 0.05, 0.5);
             let c = coverage_of(&hits);
+            let bound = coverage_of(&point_hits(&points, &run.scan_segments, 0.05, 0.5));
             if args.coverage_by_range {
                 by_range.push((
                     name.clone(),
                     coverage_by_range(&hits, &ranges, &RANGE_BANDS),
                 ));
             }
-            (format!("{:.3}", c.near_any), format!("{:.3}", c.near_long))
+            [c.near_any, c.near_long, bound.near_any, bound.near_long].map(|v| format!("{v:.3}"))
         } else {
-            ("-".into(), "-".into())
+            ["-", "-", "-", "-"].map(String::from)
         };
         println!(
-            "{:<20} {:>7} {:>8} {:>9.2} {:>8.3} {:>8} {:>8}",
+            "{:<20} {:>7} {:>8} {:>9.2} {:>8.3} {:>8} {:>9} {:>10} {:>10}",
             name,
             scans.scans.len(),
             run.segments.len(),
             median_length(&run.segments),
             run.seconds,
             near,
-            near_long
+            near_long,
+            scans_near,
+            scans_long
         );
         let st = run.stats;
         eprintln!(
@@ -307,6 +330,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         if st.non_finite_poses > 0 || scans.unreadable > 0 {
             data_loss = true;
         }
+    }
+    if args.coverage {
+        println!("(near, near_long: shares of the valid points within 5 cm of a map segment, and of one at least 0.5 m long;");
+        println!(" scans_near, scans_long: the same for every scan's own segments before fusion, duplicates and all: what these lines explain at most)");
     }
     if !by_range.is_empty() {
         println!("\ncoverage by laser range (share of the points in each band, near / near_long):");
