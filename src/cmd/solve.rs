@@ -78,15 +78,23 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         ),
         _ => String::new(),
     };
+    // A min-fill order past the exact limits is given up: its width is then a floor.
+    let width = if sol.stats.order_given_up {
+        format!(
+            "at least {} (past the exact limit)",
+            sol.stats.induced_width
+        )
+    } else {
+        sol.stats.induced_width.to_string()
+    };
     eprintln!(
-        "log10 probability {:.9}{bound}\nmethod {} ({}), {} hidden variables, {} values pruned by dominance, {} left hidden, induced width {}, {} sweeps\nread {:.3} ms, solve {:.3} ms",
+        "log10 probability {:.9}{bound}\nmethod {} ({}), {} hidden variables, {} values pruned by dominance, {} left hidden, induced width {width}, {} sweeps\nread {:.3} ms, solve {:.3} ms",
         sol.log10_prob(),
         sol.method.name(),
         sol.stats.algorithm,
         sol.stats.hidden_variables,
         sol.stats.removed_values,
         sol.stats.reduced_hidden_variables,
-        sol.stats.induced_width,
         sol.stats.iterations,
         read_time.as_secs_f64() * 1e3,
         sol.stats.elapsed.as_secs_f64() * 1e3

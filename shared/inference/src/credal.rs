@@ -44,7 +44,7 @@
 
 use std::time::Instant;
 
-use crate::exact::{min_fill_order, solve_exact};
+use crate::exact::{min_fill_order_within, solve_exact, WidthLimit};
 use crate::network::{Evidence, Network, NetworkKind, Table};
 use crate::problem::{build_problem_with, check_evidence, strides};
 use crate::solve::{solve_problem, InferenceError, MapSolution, Method, SolveOptions};
@@ -160,10 +160,14 @@ pub fn solve_credal_map(
     let upper = build_problem_with(net, observed.clone(), |i| ex.upper[i].as_slice());
     let lower = build_problem_with(net, observed.clone(), |i| ex.lower[i].as_slice());
     let centre = build_problem_with(net, observed.clone(), |i| ex.centre[i].as_slice());
-    let ord = min_fill_order(&upper);
-    if ord.induced_width > opts.max_induced_width
-        || ord.max_cluster_entries > opts.max_table_entries
-    {
+    let ord = min_fill_order_within(
+        &upper,
+        Some(WidthLimit {
+            max_induced_width: opts.max_induced_width,
+            max_table_entries: opts.max_table_entries,
+        }),
+    );
+    if !ord.complete {
         return Err(InferenceError::CredalTooWide {
             width: ord.induced_width,
             limit: opts.max_induced_width,

@@ -19,10 +19,37 @@ pub(crate) struct Ordering {
     pub induced_width: usize,
     /// Entries of the largest cluster table (saturating).
     pub max_cluster_entries: usize,
+    /// False when the order was given up at a [`WidthLimit`]: `order` is
+    /// then a prefix, and the two costs are lower bounds past the limit.
+    pub complete: bool,
+}
+
+/// Where an elimination order stops being worth finishing: past either
+/// bound nothing exact will use it. The order's width and table size only
+/// grow as it goes, so the first step past a bound decides.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct WidthLimit {
+    pub max_induced_width: usize,
+    pub max_table_entries: usize,
+}
+
+impl WidthLimit {
+    fn exceeded(&self, width: usize, entries: usize) -> bool {
+        width > self.max_induced_width || entries > self.max_table_entries
+    }
 }
 
 /// Greedy min-fill order (ties: fewer neighbours, then lower index).
+#[cfg(test)]
 pub(crate) fn min_fill_order(p: &Problem) -> Ordering {
+    min_fill_order_within(p, None)
+}
+
+/// [`min_fill_order`], given up as soon as it passes `limit`. On a wide
+/// network (a real building's whole corridor) the last steps of a min-fill
+/// order, among hundreds of densely joined variables, cost far more than
+/// the approximate solve that a too-wide order leads to.
+pub(crate) fn min_fill_order_within(p: &Problem, limit: Option<WidthLimit>) -> Ordering {
     let n = p.n();
     let hidden: Vec<bool> = p.observed.iter().map(|o| o.is_none()).collect();
     let mut adj: Vec<Vec<usize>> = vec![Vec::new(); n];
@@ -80,6 +107,14 @@ pub(crate) fn min_fill_order(p: &Problem) -> Ordering {
             .iter()
             .fold(p.cards[v], |acc, &u| acc.saturating_mul(p.cards[u]));
         max_entries = max_entries.max(entries);
+        if limit.is_some_and(|l| l.exceeded(width, max_entries)) {
+            return Ordering {
+                order,
+                induced_width: width,
+                max_cluster_entries: max_entries,
+                complete: false,
+            };
+        }
         // Connect the neighbours pairwise and drop v.
         for &a in &nb {
             let list = &mut adj[a];
@@ -121,6 +156,7 @@ pub(crate) fn min_fill_order(p: &Problem) -> Ordering {
         order,
         induced_width: width,
         max_cluster_entries: max_entries,
+        complete: true,
     }
 }
 
@@ -853,6 +889,47 @@ fn component_roots(buckets: &[Bucket]) -> Vec<usize> {
 mod tests {
     use super::*;
     use crate::testnets::SplitMix64;
+
+    /// A bounded order is the full order's own start: finished and equal to
+    /// it when the whole order is within the limit, given up (and the whole
+    /// order past the limit) otherwise.
+    #[test]
+    fn an_order_given_up_at_its_limit_is_the_start_of_the_full_order() {
+        let mut rng = SplitMix64::new(25);
+        let (mut given_up, mut finished) = (0, 0);
+        for case in 0..400 {
+            let n = 4 + rng.below(40);
+            let m = n + rng.below(3 * n);
+            let net = crate::testnets::random_markov(&mut rng, n, m, 3, 3, false);
+            let ev = crate::testnets::random_evidence(&mut rng, &net, 0.2);
+            let p = crate::problem::build_problem(&net, &ev).expect("valid");
+            let full = min_fill_order(&p);
+            let limit = WidthLimit {
+                max_induced_width: rng.below(8),
+                max_table_entries: 1 << (2 + rng.below(12)),
+            };
+            let cut = min_fill_order_within(&p, Some(limit));
+            let past = full.induced_width > limit.max_induced_width
+                || full.max_cluster_entries > limit.max_table_entries;
+            assert_eq!(cut.complete, !past, "case {case}");
+            assert_eq!(cut.order[..], full.order[..cut.order.len()], "case {case}");
+            if cut.complete {
+                finished += 1;
+                assert_eq!(cut.induced_width, full.induced_width, "case {case}");
+                assert_eq!(cut.max_cluster_entries, full.max_cluster_entries);
+            } else {
+                given_up += 1;
+                assert!(cut.order.len() <= full.order.len());
+                assert!(
+                    cut.induced_width > limit.max_induced_width
+                        || cut.max_cluster_entries > limit.max_table_entries,
+                    "case {case}: given up within the limit"
+                );
+                assert!(cut.induced_width <= full.induced_width);
+            }
+        }
+        assert!(given_up > 50 && finished > 50, "{given_up} / {finished}");
+    }
 
     /// Up to 8 dims of 1 to 4 values: (dims, cards, vars 0..d, entries).
     fn random_cluster(rng: &mut SplitMix64) -> (usize, Vec<usize>, Vec<usize>, usize) {

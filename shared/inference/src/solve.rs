@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 use thiserror::Error;
 
 use crate::approx::solve_approx;
-use crate::exact::{min_fill_order, solve_exact};
+use crate::exact::{min_fill_order_within, solve_exact, WidthLimit};
 use crate::network::{Evidence, Network, NetworkError};
 use crate::problem::{build_problem, Problem};
 use crate::reduce::{merge_factors, prune_dominated};
@@ -68,6 +68,10 @@ pub struct SolveStats {
     pub induced_width: usize,
     /// Entries of the largest cluster table of that order.
     pub max_cluster_entries: usize,
+    /// The order was given up once it passed what exact inference takes
+    /// (`max_induced_width`, `max_table_entries`): the two figures above
+    /// are then the first past the limit, lower bounds of the whole order's.
+    pub order_given_up: bool,
     /// Values removed by dead-end elimination before solving (only when
     /// max-marginals are not asked for).
     pub removed_values: usize,
@@ -212,11 +216,20 @@ fn solve_simplified(
     opts: &SolveOptions,
     start: Instant,
 ) -> Result<MapSolution, InferenceError> {
-    let ord = min_fill_order(p);
+    // The order is finished only while exact inference may still use it.
+    let limit = WidthLimit {
+        max_induced_width: match opts.method {
+            Method::Exact => usize::MAX,
+            Method::Auto | Method::Approx => opts.max_induced_width,
+        },
+        max_table_entries: opts.max_table_entries,
+    };
+    let ord = min_fill_order_within(p, Some(limit));
     let mut stats = SolveStats {
-        hidden_variables: ord.order.len(),
+        hidden_variables: p.hidden().count(),
         induced_width: ord.induced_width,
         max_cluster_entries: ord.max_cluster_entries,
+        order_given_up: !ord.complete,
         ..SolveStats::default()
     };
     let fits = ord.max_cluster_entries <= opts.max_table_entries;
