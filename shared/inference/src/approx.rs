@@ -106,16 +106,25 @@ impl Mplp {
                 // Most factors join two variables: the same sums, with no
                 // counter to step.
                 let (l0, l1) = (f.lam[0], f.lam[1]);
-                let c1 = cards[f.vars[1]];
-                for (a, row) in f.vals.chunks_exact(c1).enumerate() {
-                    let s0 = scratch_lmf[l0 + a];
-                    for (b, &val) in row.iter().enumerate() {
-                        let t = val + s0 + scratch_lmf[l1 + b];
-                        if t > m[l0 + a] {
-                            m[l0 + a] = t;
+                let (c0, c1) = (cards[f.vars[0]], cards[f.vars[1]]);
+                // A factor's blocks follow each other: the second's
+                // maxima lie after the first's.
+                let (first, second) = m.split_at_mut(l1);
+                let (m0, m1) = (&mut first[l0..l0 + c0], &mut second[..c1]);
+                let s1 = &scratch_lmf[l1..l1 + c1];
+                for ((row, &s0), best0) in f
+                    .vals
+                    .chunks_exact(c1)
+                    .zip(&scratch_lmf[l0..l0 + c0])
+                    .zip(m0)
+                {
+                    for ((&val, &s1b), best1) in row.iter().zip(s1).zip(m1.iter_mut()) {
+                        let t = val + s0 + s1b;
+                        if t > *best0 {
+                            *best0 = t;
                         }
-                        if t > m[l1 + b] {
-                            m[l1 + b] = t;
+                        if t > *best1 {
+                            *best1 = t;
                         }
                     }
                 }
@@ -339,6 +348,9 @@ pub(crate) fn solve_approx(p: &Problem, max_iterations: usize, tolerance: f64) -
             .collect()
     };
     let mut best_x: Vec<usize> = decode(&state.belief);
+    // ICM is deterministic: a decoding it has already improved would give
+    // the same assignment again, so it is not improved twice.
+    let mut last_decoded = best_x.clone();
     icm(&mut best_x);
     let mut best_score = score(p, &best_x);
     let mut bound = f64::INFINITY;
@@ -355,11 +367,14 @@ pub(crate) fn solve_approx(p: &Problem, max_iterations: usize, tolerance: f64) -
         // Decoding + ICM costs about a sweep: do it on early sweeps, every 4th, and the last.
         if it < 8 || it % 4 == 3 || last {
             let mut x = decode(&state.belief);
-            icm(&mut x);
-            let s = score(p, &x);
-            if s > best_score {
-                best_score = s;
-                best_x = x;
+            if x != last_decoded {
+                last_decoded.clone_from(&x);
+                icm(&mut x);
+                let s = score(p, &x);
+                if s > best_score {
+                    best_score = s;
+                    best_x = x;
+                }
             }
         }
         if last || bound - best_score.max(-BIG * n as f64) <= tolerance * scale {
