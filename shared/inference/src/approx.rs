@@ -103,8 +103,7 @@ impl Mplp {
             // One pass over the table: max of (theta_f + incoming) per
             // variable value, each entry summed in scope order.
             if k == 2 {
-                // Most factors join two variables: the same sums, with no
-                // counter to step.
+                // Two variables: the same sums, with no counter to step.
                 let (l0, l1) = (f.lam[0], f.lam[1]);
                 let (c0, c1) = (cards[f.vars[0]], cards[f.vars[1]]);
                 // A factor's blocks follow each other: the second's
