@@ -156,8 +156,9 @@ pub enum InferenceError {
         upper: f64,
     },
     #[error(
-        "credal MAP needs exact max-marginals, but the induced width is {width} (limit {limit})"
+        "credal MAP needs exact max-marginals, but the network is too wide for them: its elimination order passes the limits at induced width {width} (limit {limit}, or its cluster table over the size limit)"
     )]
+    /// `width`: where the order was given up, a lower bound of its own.
     CredalTooWide { width: usize, limit: usize },
 }
 
