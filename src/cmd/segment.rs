@@ -31,7 +31,9 @@ pub struct Args {
     /// made by `lintel simulate`, `default` for any other (as `lintel run`).
     #[arg(long, conflicts_with = "params")]
     pub profile: Option<geometry::SegmenterProfile>,
-    /// Also report the share of valid points (0.05–30 m) near the map (slower on big logs).
+    /// Also report the share of valid points (0.05–30 m) near the map, and
+    /// near every scan's own segments before fusion, what those lines
+    /// explain at most (slower on big logs).
     #[arg(long)]
     pub coverage: bool,
     /// With `--coverage`, also a table of it per band of laser range
